@@ -1,0 +1,27 @@
+# Two commands on a fresh machine: `make run` and `make test` (each sets up .venv if needed).
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: venv fmu run test clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[test]'
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+fmu: $(STAMP)
+	$(BIN)/python -m fmu_build --out dist
+
+run: fmu
+	$(BIN)/python -m cosim demo --fmu dist/BallScrewPlant.fmu
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+clean:
+	rm -rf dist build results

@@ -1,0 +1,142 @@
+"""Exact solution of the linear second-order system of one friction mode (Eq. 4 and Eq. 3 with Eq. 5's
+mass), driven by a constant force, and the location of its velocity zeros.
+
+Both modes of the plant are instances of ``J*x'' + c*x' + k*x = f`` with constant ``f`` over a
+communication step (zero-order hold):
+
+* stick (Eq. 4): ``x = p``, ``c = B + Br``, ``k = Kr*(1+A)``, ``f = u``;
+* slip (Eq. 1-3 in the macrodynamic mode): ``x = theta``, ``c = B``, ``k = 0``, ``f = u -/+ Kr*theta0``.
+
+With ``y1`` the solution of the free system from ``x(0) = 0, x'(0) = 1`` and ``Y`` its integral,
+
+    x(t) = (y1' + (c/J)*y1)*x0 + y1*v0 + (Y/J)*f
+    v(t) = -(k/J)*y1*x0      + y1'*v0 + (y1/J)*f
+
+which is the exact matrix exponential of the 2x2 system and its integral. ``y1``, ``y1'`` and ``Y`` are
+evaluated by the formula that is well conditioned in each regime (a power series for short times,
+exponentials of the eigenvalues for well separated real ones, hyperbolic or trigonometric forms near
+critical damping and for complex ones), so the result is accurate for stiff modes (the stick mode of
+Table 1 has eigenvalues near -58,000 1/s) and for any step length.
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+_SERIES_LIMIT = 2.0  # use the power series when t*(|c/J| + sqrt(k/J)) <= this
+_SERIES_TERMS = 34  # 2**34/34! < 1e-28: the truncated series is exact to rounding
+_NEAR_CRITICAL = 0.5  # below this q*t the hyperbolic form replaces the eigenvalue differences
+
+
+class Response(NamedTuple):
+    """Transition coefficients over a time ``t`` (see the module docstring)."""
+
+    xx: float  # dx(t)/dx0
+    xv: float  # dx(t)/dv0 [s]
+    vx: float  # dv(t)/dx0 [1/s]
+    vv: float  # dv(t)/dv0
+    xf: float  # dx(t)/df [1/(kg.m2) * s2], i.e. Y/J
+    vf: float  # dv(t)/df, i.e. y1/J
+
+
+def _phi1(lam: float, t: float) -> float:
+    """``(exp(lam*t) - 1)/lam``, with its limit ``t`` at ``lam = 0``."""
+    return t if lam == 0.0 else math.expm1(lam * t) / lam
+
+
+class LinearMode:
+    """``J*x'' + c*x' + k*x = f`` with ``J > 0``, ``c >= 0``, ``k >= 0`` (SI units of the mode)."""
+
+    __slots__ = ("J", "c", "k", "a", "w2", "s", "disc", "q", "lam1", "lam2", "rate")
+
+    def __init__(self, J: float, c: float, k: float) -> None:
+        self.J, self.c, self.k = J, c, k
+        self.a = c / J  # [1/s]
+        self.w2 = k / J  # squared undamped natural frequency [1/s2]
+        self.s = -0.5 * self.a  # real part of the eigenvalues [1/s]
+        self.disc = self.s * self.s - self.w2
+        self.q = math.sqrt(abs(self.disc))  # half the eigenvalue gap, or the damped frequency [1/s]
+        if self.disc > 0.0:
+            self.lam2 = self.s - self.q  # most negative eigenvalue, computed without cancellation
+            self.lam1 = self.w2 / self.lam2  # product of the eigenvalues is w2
+        else:
+            self.lam1 = self.lam2 = self.s
+        self.rate = self.a + math.sqrt(self.w2)  # scale of the fastest dynamics [1/s]
+
+    # -- transition over a time t ---------------------------------------------------------------
+    def response(self, t: float) -> Response:
+        """Exact transition coefficients over ``t >= 0`` [s]."""
+        y1, dy1, Y = self._basis(t)
+        return Response(dy1 + self.a * y1, y1, -self.w2 * y1, dy1, Y / self.J, y1 / self.J)
+
+    def _basis(self, t: float) -> tuple[float, float, float]:
+        """``(y1(t), y1'(t), Y(t))`` by the formula that is well conditioned for this ``t``."""
+        if t * self.rate <= _SERIES_LIMIT:
+            return self._series(t)
+        a, w2, s, q = self.a, self.w2, self.s, self.q
+        if self.disc > 0.0 and q * t >= _NEAR_CRITICAL:
+            l1, l2 = self.lam1, self.lam2
+            d = l1 - l2
+            e1, e2 = math.exp(l1 * t), math.exp(l2 * t)
+            return (e1 - e2) / d, (l1 * e1 - l2 * e2) / d, (_phi1(l1, t) - _phi1(l2, t)) / d
+        e = math.exp(s * t)
+        if self.disc > 0.0:
+            sh, ch = math.sinh(q * t) / q, math.cosh(q * t)
+        elif self.disc < 0.0:
+            sh, ch = math.sin(q * t) / q, math.cos(q * t)
+        else:
+            sh, ch = t, 1.0
+        y1 = e * sh
+        dy1 = e * (ch + s * sh)
+        # Here w2*t**2 is of order one (t*rate > 2 with q*t < 0.5), so 1 - xx has no cancellation.
+        return y1, dy1, (1.0 - dy1 - a * y1) / w2
+
+    def _series(self, t: float) -> tuple[float, float, float]:
+        """Taylor series of ``y1``, ``y1'`` and ``Y`` from the recurrence ``y'' = -a*y' - w2*y``."""
+        a, w2 = self.a, self.w2
+        d_prev, d_cur = 0.0, 1.0  # derivatives y1^(n), y1^(n+1) at 0, starting at n = 0
+        term = 1.0  # t**n / n!
+        y1 = dy1 = Y = 0.0
+        for n in range(_SERIES_TERMS):
+            Y += d_prev * term * t / (n + 1)
+            y1 += d_prev * term
+            dy1 += d_cur * term
+            d_prev, d_cur = d_cur, -a * d_cur - w2 * d_prev
+            term *= t / (n + 1)
+        return y1, dy1, Y
+
+    # -- where the velocity vanishes ------------------------------------------------------------
+    def velocity_zeros(self, v0: float, dv0: float, t_end: float) -> list[float]:
+        """Times in ``(0, t_end)`` [s] where the free-plus-forced velocity changes sign.
+
+        ``v0`` is the velocity and ``dv0`` the acceleration at ``t = 0``. The velocity of every mode is
+        ``alpha*exp(lam1*t) + beta*exp(lam2*t)`` (real eigenvalues: at most one zero),
+        ``(alpha + beta*t)*exp(s*t)`` (critical) or ``exp(s*t)*(alpha*cos(q*t) + beta*sin(q*t))``
+        (complex: zeros every ``pi/q``). The zeros only split a step into intervals on which the
+        position is monotone; events are then located on the exact position by root finding.
+        """
+        s, q = self.s, self.q
+        if self.disc > 0.0 and q * t_end > 1e-6:
+            l1, l2 = self.lam1, self.lam2
+            alpha = (dv0 - l2 * v0) / (l1 - l2)
+            beta = v0 - alpha
+            if alpha == 0.0 or -beta / alpha <= 1.0:
+                return []
+            t = math.log(-beta / alpha) / (l1 - l2)
+            return [t] if 0.0 < t < t_end else []
+        if self.disc >= 0.0 or q * t_end <= 1e-6:
+            beta = dv0 - s * v0
+            if beta == 0.0:
+                return []
+            t = -v0 / beta
+            return [t] if 0.0 < t < t_end else []
+        phase = math.atan2((dv0 - s * v0) / q, v0)  # alpha*cos + beta*sin = R*cos(q*t - phase)
+        first = (phase + 0.5 * math.pi) / q
+        first -= math.floor(first * q / math.pi) * math.pi / q  # earliest zero >= 0
+        zeros = []
+        t = first
+        while t < t_end:
+            if t > 0.0:
+                zeros.append(t)
+            t += math.pi / q
+        return zeros

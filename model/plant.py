@@ -1,0 +1,224 @@
+"""The ball-screw plant ``J*theta'' + B*theta' + F_f = u`` with reset-integrator friction (Eq. 1-3),
+stepped exactly over a communication step with every stick/slip switch located inside the step.
+
+Reset integrator (Eq. 1), with ``v = theta'``::
+
+    p' = 0   while (v > 0 and p >= theta0) or (v < 0 and p <= -theta0),   else p' = v
+
+Friction torque: stick (microdynamics, Eq. 2) ``F_f = Kr*(1+A)*p + Br*p'``; slip (macrodynamics,
+Eq. 3) ``F_f = Kr*theta0*sgn(p)``. In stick ``p' = v``, so the plant is Eq. 4 in ``p``; in slip ``p``
+is held at ``+/-theta0`` and the plant is a damped mass under the constant Coulomb torque.
+
+Switches: stick -> slip(+/-) when ``|p|`` reaches ``theta0`` moving outward; slip -> stick when the
+velocity changes sign. The torque is held constant over a step (zero-order hold), so each mode is a
+linear system with constant input, solved exactly by :class:`model.linear.LinearMode`; events are
+located by safeguarded Newton iteration on the exact position or velocity, and the step restarts in
+the new mode from the event.
+"""
+from __future__ import annotations
+
+import math
+from enum import IntEnum
+from typing import NamedTuple
+
+from .linear import LinearMode, Response
+from .params import PlantParams
+
+_MAX_EVENTS_PER_STEP = 10_000
+
+
+class Mode(IntEnum):
+    """Discrete friction mode."""
+
+    SLIP_NEG = -1  # macrodynamics, p = -theta0
+    STICK = 0  # microdynamics, |p| <= theta0
+    SLIP_POS = 1  # macrodynamics, p = +theta0
+
+
+class PlantState(NamedTuple):
+    """Continuous and discrete state: ``theta`` [rad], ``omega`` [rad/s], ``p`` [rad], ``mode``."""
+
+    theta: float = 0.0
+    omega: float = 0.0
+    p: float = 0.0
+    mode: Mode = Mode.STICK
+
+
+class Plant:
+    """Exact stepper of the plant for one parameter set (precomputes both modes' constants)."""
+
+    __slots__ = ("params", "stick", "slip", "_cache_h", "_cache")
+
+    def __init__(self, params: PlantParams) -> None:
+        self.params = params
+        self.stick = LinearMode(params.J, params.B + params.Br, params.K)  # Eq. 4 in p
+        self.slip = LinearMode(params.J, params.B, 0.0)  # J*theta'' + B*theta' = u -/+ Kr*theta0
+        self._cache_h = math.nan
+        self._cache: tuple[Response, Response] | None = None
+
+    # -- outputs ---------------------------------------------------------------------------------
+    def friction_torque(self, state: PlantState) -> float:
+        """``F_f`` [N.m]: Eq. 2 in stick (with ``p' = omega``), Eq. 3 in slip."""
+        P = self.params
+        if state.mode == Mode.STICK:
+            return P.K * state.p + P.Br * state.omega
+        return state.mode * P.coulomb_torque
+
+    def settle(self, state: PlantState, torque: float) -> PlantState:
+        """Decide the mode of a state that sits on a switching boundary (at a start or after an event).
+
+        In stick at ``p = +theta0``: slip(+) if moving outward, or at rest with ``u > Kr*(1+A)*theta0``.
+        In slip(+): stick if moving back, or at rest with ``u < Kr*theta0``. Symmetric for (-).
+        """
+        P = self.params
+        theta, omega, p, mode = state
+        if mode == Mode.STICK:
+            for sign, slip_mode in ((1.0, Mode.SLIP_POS), (-1.0, Mode.SLIP_NEG)):
+                if sign * p >= P.theta0:
+                    outward = sign * omega
+                    if outward > 0.0 or (outward == 0.0 and sign * torque > P.breakaway_torque):
+                        return PlantState(theta, omega, sign * P.theta0, slip_mode)
+                    return PlantState(theta, omega, sign * P.theta0, mode)
+            return state
+        outward = mode * omega
+        if outward < 0.0 or (outward == 0.0 and mode * torque < P.coulomb_torque):
+            return PlantState(theta, omega, mode * P.theta0, Mode.STICK)
+        return state
+
+    # -- stepping ----------------------------------------------------------------------------------
+    def advance(self, state: PlantState, torque: float, h: float) -> PlantState:
+        """State after ``h`` [s] under the constant ``torque`` [N.m], with every switch located.
+
+        ``h`` must be > 0 and ``torque`` finite (checked by the callers that take outside input).
+        """
+        state = self.settle(state, torque)
+        fast = self._step_without_event(state, torque, h)
+        if fast is not None:
+            return fast
+        remaining = h
+        for _ in range(_MAX_EVENTS_PER_STEP):
+            state, t_event = self._advance_to_event(state, torque, remaining)
+            if t_event is None:
+                return state
+            remaining -= t_event
+            if remaining <= 0.0:
+                return state
+        raise RuntimeError(f"more than {_MAX_EVENTS_PER_STEP} stick/slip switches in one step of {h} s")
+
+    def _responses(self, h: float) -> tuple[Response, Response]:
+        """Transition coefficients of both modes over ``h``, cached for the last step size."""
+        if h != self._cache_h:
+            self._cache = (self.stick.response(h), self.slip.response(h))
+            self._cache_h = h
+        return self._cache  # type: ignore[return-value]
+
+    def _mode_inputs(self, state: PlantState, torque: float) -> tuple[LinearMode, float, float]:
+        """The mode's linear system, its position coordinate and its constant force."""
+        if state.mode == Mode.STICK:
+            return self.stick, state.p, torque
+        return self.slip, state.theta, torque - state.mode * self.params.coulomb_torque
+
+    def _step_without_event(self, state: PlantState, torque: float, h: float) -> PlantState | None:
+        """The end state if provably no switch happens within ``h``; ``None`` otherwise.
+
+        Stick (real eigenvalues): the velocity has at most one zero in ``t > 0``, so if it has the same
+        sign (or is zero) at both ends, ``p`` is monotone over the step and staying inside
+        ``(-theta0, theta0)`` at the end suffices.
+        Slip: the velocity is monotone, so a switch happened iff its sign changed.
+        """
+        theta, omega, p, mode = state
+        r_stick, r_slip = self._responses(h)
+        if mode == Mode.STICK:
+            if self.stick.disc <= 0.0:
+                return None
+            p1 = r_stick.xx * p + r_stick.xv * omega + r_stick.xf * torque
+            w1 = r_stick.vx * p + r_stick.vv * omega + r_stick.vf * torque
+            if abs(p1) >= self.params.theta0 or omega * w1 < 0.0:
+                return None
+            return PlantState(theta + (p1 - p), w1, p1, mode)
+        f = torque - mode * self.params.coulomb_torque
+        w1 = r_slip.vv * omega + r_slip.vf * f
+        if mode * w1 <= 0.0:
+            return None
+        return PlantState(theta + r_slip.xv * omega + r_slip.xf * f, w1, p, mode)
+
+    def _advance_to_event(self, state: PlantState, torque: float, h: float) -> tuple[PlantState, float | None]:
+        """Advance in the current mode to the first switch within ``h`` or to ``h``.
+
+        Returns the new (settled) state and the event time, or ``None`` if no switch occurred.
+        """
+        lin, x0, f = self._mode_inputs(state, torque)
+        v0 = state.omega
+        dv0 = (f - lin.c * v0 - lin.k * x0) / lin.J
+        t_event = self._first_event(state, lin, x0, v0, f, dv0, h)
+        t = h if t_event is None else t_event
+        r = lin.response(t)
+        x1 = r.xx * x0 + r.xv * v0 + r.xf * f
+        v1 = r.vx * x0 + r.vv * v0 + r.vf * f
+        theta0 = self.params.theta0
+        if state.mode == Mode.STICK:
+            p1 = x1
+            if t_event is not None:  # the event is |p| = theta0: clamp rounding onto the boundary
+                p1 = math.copysign(theta0, x1)
+            new = PlantState(state.theta + (p1 - x0), v1, p1, state.mode)
+        else:
+            if t_event is not None:  # the event is omega = 0
+                v1 = 0.0
+            new = PlantState(x1, v1, state.p, state.mode)
+        if t_event is None:
+            return new, None
+        return self.settle(new, torque), t_event
+
+    def _first_event(self, state, lin, x0, v0, f, dv0, h) -> float | None:
+        """Time of the first switch in ``(0, h]``, or ``None``."""
+        if state.mode != Mode.STICK:
+            # slip: the event is the velocity crossing zero against the slip direction
+            zeros = lin.velocity_zeros(v0, dv0, h)
+            if zeros:
+                return zeros[0]
+            r = lin.response(h)
+            v1 = r.vv * v0 + r.vf * f
+            return h if state.mode * v1 < 0.0 else None
+        theta0 = self.params.theta0
+        edges = [0.0, *lin.velocity_zeros(v0, dv0, h), h]
+        for ta, tb in zip(edges, edges[1:]):
+            pa, pb = self._position(lin, x0, v0, f, ta), self._position(lin, x0, v0, f, tb)
+            for bound in (theta0, -theta0):  # p monotone on [ta, tb]: a crossing brackets
+                if (pa - bound) * (pb - bound) <= 0.0 and pa != bound and (pb - pa) * bound > 0.0:
+                    return _bracketed_root(lambda t: self._position(lin, x0, v0, f, t) - bound,
+                                           lambda t: self._velocity(lin, x0, v0, f, t), ta, tb)
+        return None
+
+    @staticmethod
+    def _position(lin: LinearMode, x0: float, v0: float, f: float, t: float) -> float:
+        r = lin.response(t)
+        return r.xx * x0 + r.xv * v0 + r.xf * f
+
+    @staticmethod
+    def _velocity(lin: LinearMode, x0: float, v0: float, f: float, t: float) -> float:
+        r = lin.response(t)
+        return r.vx * x0 + r.vv * v0 + r.vf * f
+
+
+def _bracketed_root(g, dg, ta: float, tb: float) -> float:
+    """Root of ``g`` in ``[ta, tb]`` where ``g(ta)`` and ``g(tb)`` differ in sign (or ``g(tb) = 0``).
+
+    Newton steps from the bracket end nearer the root, falling back to bisection whenever a step
+    leaves the bracket; stops when the bracket is a few ulps wide or ``g`` is exactly zero.
+    """
+    ga = g(ta)
+    t = tb
+    for _ in range(200):
+        gt = g(t)
+        if gt == 0.0:
+            return t
+        if (gt > 0.0) == (ga > 0.0):
+            ta, ga = t, gt
+        else:
+            tb = t
+        if tb - ta <= 4.0 * math.ulp(tb):
+            return tb
+        slope = dg(t)
+        t_new = t - gt / slope if slope != 0.0 else math.nan
+        t = t_new if ta < t_new < tb else 0.5 * (ta + tb)
+    return tb
