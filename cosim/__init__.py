@@ -1,0 +1,1 @@
+"""Co-simulation master on fmpy: FMU loading, the master loop, scenarios, results and the command line."""

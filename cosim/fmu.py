@@ -1,0 +1,109 @@
+"""An FMU file read and extracted once, and instances of it with their log captured.
+
+All instances of one :class:`FmuFile` share one extraction (and so one copy of the binary and the
+bundled Python code): loading the same FMU from separate extractions in one process is what corrupts
+pythonfmu's heap at exit, and it costs time for nothing.
+"""
+from __future__ import annotations
+
+import shutil
+from ctypes import byref
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+from fmpy.logging import addLoggerProxy
+from fmpy.model_description import ModelDescription, ScalarVariable
+
+STATUS_NAMES = ("ok", "warning", "discard", "error", "fatal", "pending")
+
+
+class FmuError(Exception):
+    """A problem with an FMU file or one of its variables, found before or while simulating."""
+
+
+@dataclass(frozen=True)
+class LogRecord:
+    instance: str
+    status: str
+    category: str
+    message: str
+
+
+class FmuFile:
+    """``path`` read (modelDescription) and extracted once; ``instantiate`` makes instances."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise FmuError(f"FMU file {str(self.path)!r} does not exist")
+        try:
+            self.model_description: ModelDescription = read_model_description(str(self.path))
+        except Exception as exc:  # fmpy raises plain Exceptions for bad archives and XML
+            raise FmuError(f"{self.path}: not a valid FMU ({exc})") from None
+        if self.model_description.coSimulation is None:
+            raise FmuError(f"{self.path}: not a Co-Simulation FMU")
+        self.model_identifier = self.model_description.coSimulation.modelIdentifier
+        self.guid = self.model_description.guid
+        self.variables: dict[str, ScalarVariable] = {v.name: v for v in self.model_description.modelVariables}
+        self.unzip_dir = Path(extract(str(self.path)))
+
+    def variable(self, name: str) -> ScalarVariable:
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise FmuError(f"{self.model_identifier} has no variable {name!r} "
+                           f"(known: {', '.join(self.variables)})") from None
+
+    def instantiate(self, instance_name: str, logging_on: bool = True) -> "Instance":
+        return Instance(self, instance_name, logging_on)
+
+    def close(self) -> None:
+        """Remove the extraction; call after every instance is freed."""
+        shutil.rmtree(self.unzip_dir, ignore_errors=True)
+
+    def __enter__(self) -> "FmuFile":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+@dataclass
+class Instance:
+    """One instantiated FMU (``slave``, an fmpy ``FMU2Slave``) with the messages it logged."""
+
+    fmu: FmuFile
+    name: str
+    logging_on: bool = True
+    log: list[LogRecord] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
+        self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
+        self._callbacks.freeMemory = defaultCallbacks.freeMemory
+        addLoggerProxy(byref(self._callbacks))  # formats printf-style messages before _on_log
+        self.slave = FMU2Slave(guid=self.fmu.guid, unzipDirectory=str(self.fmu.unzip_dir),
+                               modelIdentifier=self.fmu.model_identifier, instanceName=self.name)
+        self.slave.instantiate(callbacks=self._callbacks, loggingOn=self.logging_on)
+
+    def _on_log(self, env, instance_name: bytes | None, status: int, category: bytes | None,
+                message: bytes | None) -> None:
+        self.log.append(LogRecord(_text(instance_name),
+                                  STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status),
+                                  _text(category), _text(message)))
+
+    def vr(self, name: str) -> int:
+        return self.fmu.variable(name).valueReference
+
+    def last_message(self) -> str:
+        return self.log[-1].message if self.log else ""
+
+    def free(self) -> None:
+        self.slave.freeInstance()
+
+
+def _text(raw: bytes | None) -> str:
+    return "" if raw is None else raw.decode(errors="replace")

@@ -1,0 +1,361 @@
+"""Shared framework of our pythonfmu slaves: declarative variables with units, a complete
+modelDescription (UnitDefinitions, display units, ModelStructure with dependencies and
+InitialUnknowns), complete and checked FMU state, and the refusal rules for bad input.
+
+Exceptions and pythonfmu 0.7: its binary turns a Python exception into fmi2Fatal, and on the way
+(``handle_py_exception`` -> ``cleanPyObject``) drops one reference to the slave instance, to its class
+and to its log queue without owning them. The second exception in an instance then frees the log
+queue under the instance and the host crashes (segmentation fault, measured). Every entry point the
+binary calls is therefore wrapped by :func:`_entry`, which gives those three objects back the
+reference the binary will drop before it lets an exception out, and turns any exception into a
+``ValueError`` with a one-line message.
+
+Statuses (stock pythonfmu 0.7 cannot return fmi2Error):
+* invalid parameters at ``exitInitializationMode``, a fixed parameter set after initialization, a
+  corrupted or foreign FMU state: a ``ValueError`` naming the variable, the value and the limit, which
+  pythonfmu reports as fmi2Fatal with the message in the log; the instance stays usable;
+* a refused step (non-finite input, step size <= 0, a tunable parameter set to an invalid value,
+  a step outside the stepping phase): the message is logged with status error and ``do_step``
+  returns False, which is fmi2Discard; the state is unchanged.
+"""
+from __future__ import annotations
+
+import ctypes
+import functools
+import json
+import math
+from dataclasses import dataclass
+from typing import Any, Callable
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.default_experiment import DefaultExperiment
+from pythonfmu.enums import Fmi2Status
+
+# Base-unit exponents (kg, m, s, rad) of every unit our FMUs use, and display units (factor).
+UNITS: dict[str, dict[str, int]] = {
+    "1": {},
+    "s": {"s": 1},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "m": {"m": 1},
+    "m/rad": {"m": 1, "rad": -1},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "kg.m2": {"kg": 1, "m": 2},
+    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "N.m.s2/rad": {"kg": 1, "m": 2, "rad": -1},
+    "N.m/(rad.s)": {"kg": 1, "m": 2, "s": -3, "rad": -1},
+    "rad.s/(N.m)": {"kg": -1, "m": -2, "s": 3, "rad": 1},
+}
+DISPLAY_UNITS: dict[str, tuple[str, float]] = {"m": ("nm", 1e9), "rad": ("urad", 1e6)}
+
+PHASES = ("instantiated", "initialization", "stepping", "terminated")
+
+_incref = ctypes.pythonapi.Py_IncRef
+_incref.argtypes = [ctypes.py_object]
+_incref.restype = None
+
+
+def _entry(method):
+    """Wrap a method that pythonfmu's binary calls: balance its reference drop on exceptions."""
+
+    @functools.wraps(method)
+    def wrapper(self, *args):
+        try:
+            return method(self, *args)
+        except Exception as exc:
+            for obj in (self, type(self), self.log_queue):  # what cleanPyObject() will Py_XDECREF
+                _incref(obj)
+            if isinstance(exc, ValueError):
+                raise
+            raise ValueError(f"{type(exc).__name__}: {exc}") from None
+
+    return wrapper
+
+
+@dataclass(frozen=True)
+class Var:
+    """One FMI variable, stored as the slave attribute of the same name.
+
+    ``check(value)`` raises ``ValueError`` naming the variable, the value and the limit.
+    """
+
+    name: str
+    type: type  # Real, Integer or Boolean
+    causality: str  # "parameter", "input", "output"
+    variability: str  # "fixed", "tunable", "continuous", "discrete"
+    start: Any
+    description: str
+    unit: str | None = None
+    check: Callable[[Any], None] | None = None
+    depends_on: tuple[str, ...] = ()  # inputs an output depends on directly (ModelStructure)
+
+
+def finite(name: str) -> Callable[[float], None]:
+    """A check that ``value`` is a finite number."""
+
+    def check(value: float) -> None:
+        if not math.isfinite(value):
+            raise ValueError(f"{name} = {value!r} is not finite (must be a finite number)")
+
+    return check
+
+
+class ModelSlave(Fmi2Slave):
+    """Base of our slaves. Subclasses define ``VARIABLES``, ``DEFAULT_EXPERIMENT``, ``STATE_KEYS``
+    (internal attributes saved with the FMU state) and implement ``_initialize`` (validate the
+    parameters and compute the initial outputs), ``_validate_tunables`` and ``_step``."""
+
+    VARIABLES: tuple[Var, ...] = ()
+    DEFAULT_EXPERIMENT = DefaultExperiment(start_time=0.0, stop_time=1.0, step_size=1e-4)
+    STATE_KEYS: tuple[str, ...] = ()
+    author = "ballscrew-cosim"
+    license = "MIT"
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.default_experiment = self.DEFAULT_EXPERIMENT
+        self.phase = "instantiated"
+        self.time = 0.0
+        self._by_name = {v.name: v for v in self.VARIABLES}
+        self._pending: dict[str, Any] = {}  # tunables set between steps, applied at the next step
+        for var in self.VARIABLES:
+            setattr(self, var.name, var.start)
+            self.register_variable(self._fmi_variable(var))
+
+    # -- variable registration -------------------------------------------------------------------
+    def _fmi_variable(self, var: Var):
+        causality = getattr(Fmi2Causality, var.causality)
+        variability = getattr(Fmi2Variability, var.variability)
+        kwargs = dict(causality=causality, variability=variability, description=var.description,
+                      getter=lambda n=var.name: getattr(self, n))
+        if var.causality != "output":
+            kwargs["setter"] = lambda value, v=var: self._set(v, value)
+        return var.type(var.name, **kwargs)
+
+    def _set(self, var: Var, value: Any) -> None:
+        """Setter of every settable variable: type conversion, phase rules, tunables deferred."""
+        value = _convert(var, value)
+        if var.causality == "parameter" and self.phase in ("stepping", "terminated"):
+            if var.variability == "fixed":
+                raise ValueError(f"{var.name} is a fixed parameter and cannot be set after initialization "
+                                 f"(attempted value {value!r})")
+            self._pending[var.name] = value  # validated and applied at the next do_step
+            return
+        setattr(self, var.name, value)
+
+    # -- value access: every entry point of the binary is guarded ------------------------------------
+    def _known(self, vrs) -> None:
+        for vr in vrs:
+            if vr not in self.vars:
+                raise ValueError(f"value reference {vr} is unknown ({self.modelName} has value references "
+                                 f"0..{len(self.vars) - 1})")
+
+    @_entry
+    def get_real(self, vrs):
+        self._known(vrs)
+        return super().get_real(vrs)
+
+    @_entry
+    def get_integer(self, vrs):
+        self._known(vrs)
+        return super().get_integer(vrs)
+
+    @_entry
+    def get_boolean(self, vrs):
+        self._known(vrs)
+        return super().get_boolean(vrs)
+
+    @_entry
+    def get_string(self, vrs):
+        self._known(vrs)
+        return super().get_string(vrs)
+
+    @_entry
+    def set_real(self, vrs, values):
+        self._known(vrs)
+        super().set_real(vrs, values)
+
+    @_entry
+    def set_integer(self, vrs, values):
+        self._known(vrs)
+        super().set_integer(vrs, values)
+
+    @_entry
+    def set_boolean(self, vrs, values):
+        self._known(vrs)
+        super().set_boolean(vrs, values)
+
+    @_entry
+    def set_string(self, vrs, values):
+        self._known(vrs)
+        super().set_string(vrs, values)
+
+    # -- modelDescription ------------------------------------------------------------------------
+    def to_xml(self, model_options: dict[str, str] = dict()) -> Element:
+        root = super().to_xml(model_options)
+        used = set()
+        for sv in root.find("ModelVariables"):
+            var = self._by_name[sv.get("name")]
+            if var.unit is not None:
+                typed = sv[0]
+                typed.set("unit", var.unit)
+                used.add(var.unit)
+                if var.unit in DISPLAY_UNITS:
+                    typed.set("displayUnit", DISPLAY_UNITS[var.unit][0])
+        units = Element("UnitDefinitions")
+        for name in sorted(used):
+            unit = SubElement(units, "Unit", name=name)
+            SubElement(unit, "BaseUnit", {k: str(e) for k, e in UNITS[name].items()})
+            if name in DISPLAY_UNITS:
+                display, factor = DISPLAY_UNITS[name]
+                SubElement(unit, "DisplayUnit", name=display, factor=repr(factor))
+        root.insert(list(root).index(root.find("CoSimulation")) + 1, units)
+        self._write_structure(root)
+        return root
+
+    def _write_structure(self, root: Element) -> None:
+        """ModelStructure: Outputs with their direct input dependencies, and InitialUnknowns."""
+        structure = root.find("ModelStructure")
+        for child in list(structure):
+            structure.remove(child)
+        index = {v.name: i + 1 for i, v in enumerate(self.VARIABLES)}
+        outputs = [v for v in self.VARIABLES if v.causality == "output"]
+        if not outputs:
+            return
+        out_node = SubElement(structure, "Outputs")
+        init_node = SubElement(structure, "InitialUnknowns")
+        for v in outputs:
+            deps = " ".join(str(index[d]) for d in v.depends_on)
+            SubElement(out_node, "Unknown", index=str(index[v.name]), dependencies=deps)
+            SubElement(init_node, "Unknown", index=str(index[v.name]))
+
+    # -- FMI phases --------------------------------------------------------------------------------
+    @_entry
+    def setup_experiment(self, start_time: float, stop_time=None, tolerance=None) -> None:
+        self.time = float(start_time)
+
+    @_entry
+    def enter_initialization_mode(self) -> None:
+        self.phase = "initialization"
+
+    @_entry
+    def exit_initialization_mode(self) -> None:
+        self._initialize()  # raises ValueError naming the bad parameter: fmi2Fatal
+        self.phase = "stepping"
+
+    @_entry
+    def terminate(self) -> None:
+        self.phase = "terminated"
+
+    @_entry
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if self.phase != "stepping":
+            return self._refuse(f"doStep at t = {current_time!r} refused: the FMU is {self.phase}, not "
+                                "initialized (call exitInitializationMode first)" if self.phase != "terminated"
+                                else f"doStep at t = {current_time!r} refused: the FMU is terminated")
+        if not (step_size > 0.0 and math.isfinite(step_size)):
+            return self._refuse(f"step size = {step_size!r} at t = {current_time!r} refused "
+                                "(must be a finite number > 0)")
+        for var in self.VARIABLES:
+            if var.causality == "input" and var.check is not None:
+                try:
+                    var.check(getattr(self, var.name))
+                except ValueError as exc:
+                    return self._refuse(f"input {exc} at t = {current_time!r}: step refused")
+        if self._pending:
+            pending, self._pending = self._pending, {}
+            try:
+                self._validate_tunables(pending)
+            except ValueError as exc:
+                return self._refuse(f"parameter {exc}; the new value is rejected, the step refused and the "
+                                    "previous parameter values are kept")
+            for name, value in pending.items():
+                setattr(self, name, value)
+        self._step(current_time, step_size)
+        self.time = current_time + step_size
+        return True
+
+    def _refuse(self, message: str) -> bool:
+        self.log(message, Fmi2Status.error)
+        return False
+
+    # -- FMU state -----------------------------------------------------------------------------------
+    @_entry
+    def _get_fmu_state(self) -> dict[str, Any]:
+        state = {v.name: getattr(self, v.name) for v in self.VARIABLES}
+        state.update({k: getattr(self, k) for k in self.STATE_KEYS})
+        state["_phase"], state["_time"], state["_pending"] = self.phase, self.time, dict(self._pending)
+        state["_model"], state["_owner"] = self.modelName, id(self)
+        return state
+
+    @_entry
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        if "_invalid" in state:
+            raise ValueError(f"FMU state refused: {state['_invalid']}")
+        if state.get("_model") != self.modelName:
+            raise ValueError(f"FMU state refused: not a {self.modelName} state")
+        if state.get("_owner") not in (None, id(self)):
+            raise ValueError("FMU state refused: it was taken from another instance "
+                             "(serialize and deserialize it to move a state between instances)")
+        expected = {v.name for v in self.VARIABLES} | set(self.STATE_KEYS) | {
+            "_phase", "_time", "_pending", "_model", "_owner"}
+        if set(state) != expected:
+            raise ValueError(f"FMU state refused: keys differ from a {self.modelName} state "
+                             f"(missing {sorted(expected - set(state))}, unknown {sorted(set(state) - expected)})")
+        values = {v.name: _convert(v, state[v.name]) for v in self.VARIABLES}
+        if state["_phase"] not in PHASES:
+            raise ValueError(f"FMU state refused: phase {state['_phase']!r} is not one of {PHASES}")
+        internal = self._check_state({k: state[k] for k in self.STATE_KEYS}, values)
+        for name, value in {**values, **internal}.items():
+            setattr(self, name, value)
+        self.phase, self.time = state["_phase"], float(state["_time"])
+        self._pending = {k: _convert(self._by_name[k], v) for k, v in state["_pending"].items()}
+
+    @staticmethod
+    def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
+        return json.dumps({**state, "_owner": None}, allow_nan=False).encode("utf-8")
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes) -> dict[str, Any]:
+        """Never raises (the binary calls it on the class, where no reference can be balanced): an
+        unreadable state becomes a marker that ``_set_fmu_state`` refuses."""
+        try:
+            state = json.loads(data.decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            return {"_invalid": f"not a valid serialized state ({exc})"}
+        return state if isinstance(state, dict) else {"_invalid": "not a valid serialized state"}
+
+    # -- hooks of the subclasses ---------------------------------------------------------------------
+    def _initialize(self) -> None:
+        raise NotImplementedError
+
+    def _validate_tunables(self, pending: dict[str, Any]) -> None:
+        raise NotImplementedError
+
+    def _step(self, current_time: float, step_size: float) -> None:
+        raise NotImplementedError
+
+    def _check_state(self, internal: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:
+        """Validate and convert the internal part of a state being restored."""
+        raise NotImplementedError
+
+
+def _convert(var: Var, value: Any) -> Any:
+    """The value as the variable's Python type; ``ValueError`` for a value of the wrong kind."""
+    try:
+        if var.type is Real:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise TypeError
+            return float(value)
+        if var.type is Integer:
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise TypeError
+            return int(value)
+        if not isinstance(value, bool):
+            raise TypeError
+        return value
+    except TypeError:
+        raise ValueError(f"{var.name} = {value!r} is not a {var.type.__name__}") from None

@@ -1,0 +1,103 @@
+"""The ball-screw plant as an FMI 2.0 Co-Simulation slave (interface: README, "Plant FMU")."""
+from __future__ import annotations
+
+from pythonfmu import Boolean, Real
+from pythonfmu.default_experiment import DefaultExperiment
+
+from .framework import ModelSlave, Var, finite
+from .model.params import PARAMETER_NAMES, PlantParams, check_value
+from .model.plant import Mode, Plant, PlantState
+
+_DEFAULTS = PlantParams()  # Table 1 as printed
+
+
+def _param(name: str, unit: str, variability: str, description: str) -> Var:
+    return Var(name, Real, "parameter", variability, getattr(_DEFAULTS, name), description, unit,
+               check=lambda value, n=name: check_value(n, value))
+
+
+VARIABLES = (
+    Var("torque", Real, "input", "continuous", 0.0, "Motor torque u, held over the step", "N.m",
+        check=finite("torque")),
+    Var("theta", Real, "output", "continuous", 0.0, "Screw angle", "rad"),
+    Var("omega", Real, "output", "continuous", 0.0, "Screw angular velocity", "rad/s"),
+    Var("x", Real, "output", "continuous", 0.0, "Nut displacement lead*theta", "m"),
+    Var("friction_torque", Real, "output", "continuous", 0.0,
+        "Friction torque F_f: Kr*(1+A)*p + Br*p' in stick (Eq. 2), Kr*theta0*sgn(p) in slip (Eq. 3)", "N.m"),
+    Var("p", Real, "output", "continuous", 0.0, "Reset-integrator state (Eq. 1), |p| <= theta0", "rad"),
+    Var("sticking", Boolean, "output", "discrete", True, "True in the microdynamic (stick) mode"),
+    _param("J", "kg.m2", "fixed", "Rotational inertia of motor armature and ball screw (> 0)"),
+    _param("B", "N.m.s/rad", "tunable", "Viscous damping of motor and bearings (>= 0)"),
+    _param("Br", "N.m.s/rad", "tunable", "Microdynamic damping coefficient (>= 0)"),
+    _param("Kr", "N.m/rad", "tunable", "Microdynamic spring rate (>= 0)"),
+    _param("theta0", "rad", "tunable", "Maximum rotation while sticking, reset-integrator limit (> 0)"),
+    _param("A", "1", "tunable", "Stiction gradient (>= 0)"),
+    _param("lead", "m/rad", "fixed", "Ball-screw lead: nut travel per screw radian (> 0)"),
+    Var("theta_start", Real, "parameter", "fixed", 0.0, "Initial screw angle", "rad",
+        check=finite("theta_start")),
+    Var("omega_start", Real, "parameter", "fixed", 0.0, "Initial screw angular velocity", "rad/s",
+        check=finite("omega_start")),
+)
+
+
+class BallScrewPlantSlave(ModelSlave):
+    """Ball-screw drive with reset-integrator stick-slip friction, stepped exactly with event location."""
+
+    description = ("Ball-screw drive J*theta'' + B*theta' + F_f = u with Haessig-Friedland reset-integrator "
+                   "friction; exact per-mode solution with every stick/slip switch located in the step")
+    VARIABLES = VARIABLES
+    DEFAULT_EXPERIMENT = DefaultExperiment(start_time=0.0, stop_time=2.0, step_size=1e-4)
+    STATE_KEYS = ("mode",)
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.mode = int(Mode.STICK)
+        self.plant = Plant(_DEFAULTS)
+
+    def _params(self, **overrides) -> PlantParams:
+        values = {name: getattr(self, name) for name in PARAMETER_NAMES}
+        return PlantParams(**{**values, **overrides})
+
+    def _initialize(self) -> None:
+        for var in self.VARIABLES:
+            if var.causality == "parameter" and var.check is not None:
+                var.check(getattr(self, var.name))
+        self.plant = Plant(self._params())
+        self._publish(self.plant.settle(PlantState(self.theta_start, self.omega_start, 0.0, Mode.STICK),
+                                        self.torque))
+
+    def _validate_tunables(self, pending) -> None:
+        for name, value in pending.items():
+            check_value(name, value)
+        params = self._params(**pending)
+        if params != self.plant.params:
+            self.plant = Plant(params)
+            # a smaller theta0 takes effect on the next step: settle() clamps p onto the new limit
+
+    def _step(self, current_time: float, step_size: float) -> None:
+        self._publish(self.plant.advance(self._state(), self.torque, step_size))
+
+    def _state(self) -> PlantState:
+        return PlantState(self.theta, self.omega, self.p, Mode(self.mode))
+
+    def _publish(self, state: PlantState) -> None:
+        self.theta, self.omega, self.p = state.theta, state.omega, state.p
+        self.mode = int(state.mode)
+        self.sticking = state.mode == Mode.STICK
+        self.x = self.plant.params.lead * state.theta
+        self.friction_torque = self.plant.friction_torque(state)
+
+    def _check_state(self, internal, values):
+        mode = internal["mode"]
+        if isinstance(mode, bool) or mode not in (-1, 0, 1):
+            raise ValueError(f"FMU state refused: mode = {mode!r} is not one of -1, 0, 1")
+        for name in PARAMETER_NAMES:
+            check_value(name, values[name])
+        params = PlantParams(**{name: values[name] for name in PARAMETER_NAMES})
+        for name in ("theta", "omega", "p", "x", "friction_torque", "torque"):
+            finite(name)(values[name])
+        if abs(values["p"]) > params.theta0:
+            raise ValueError(f"FMU state refused: |p| = {abs(values['p'])!r} exceeds theta0 = {params.theta0!r}")
+        if params != self.plant.params:
+            self.plant = Plant(params)
+        return {"mode": mode}
