@@ -10,6 +10,14 @@ binary calls is therefore wrapped by :func:`_entry`, which gives those three obj
 reference the binary will drop before it lets an exception out, and turns any exception into a
 ``ValueError`` with a one-line message.
 
+A second reference bug is in the binary's ``findClass``, run by every ``fmi2Instantiate``: it takes the
+entry module's globals with ``PyModule_GetDict`` (a borrowed reference), re-executes the module's
+code in them and then ``Py_DECREF``s them. Each instantiation so drops one reference the binary never
+owned; after a few instances the module's dict is freed and the next ``fmi2Instantiate`` crashes or
+fails ("module 'fmi2CancelStep' has no attribute ...", measured). The generated entry module calls
+:func:`balance_find_class` with its globals at top level, which that re-execution repeats, so every
+instantiation adds the reference it takes away.
+
 Statuses (stock pythonfmu 0.7 cannot return fmi2Error):
 * invalid parameters at ``exitInitializationMode``, a fixed parameter set after initialization, a
   corrupted or foreign FMU state: a ``ValueError`` naming the variable, the value and the limit, which
@@ -56,6 +64,11 @@ PHASES = ("instantiated", "initialization", "stepping", "terminated")
 _incref = ctypes.pythonapi.Py_IncRef
 _incref.argtypes = [ctypes.py_object]
 _incref.restype = None
+
+
+def balance_find_class(module_globals: dict) -> None:
+    """Give the entry module's globals the reference pythonfmu's ``findClass`` drops (see above)."""
+    _incref(module_globals)
 
 
 def _entry(method):

@@ -1,0 +1,27 @@
+"""Shared fixtures: the FMUs are built once per test session from the working tree."""
+from __future__ import annotations
+
+import pytest
+
+from cosim.fmu import FmuFile
+from fmu_build.build import build_all
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("dist")
+    build_all(out)
+    return out
+
+
+@pytest.fixture(scope="session")
+def plant_fmu(fmu_dir):
+    return fmu_dir / "BallScrewPlant.fmu"
+
+
+@pytest.fixture(scope="session")
+def plant_file(plant_fmu):
+    """One extraction shared by every plant instance of the session."""
+    fmu = FmuFile(plant_fmu)
+    yield fmu
+    fmu.close()
