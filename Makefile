@@ -18,7 +18,7 @@ fmu: $(STAMP)
 	$(BIN)/python -m fmu_build --out dist
 
 run: fmu
-	$(BIN)/python -m cosim demo --fmu dist/BallScrewPlant.fmu
+	$(BIN)/python -m cosim plant --fmu dist/BallScrewPlant.fmu
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -295,3 +295,29 @@ def test_runs_with_only_fmpy_on_an_isolated_path(plant_fmu, tmp_path):
         state = plant.advance(state, 1e-6, 1e-3)
     assert float(theta) == state.theta and sticking == str(state.mode == Mode.STICK)
     assert "project modules: []" in run.stdout
+
+
+def test_repeated_instantiation_and_separate_extractions_exit_cleanly(plant_fmu):
+    """pythonfmu 0.7's findClass drops a reference to the entry module's globals per instantiation;
+    without the balancing in the generated entry module, instantiate/free/instantiate crashed. Here:
+    200 cycles on one extraction with garbage collection forced between them, then 20 instances from
+    separate extractions held live, in a subprocess whose exit status (at exit included) must be 0."""
+    script = textwrap.dedent(f"""
+        import gc
+        from cosim.fmu import FmuFile
+        from tests.fmi_helpers import initialized
+        shared = FmuFile({str(plant_fmu)!r})
+        for k in range(200):
+            inst = initialized(shared, f"cycle{{k}}")
+            inst.slave.doStep(0.0, 1e-3)
+            inst.slave.terminate()
+            inst.free()
+            gc.collect()
+        files = [FmuFile({str(plant_fmu)!r}) for _ in range(20)]
+        live = [initialized(f, f"live{{i}}") for i, f in enumerate(files)]
+        for inst in live:
+            inst.slave.doStep(0.0, 1e-3)
+        print("done")
+    """)
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0 and "done" in run.stdout, (run.returncode, run.stderr[-2000:])
