@@ -51,6 +51,7 @@ class FmuSpec:
 
 FMUS: dict[str, FmuSpec] = {
     "plant": FmuSpec("BallScrewPlant", "plant", "BallScrewPlantSlave"),
+    "controller": FmuSpec("BallScrewController", "controller", "BallScrewControllerSlave"),
 }
 
 

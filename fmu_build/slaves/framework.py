@@ -56,6 +56,9 @@ UNITS: dict[str, dict[str, int]] = {
     "N.m.s2/rad": {"kg": 1, "m": 2, "rad": -1},
     "N.m/(rad.s)": {"kg": 1, "m": 2, "s": -3, "rad": -1},
     "rad.s/(N.m)": {"kg": -1, "m": -2, "s": 3, "rad": 1},
+    "N.m/(rad3.s)": {"kg": 1, "m": 2, "s": -3, "rad": -3},
+    "N.m.s/rad3": {"kg": 1, "m": 2, "s": -1, "rad": -3},
+    "N.m.s3/rad3": {"kg": 1, "m": 2, "s": 1, "rad": -3},
 }
 DISPLAY_UNITS: dict[str, tuple[str, float]] = {"m": ("nm", 1e9), "rad": ("urad", 1e6)}
 
@@ -106,6 +109,17 @@ class Var:
     depends_on: tuple[str, ...] = ()  # inputs an output depends on directly (ModelStructure)
 
 
+def one_of(name: str, allowed: dict[int, str]) -> Callable[[int], None]:
+    """A check that an Integer parameter is one of ``allowed`` (value: meaning)."""
+
+    def check(value: int) -> None:
+        if value not in allowed:
+            choices = ", ".join(f"{k} {v}" for k, v in allowed.items())
+            raise ValueError(f"{name} = {value!r} is out of range (must be one of: {choices})")
+
+    return check
+
+
 def finite(name: str) -> Callable[[float], None]:
     """A check that ``value`` is a finite number."""
 
@@ -135,8 +149,14 @@ class ModelSlave(Fmi2Slave):
         self._by_name = {v.name: v for v in self.VARIABLES}
         self._pending: dict[str, Any] = {}  # tunables set between steps, applied at the next step
         for var in self.VARIABLES:
-            setattr(self, var.name, var.start)
+            if self._stored(var):
+                setattr(self, var.name, var.start)
             self.register_variable(self._fmi_variable(var))
+
+    @classmethod
+    def _stored(cls, var: Var) -> bool:
+        """False for outputs computed on demand by a property of the class (direct feedthrough)."""
+        return not isinstance(getattr(cls, var.name, None), property)
 
     # -- variable registration -------------------------------------------------------------------
     def _fmi_variable(self, var: Var):
@@ -298,7 +318,7 @@ class ModelSlave(Fmi2Slave):
     # -- FMU state -----------------------------------------------------------------------------------
     @_entry
     def _get_fmu_state(self) -> dict[str, Any]:
-        state = {v.name: getattr(self, v.name) for v in self.VARIABLES}
+        state = {v.name: getattr(self, v.name) for v in self.VARIABLES if self._stored(v)}
         state.update({k: getattr(self, k) for k in self.STATE_KEYS})
         state["_phase"], state["_time"], state["_pending"] = self.phase, self.time, dict(self._pending)
         state["_model"], state["_owner"] = self.modelName, id(self)
@@ -313,12 +333,12 @@ class ModelSlave(Fmi2Slave):
         if state.get("_owner") not in (None, id(self)):
             raise ValueError("FMU state refused: it was taken from another instance "
                              "(serialize and deserialize it to move a state between instances)")
-        expected = {v.name for v in self.VARIABLES} | set(self.STATE_KEYS) | {
+        expected = {v.name for v in self.VARIABLES if self._stored(v)} | set(self.STATE_KEYS) | {
             "_phase", "_time", "_pending", "_model", "_owner"}
         if set(state) != expected:
             raise ValueError(f"FMU state refused: keys differ from a {self.modelName} state "
                              f"(missing {sorted(expected - set(state))}, unknown {sorted(set(state) - expected)})")
-        values = {v.name: _convert(v, state[v.name]) for v in self.VARIABLES}
+        values = {v.name: _convert(v, state[v.name]) for v in self.VARIABLES if self._stored(v)}
         if state["_phase"] not in PHASES:
             raise ValueError(f"FMU state refused: phase {state['_phase']!r} is not one of {PHASES}")
         internal = self._check_state({k: state[k] for k in self.STATE_KEYS}, values)
@@ -326,6 +346,7 @@ class ModelSlave(Fmi2Slave):
             setattr(self, name, value)
         self.phase, self.time = state["_phase"], float(state["_time"])
         self._pending = {k: _convert(self._by_name[k], v) for k, v in state["_pending"].items()}
+        self._restored()
 
     @staticmethod
     def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
@@ -354,6 +375,9 @@ class ModelSlave(Fmi2Slave):
     def _check_state(self, internal: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:
         """Validate and convert the internal part of a state being restored."""
         raise NotImplementedError
+
+    def _restored(self) -> None:
+        """Rebuild derived objects after a state was restored (nothing by default)."""
 
 
 def _convert(var: Var, value: Any) -> Any:

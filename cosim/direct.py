@@ -1,0 +1,56 @@
+"""The closed loop run on the ``model`` classes directly, without FMI: the same algorithm as the
+master with the same arithmetic, so that the FMU co-simulation can be checked against it exactly and
+the cost of the physics alone can be measured."""
+from __future__ import annotations
+
+import numpy as np
+
+from model.control import Controller, ControllerMode, ControllerParams, FFCoefficients, Reference, model_coefficients
+from model.plant import Mode, Plant, PlantState
+from model.trajectories import make_profile
+
+from .master import Algorithm
+from .scenario import CONTROLLERS, Scenario, adaptation_gains
+
+
+def run_direct(scenario: Scenario) -> np.ndarray:
+    """Columns ``time, x_ref, x, torque, sticking, w0..w3`` at every communication point.
+
+    The controller has the scenario's defaults (Kc = 125 N.m/rad, tau = 0.05, v_c = 1, Eq. 14 micro
+    coefficients as initial w); scenarios with ``overrides`` are refused."""
+    if scenario.overrides:
+        raise ValueError(f"run_direct takes no overrides (got {sorted(scenario.overrides)})")
+    design, params = scenario.design(), scenario.plant_params()
+    mode = CONTROLLERS[scenario.controller]
+    gamma = adaptation_gains(design, scenario.amplitude) if mode == ControllerMode.PI_AFF else (0.0,) * 4
+    controller = Controller(ControllerParams(mode, 125.0, 0.05, gamma, 1.0),
+                            model_coefficients(design, FFCoefficients.MICRO))
+    profile = make_profile(scenario.profile, scenario.amplitude, scenario.time_scale)
+    plant, state = Plant(params), PlantState()
+    lead, h = design.lead, scenario.step
+
+    def ref_at(t: float) -> Reference:
+        x, v, a = profile.evaluate(t)
+        return Reference(x / lead, v / lead, a / lead)
+
+    steps = round(scenario.stop_time / h)
+    out = np.zeros((steps + 1, 9))
+    ref = ref_at(0.0)
+    theta_in = state.theta  # the controller's input
+    u = controller.torque(ref, theta_in)
+    gauss_seidel = Algorithm(scenario.algorithm) is Algorithm.GAUSS_SEIDEL
+    t = 0.0
+    out[0] = (t, lead * ref.theta, lead * state.theta, u, 1.0, *controller.state.psi)
+    for k in range(1, steps + 1):
+        state = plant.advance(state, u, h)
+        if gauss_seidel:
+            theta_in = state.theta
+        ref = ref_at(t + h)
+        controller.advance(ref, theta_in, h)
+        u = controller.torque(ref, theta_in)
+        if not gauss_seidel:
+            theta_in = state.theta
+        t = k * h
+        out[k] = (t, lead * ref.theta, lead * state.theta, u, float(state.mode == Mode.STICK),
+                  *controller.state.psi)
+    return out

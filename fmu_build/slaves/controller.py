@@ -1,0 +1,206 @@
+"""The controller (PI, PI+FF, PI+AFF of Eq. 6-10) as an FMI 2.0 Co-Simulation slave.
+
+``torque``, ``error``, ``theta_ref`` and ``x_ref`` are computed when read, from the state at the
+current communication point and the current inputs (direct feedthrough, declared in ModelStructure).
+"""
+from __future__ import annotations
+
+from pythonfmu import Boolean, Integer, Real
+from pythonfmu.default_experiment import DefaultExperiment
+
+from .framework import ModelSlave, Var, finite, one_of
+from .model.control import (Controller, ControllerMode, ControllerParams, ControllerState, FFCoefficients,
+                            Reference, model_coefficients)
+from .model.params import PlantParams, check_value
+from .model.trajectories import PROFILES, make_profile
+
+_TABLE1 = PlantParams()
+_MODEL_NAMES = ("J", "B", "Br", "Kr", "A")
+_GAMMA_UNITS = ("N.m/(rad3.s)", "N.m.s/rad3", "N.m.s3/rad3", "N.m/(rad.s)")
+_W_UNITS = ("N.m/rad", "N.m.s/rad", "N.m.s2/rad", "N.m")
+_REF_INPUTS = ("theta_ref_in", "dtheta_ref_in", "ddtheta_ref_in")
+
+
+def _nonnegative(name: str):
+    def check(value: float) -> None:
+        finite(name)(value)
+        if value < 0.0:
+            raise ValueError(f"{name} = {value!r} is out of range (must be >= 0)")
+    return check
+
+
+def _positive(name: str):
+    def check(value: float) -> None:
+        finite(name)(value)
+        if value <= 0.0:
+            raise ValueError(f"{name} = {value!r} is out of range (must be > 0)")
+    return check
+
+
+def _model_check(name: str):
+    def check(value: float) -> None:
+        try:
+            check_value(name, value)
+        except ValueError as exc:
+            raise ValueError(f"{name}_model{str(exc)[len(name):]}") from None
+    return check
+
+
+VARIABLES = (
+    Var("theta", Real, "input", "continuous", 0.0, "Measured screw angle", "rad", check=finite("theta")),
+    Var("theta_ref_in", Real, "input", "continuous", 0.0, "External reference angle (external_reference)",
+        "rad", check=finite("theta_ref_in")),
+    Var("dtheta_ref_in", Real, "input", "continuous", 0.0, "External reference velocity", "rad/s",
+        check=finite("dtheta_ref_in")),
+    Var("ddtheta_ref_in", Real, "input", "continuous", 0.0, "External reference acceleration", "rad/s2",
+        check=finite("ddtheta_ref_in")),
+    Var("torque", Real, "output", "continuous", 0.0, "Motor torque u of Eq. 6", "N.m",
+        depends_on=("theta", *_REF_INPUTS)),
+    Var("theta_ref", Real, "output", "continuous", 0.0, "Desired screw angle theta_d", "rad",
+        depends_on=("theta_ref_in",)),
+    Var("x_ref", Real, "output", "continuous", 0.0, "Desired nut displacement lead*theta_d", "m",
+        depends_on=("theta_ref_in",)),
+    Var("error", Real, "output", "continuous", 0.0, "Tracking error e = theta_d - theta", "rad",
+        depends_on=("theta", "theta_ref_in")),
+    *(Var(f"w{i}", Real, "output", "continuous", 0.0, f"Feedforward parameter w{i} of Eq. 7", unit)
+      for i, unit in enumerate(_W_UNITS)),
+    Var("mode", Integer, "parameter", "fixed", int(ControllerMode.PI_AFF), "0 PI, 1 PI+FF, 2 PI+AFF",
+        check=one_of("mode", {0: "PI", 1: "PI+FF", 2: "PI+AFF"})),
+    Var("Kc", Real, "parameter", "tunable", 125.0, "Proportional gain of Eq. 6 (>= 0)", "N.m/rad",
+        check=_nonnegative("Kc")),
+    Var("tau", Real, "parameter", "tunable", 0.05, "Eq. 6 as written: u = Kc*e + (1/tau)*integral(e) (> 0)",
+        "rad.s/(N.m)", check=_positive("tau")),
+    *(Var(f"gamma{i}", Real, "parameter", "tunable", 0.0, f"Adaptation gain of w{i} (Eq. 10, >= 0)", unit,
+          check=_nonnegative(f"gamma{i}")) for i, unit in enumerate(_GAMMA_UNITS)),
+    Var("v_c", Real, "parameter", "fixed", 1.0, "Constant of the disturbance compensator (Eq. 7)", "1",
+        check=_nonnegative("v_c")),
+    Var("ff_coefficients", Integer, "parameter", "fixed", int(FFCoefficients.MICRO),
+        "Eq. 14 coefficients: 0 micro (J, B+Br, Kr*(1+A)), 1 macro (J, B, Kr)",
+        check=one_of("ff_coefficients", {0: "micro", 1: "macro"})),
+    Var("w_from_model", Boolean, "parameter", "fixed", True,
+        "Start (PI+AFF) or fix (PI+FF) w at the Eq. 14 values of the design model; else w*_start"),
+    *(Var(f"w{i}_start", Real, "parameter", "fixed", 0.0, f"Initial w{i} when w_from_model is false", unit,
+          check=finite(f"w{i}_start")) for i, unit in enumerate(_W_UNITS)),
+    *(Var(f"{n}_model", Real, "parameter", "fixed", getattr(_TABLE1, n), f"Design model {n} (Eq. 14)", unit,
+          check=_model_check(n))
+      for n, unit in zip(_MODEL_NAMES, ("kg.m2", "N.m.s/rad", "N.m.s/rad", "N.m/rad", "1"))),
+    Var("lead", Real, "parameter", "fixed", _TABLE1.lead, "Ball-screw lead: x = lead*theta (> 0)", "m/rad",
+        check=_model_check("lead")),
+    Var("external_reference", Boolean, "parameter", "fixed", False,
+        "Take theta_d and its derivatives from the *_ref_in inputs instead of the trajectory"),
+    Var("trajectory", Integer, "parameter", "fixed", 0,
+        "Reference nut trajectory: " + ", ".join(f"{i} {n}" for i, n in enumerate(PROFILES)),
+        check=one_of("trajectory", dict(enumerate(PROFILES)))),
+    Var("amplitude", Real, "parameter", "fixed", 25e-9, "Maximum nut displacement of the trajectory", "m",
+        check=finite("amplitude")),
+    Var("time_scale", Real, "parameter", "fixed", 1.0,
+        "Rise time (rise-return), move time (quintic) or period (sine)", "s", check=_positive("time_scale")),
+    Var("blend", Real, "parameter", "fixed", 0.02, "Half-duration of the rise-return move's turns", "s",
+        check=_positive("blend")),
+    Var("t_start", Real, "parameter", "fixed", 0.0, "Start time of the trajectory", "s",
+        check=finite("t_start")),
+)
+
+
+class BallScrewControllerSlave(ModelSlave):
+    """Position controller of the ball screw: PI, PI + feedforward, PI + adaptive feedforward."""
+
+    description = ("PI (Eq. 6), PI + feedforward (Eq. 7, Eq. 14) and PI + adaptive feedforward with "
+                   "disturbance compensator (Eq. 7-10) for nanometer positioning of a ball screw")
+    VARIABLES = VARIABLES
+    DEFAULT_EXPERIMENT = DefaultExperiment(start_time=0.0, stop_time=4.0, step_size=1e-4)
+    STATE_KEYS = ("integral", "psi")
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.integral, self.psi = 0.0, [0.0, 0.0, 0.0, 0.0]
+        self.controller = Controller(ControllerParams())
+        self.profile = make_profile("rise-return", 25e-9, 1.0)
+        self._ref = Reference(0.0, 0.0, 0.0)
+
+    # -- outputs computed on demand ----------------------------------------------------------------
+    @property
+    def torque(self) -> float:
+        return self.controller.torque(self.reference(), self.theta)
+
+    @property
+    def theta_ref(self) -> float:
+        return self.reference().theta
+
+    @property
+    def x_ref(self) -> float:
+        return self.lead * self.reference().theta
+
+    @property
+    def error(self) -> float:
+        return self.reference().theta - self.theta
+
+    w0 = property(lambda self: self.psi[0])
+    w1 = property(lambda self: self.psi[1])
+    w2 = property(lambda self: self.psi[2])
+    w3 = property(lambda self: self.psi[3])
+
+    def reference(self) -> Reference:
+        if self.external_reference:
+            return Reference(self.theta_ref_in, self.dtheta_ref_in, self.ddtheta_ref_in)
+        return self._ref
+
+    def _reference_at(self, t: float) -> Reference:
+        x, v, a = self.profile.evaluate(t)
+        return Reference(x / self.lead, v / self.lead, a / self.lead)
+
+    # -- hooks of the framework ------------------------------------------------------------------------
+    def _initialize(self) -> None:
+        for var in self.VARIABLES:
+            if var.causality == "parameter" and var.check is not None:
+                var.check(getattr(self, var.name))
+        self._build()
+        self._sync_from_controller()
+
+    def _build(self) -> None:
+        """Profile, controller (from its initial psi) and reference at the current time."""
+        self.profile = make_profile(list(PROFILES)[self.trajectory], self.amplitude, self.time_scale,
+                                    self.blend, self.t_start)
+        model = PlantParams(**{n: getattr(self, f"{n}_model") for n in _MODEL_NAMES}, lead=self.lead)
+        psi0 = (model_coefficients(model, FFCoefficients(self.ff_coefficients)) if self.w_from_model
+                else tuple(getattr(self, f"w{i}_start") for i in range(4)))
+        self.controller = Controller(self._controller_params(), psi0)
+        self._ref = self._reference_at(self.time)
+
+    def _controller_params(self, **overrides) -> ControllerParams:
+        values = {"Kc": self.Kc, "tau": self.tau, **{f"gamma{i}": getattr(self, f"gamma{i}") for i in range(4)}}
+        values.update(overrides)
+        gamma = tuple(values[f"gamma{i}"] for i in range(4))
+        return ControllerParams(self.mode, values["Kc"], values["tau"], gamma, self.v_c)
+
+    def _validate_tunables(self, pending) -> None:
+        for name, value in pending.items():
+            self._by_name[name].check(value)
+        self.controller.params = self._controller_params(**pending)
+
+    def _step(self, current_time: float, step_size: float) -> None:
+        end = current_time + step_size
+        ref_end = self.reference() if self.external_reference else self._reference_at(end)
+        self.controller.advance(ref_end, self.theta, step_size)
+        self._sync_from_controller()
+        self._ref = ref_end
+
+    def _sync_from_controller(self) -> None:
+        self.integral, psi = self.controller.state
+        self.psi = list(psi)
+
+    def _check_state(self, internal, values):
+        integral, psi = internal["integral"], internal["psi"]
+        if not (isinstance(psi, list) and len(psi) == 4):
+            raise ValueError(f"FMU state refused: psi = {psi!r} is not a list of 4 numbers")
+        for name, value in (("integral", integral), *((f"w{i}", w) for i, w in enumerate(psi))):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"FMU state refused: {name} = {value!r} is not a number")
+            finite(name)(value)
+        return {"integral": float(integral), "psi": [float(w) for w in psi]}
+
+    def _restored(self) -> None:
+        """After a state is restored: rebuild profile, controller and reference, then its state."""
+        if self.phase in ("stepping", "terminated"):
+            self._build()
+            self.controller.state = ControllerState(self.integral, tuple(self.psi))
