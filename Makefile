@@ -17,8 +17,10 @@ venv: $(STAMP)
 fmu: $(STAMP)
 	$(BIN)/python -m fmu_build --out dist
 
+# The default scenario: PI+AFF tracking 400 nm, dual-mode preset.
 run: fmu
-	$(BIN)/python -m cosim plant --fmu dist/BallScrewPlant.fmu
+	$(BIN)/ballscrew run --preset dual-mode --controller aff --amplitude-nm 400 \
+		--out results/aff_400nm_dual-mode.csv --plot results/aff_400nm_dual-mode.png
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

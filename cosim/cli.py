@@ -11,6 +11,7 @@ from pathlib import Path
 from model.params import PRESETS, preset
 
 from .fmu import FmuError
+from .master import CosimError
 
 DIST = Path("dist")
 
@@ -42,6 +43,73 @@ def _cmd_plant(args) -> int:
     return 0
 
 
+def _cmd_run(args) -> int:
+    from .fmu import FmuFile
+    from .plots import plot_run
+    from .progress import progress_bar
+    from .scenario import Scenario, metrics, run_scenario, write_csv
+
+    scenario = Scenario(preset=args.preset, controller=args.controller, amplitude=args.amplitude_nm * 1e-9,
+                        profile=args.profile, time_scale=args.time_scale, stop_time=args.stop_time,
+                        step=args.step, algorithm=args.algorithm, plant_scale=_scales(args.scale),
+                        overrides=_overrides(args.set))
+    params = scenario.plant_params()
+    with FmuFile(args.plant) as plant, FmuFile(args.controller_fmu) as controller:
+        steps = round(scenario.stop_time / scenario.step)
+        with progress_bar(steps, "co-simulation") as advance:
+            rows, result = run_scenario(scenario, plant, controller, advance)
+    note = None if result.completed else f"run stopped: {result.error}"
+    write_csv(rows, args.out, note)
+    if args.plot is not None:
+        plot_run(rows, args.plot, f"{_LABELS[args.controller]}, {args.amplitude_nm:g} nm {args.profile}, "
+                 f"preset {args.preset}, step {args.step:g} s")
+    m = metrics(rows)
+    print(f"{_LABELS[args.controller]} tracking {args.amplitude_nm:g} nm ({args.profile}), preset {args.preset}, "
+          f"{args.algorithm}, step {args.step:g} s, {result.steps} steps")
+    print(f"  breakaway torque Kr*(1+A)*theta0 = {params.breakaway_torque:.4g} N.m, "
+          f"breakaway travel lead*theta0 = {params.breakaway_travel * 1e9:.4g} nm")
+    print(f"  RMS tracking error {m.rms_error * 1e9:.4g} nm ({100 * m.rms_error / scenario.amplitude:.3g} % of "
+          f"amplitude), max {m.max_error * 1e9:.4g} nm")
+    print(f"  time in stick {100 * m.stick_fraction:.1f} %, stick/slip switches {m.switches}")
+    final_w = ", ".join(f"{rows[name][-1]:.5g}" for name in ("w0", "w1", "w2", "w3"))
+    print(f"  final w = [{final_w}]")
+    print(f"  results: {args.out}" + (f", plot: {args.plot}" if args.plot else ""))
+    if not result.completed:
+        print(f"ballscrew: error: {result.error}", file=sys.stderr)
+        return 1
+    return 0
+
+
+_LABELS = {"pi": "PI", "ff": "PI+FF", "aff": "PI+AFF"}
+
+
+def _overrides(items: list[str]) -> dict[str, float]:
+    """``NAME=VALUE`` pairs; ``NAME`` is ``plant.X`` or ``controller.X`` (checked against the FMUs)."""
+    out = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or "." not in name:
+            raise UsageError(f"--set {item!r}: expected INSTANCE.NAME=VALUE with INSTANCE plant or controller")
+        try:
+            out[name] = float(text) if text.lower() not in ("true", "false") else text.lower() == "true"
+        except ValueError:
+            raise UsageError(f"--set {item!r}: {text!r} is not a number") from None
+    return out
+
+
+def _scales(items: list[str]) -> dict[str, float]:
+    """``NAME=FACTOR`` pairs scaling plant parameters relative to the preset (e.g. ``Kr=0.7``)."""
+    from model.params import PARAMETER_NAMES
+
+    out = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or name not in PARAMETER_NAMES:
+            raise UsageError(f"--scale {item!r}: expected NAME=FACTOR with NAME one of {', '.join(PARAMETER_NAMES)}")
+        out[name] = _positive(text)
+    return out
+
+
 def _positive(text: str) -> float:
     try:
         value = float(text)
@@ -49,6 +117,16 @@ def _positive(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
     if not value > 0.0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
+    return value
+
+
+def _nonzero(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if value == 0.0 or value != value or abs(value) == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite, non-zero number")
     return value
 
 
@@ -75,6 +153,28 @@ def parser() -> argparse.ArgumentParser:
     plant.add_argument("--stop-time", type=_positive, default=2.0, help="[s] (default 2)")
     plant.add_argument("--step", type=_positive, default=1e-4, help="communication step [s] (default 1e-4)")
     plant.set_defaults(func=_cmd_plant)
+
+    from model.trajectories import PROFILES
+
+    run = sub.add_parser("run", help="closed-loop co-simulation of the plant and controller FMUs")
+    run.add_argument("--preset", choices=list(PRESETS), default="dual-mode")
+    run.add_argument("--controller", choices=["pi", "ff", "aff"], default="aff")
+    run.add_argument("--amplitude-nm", type=_nonzero, default=400.0, help="maximum nut displacement [nm]")
+    run.add_argument("--profile", choices=list(PROFILES), default="rise-return")
+    run.add_argument("--time-scale", type=_positive, default=1.0,
+                     help="rise time, move time or period of the profile [s] (default 1)")
+    run.add_argument("--step", type=_positive, default=1e-4, help="communication step [s] (default 1e-4)")
+    run.add_argument("--stop-time", type=_positive, default=4.0, help="[s] (default 4)")
+    run.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel")
+    run.add_argument("--set", action="append", default=[], metavar="INSTANCE.NAME=VALUE",
+                     help="set an FMU parameter, e.g. controller.Kc=1800 (repeatable)")
+    run.add_argument("--scale", action="append", default=[], metavar="NAME=FACTOR",
+                     help="scale a plant parameter relative to the preset, e.g. Kr=0.7 (repeatable)")
+    run.add_argument("--plant", type=Path, default=DIST / "BallScrewPlant.fmu")
+    run.add_argument("--controller-fmu", type=Path, default=DIST / "BallScrewController.fmu")
+    run.add_argument("--out", type=Path, default=Path("results/run.csv"))
+    run.add_argument("--plot", type=Path, default=None, help="PNG of reference, response and error")
+    run.set_defaults(func=_cmd_run)
     return top
 
 
@@ -82,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         return args.func(args)
-    except (UsageError, FmuError, KeyError, ValueError) as exc:
+    except (UsageError, FmuError, CosimError, KeyError, ValueError) as exc:
         message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"ballscrew: error: {message}", file=sys.stderr)
         return 2

@@ -6,6 +6,8 @@ pythonfmu's heap at exit, and it costs time for nothing.
 """
 from __future__ import annotations
 
+import ast
+import re
 import shutil
 from ctypes import byref
 from dataclasses import dataclass, field
@@ -99,10 +101,25 @@ class Instance:
         return self.fmu.variable(name).valueReference
 
     def last_message(self) -> str:
-        return self.log[-1].message if self.log else ""
+        """The last logged message on one line (pythonfmu's exception wrapper removed)."""
+        return one_line(self.log[-1].message) if self.log else ""
 
     def free(self) -> None:
         self.slave.freeInstance()
+
+
+_PYTHONFMU_FATAL = re.compile(r"^Fatal py exception encountered: \[[^\]]*\][^\n]*\n(\w+)\((.*)\)$", re.S)
+
+
+def one_line(message: str) -> str:
+    """``Fatal py exception encountered: [call] ...\nValueError('text')`` becomes ``text``."""
+    match = _PYTHONFMU_FATAL.match(message.strip())
+    if match:
+        try:
+            message = str(ast.literal_eval(match.group(2)))
+        except (ValueError, SyntaxError):
+            message = f"{match.group(1)}: {match.group(2)}"
+    return " ".join(message.split())
 
 
 def _text(raw: bytes | None) -> str:

@@ -181,6 +181,8 @@ def _check_velocity_zeros(J, c, k, x0, v0, f, t_end):
         assert abs(v) <= ZERO_VELOCITY_TOL * vmax, f"{label}: v({z!r}) = {v!r}, max |v| = {vmax!r}"
     slack = ZERO_LOCATION_TOL * t_end
     for ta, tb in brackets:
+        if ta <= slack or tb >= t_end - slack:
+            continue  # a zero this close to an end may round out of the open interval (0, t_end)
         assert any(ta - slack <= z <= tb + slack for z in zeros), (
             f"{label}: velocity changes sign in [{ta!r}, {tb!r}], returned zeros {zeros[:5]}")
 
@@ -209,10 +211,11 @@ def _velocity_zero_cases(n, seed):
     return cases
 
 
-@pytest.mark.parametrize("J, c, k, x0, v0, f, t_end", _velocity_zero_cases(120, seed=3))
+@pytest.mark.parametrize("J, c, k, x0, v0, f, t_end", _velocity_zero_cases(500, seed=3))
 def test_velocity_zeros_random(J, c, k, x0, v0, f, t_end):
     """At each returned zero ``|v| <= 1e-9*max|v|``; every sign change of ``v`` on a 2000-point grid
-    (narrowed by bisection) lies within ``1e-9*t_end`` of a returned zero."""
+    (narrowed by bisection) lies within ``1e-9*t_end`` of a returned zero, except within
+    ``1e-9*t_end`` of either end of the step."""
     _check_velocity_zeros(J, c, k, x0, v0, f, t_end)
 
 
