@@ -25,3 +25,16 @@ def plant_file(plant_fmu):
     fmu = FmuFile(plant_fmu)
     yield fmu
     fmu.close()
+
+
+@pytest.fixture(scope="session")
+def controller_fmu(fmu_dir):
+    return fmu_dir / "BallScrewController.fmu"
+
+
+@pytest.fixture(scope="session")
+def controller_file(controller_fmu):
+    """One extraction shared by every controller instance of the session."""
+    fmu = FmuFile(controller_fmu)
+    yield fmu
+    fmu.close()

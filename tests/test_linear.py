@@ -103,12 +103,20 @@ def _check_response(J, c, k, t):
     assert not failures, f"LinearMode({J!r}, {c!r}, {k!r}).response({t!r}): " + "; ".join(failures)
 
 
-@pytest.mark.parametrize("J, c, k, t", _random_cases(250, seed=1))
+def _ids(cases):
+    return [f"case{i}" for i in range(len(cases))]
+
+
+RANDOM_CASES = _random_cases(250, seed=1)
+NEAR_CRITICAL_CASES = _near_critical_cases(12, seed=2)
+
+
+@pytest.mark.parametrize("J, c, k, t", RANDOM_CASES, ids=_ids(RANDOM_CASES))
 def test_response_random(J, c, k, t):
     _check_response(J, c, k, t)
 
 
-@pytest.mark.parametrize("J, c, k, t", _near_critical_cases(12, seed=2))
+@pytest.mark.parametrize("J, c, k, t", NEAR_CRITICAL_CASES, ids=_ids(NEAR_CRITICAL_CASES))
 def test_response_near_critical_damping(J, c, k, t):
     _check_response(J, c, k, t)
 
@@ -211,7 +219,10 @@ def _velocity_zero_cases(n, seed):
     return cases
 
 
-@pytest.mark.parametrize("J, c, k, x0, v0, f, t_end", _velocity_zero_cases(500, seed=3))
+VELOCITY_ZERO_CASES = _velocity_zero_cases(500, seed=3)
+
+
+@pytest.mark.parametrize("J, c, k, x0, v0, f, t_end", VELOCITY_ZERO_CASES, ids=_ids(VELOCITY_ZERO_CASES))
 def test_velocity_zeros_random(J, c, k, x0, v0, f, t_end):
     """At each returned zero ``|v| <= 1e-9*max|v|``; every sign change of ``v`` on a 2000-point grid
     (narrowed by bisection) lies within ``1e-9*t_end`` of a returned zero, except within

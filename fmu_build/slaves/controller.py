@@ -85,7 +85,7 @@ VARIABLES = (
           check=_model_check(n))
       for n, unit in zip(_MODEL_NAMES, ("kg.m2", "N.m.s/rad", "N.m.s/rad", "N.m/rad", "1"))),
     Var("lead", Real, "parameter", "fixed", _TABLE1.lead, "Ball-screw lead: x = lead*theta (> 0)", "m/rad",
-        check=_model_check("lead")),
+        check=lambda value: check_value("lead", value)),
     Var("external_reference", Boolean, "parameter", "fixed", False,
         "Take theta_d and its derivatives from the *_ref_in inputs instead of the trajectory"),
     Var("trajectory", Integer, "parameter", "fixed", 0,

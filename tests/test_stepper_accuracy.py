@@ -1,0 +1,155 @@
+"""Accuracy of the exact stepper :class:`model.plant.Plant` against independent references.
+
+1. ``tests/reference_hybrid.py`` (scipy Radau, mode by mode with event location) for three torque
+   profiles held over each communication step ``h`` (``torque[k] = profile(k*h)``), both presets and
+   ``h`` = 1e-5, 1e-3, 1e-2 s. The reference runs at ``rtol = 1e-10`` and ``atol_scale = 1e-11``
+   (the loosest settings allowed; they keep the file within its time budget).
+2. The shared data ``/work/shared/reference/plant_cases.npz`` (cases E and F).
+3. Step-size robustness: the exact solution for a held torque does not depend on how the hold
+   interval is cut into steps.
+
+Profiles, with ``T`` the period chosen per ``h`` (table ``HORIZONS``):
+
+* ``stick``: sine of amplitude 0.5 x the static breakaway torque ``Kr*(1+A)*theta0``;
+* ``sine`` / ``triangle``: amplitude 2.5 x the *dynamic* breakaway torque at ``w = 2*pi/T``,
+  ``theta0*|K - J*w**2 + i*(B + Br)*w|``, the amplitude at which the steady stick response reaches
+  ``|p| = theta0``. For slow torques this is the static breakaway torque; for fast ones the
+  microdynamic damping dominates (Table 1: 2.5 x static breakaway moves ``p`` by only ~6e-10 rad
+  within 15 ms), and an amplitude of 2-3 x the static value would never leave stick.
+
+Sample ``k`` of the stepper is its state after ``k`` steps, with the boundary mode decision made
+for the torque of the following step (``Plant.settle``), which is how the references define the
+stick/slip flag and the friction torque.
+"""
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from model.params import PRESETS, PlantParams
+from model.plant import Mode, Plant, PlantState
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from reference_hybrid import simulate  # noqa: E402
+
+THETA_TOL = 1e-6  # x max |theta_ref|
+P_TOL = 1e-6  # x theta0
+FRICTION_TOL = 1e-6  # x max |friction torque of the reference|
+FLAG_AGREEMENT = 0.99  # fraction of samples with the same stick/slip flag
+SPLIT_TOL = 1e-9  # relative theta difference between step sizes
+
+REFERENCE_RTOL = 1e-10
+REFERENCE_ATOL_SCALE = 1e-11
+
+#: h -> (number of steps, torque period [s]): 3 periods per run, 300-1500 steps.
+HORIZONS = {1e-5: (1500, 5e-3), 1e-3: (600, 0.2), 1e-2: (300, 1.0)}
+
+SHARED_DATA = Path("/work/shared/reference/plant_cases.npz")
+
+
+def _dynamic_breakaway(P: PlantParams, period: float) -> float:
+    w = 2.0 * math.pi / period
+    return P.theta0 * abs(complex(P.K - P.J * w * w, (P.B + P.Br) * w))
+
+
+def _torque(profile: str, P: PlantParams, h: float) -> np.ndarray:
+    n, period = HORIZONS[h]
+    phase = np.arange(n) * h / period
+    if profile == "stick":
+        return 0.5 * P.breakaway_torque * np.sin(2.0 * np.pi * phase)
+    amplitude = 2.5 * _dynamic_breakaway(P, period)
+    if profile == "sine":
+        return amplitude * np.sin(2.0 * np.pi * phase)
+    # triangle with the sine's phase: 0 -> +A at T/4 -> -A at 3T/4 -> 0 at T
+    return amplitude * (2.0 / np.pi) * np.arcsin(np.sin(2.0 * np.pi * phase))
+
+
+def run_stepper(P: PlantParams, torque, h: float) -> dict[str, np.ndarray]:
+    """Samples at ``t = k*h``, ``k = 0..n``, from rest, of theta, omega, p, friction torque and the
+    stick flag (1.0 stick, 0.0 slip), as defined by the references (see the module docstring)."""
+    plant = Plant(P)
+    n = len(torque)
+    out = {key: np.zeros(n + 1) for key in ("theta", "omega", "p", "friction_torque", "sticking")}
+    state = PlantState()
+    for k in range(n + 1):
+        shown = plant.settle(state, float(torque[min(k, n - 1)]))
+        out["theta"][k], out["omega"][k], out["p"][k] = shown.theta, shown.omega, shown.p
+        out["friction_torque"][k] = plant.friction_torque(shown)
+        out["sticking"][k] = 1.0 if shown.mode == Mode.STICK else 0.0
+        if k < n:
+            state = plant.advance(state, float(torque[k]), h)
+    return out
+
+
+@pytest.mark.parametrize("h", list(HORIZONS), ids=lambda h: f"h{h:g}")
+@pytest.mark.parametrize("profile", ["stick", "sine", "triangle"])
+@pytest.mark.parametrize("preset", list(PRESETS))
+def test_matches_radau_reference(preset, profile, h):
+    """``max|theta - theta_ref| <= 1e-6*max|theta_ref|``, ``max|p - p_ref| <= 1e-6*theta0`` and the
+    stick/slip flags agree at >= 99% of the samples; the reference must show no switch for the
+    ``stick`` profile and >= 2 switches for the others (so the comparison covers switching)."""
+    P = PRESETS[preset]
+    torque = _torque(profile, P, h)
+    ref = simulate(P.as_dict(), torque, h, rtol=REFERENCE_RTOL, atol_scale=REFERENCE_ATOL_SCALE)
+    switches = ref["switches"][-1]
+    if profile == "stick":
+        assert switches == 0, f"the stick profile switched {switches} times in the reference"
+    else:
+        assert switches >= 2, f"the {profile} profile switched only {switches} times in the reference"
+    got = run_stepper(P, torque, h)
+
+    theta_err = np.max(np.abs(got["theta"] - ref["theta"]))
+    assert theta_err <= THETA_TOL * np.max(np.abs(ref["theta"])), (
+        f"theta error {theta_err:.3e} rad, max |theta_ref| {np.max(np.abs(ref['theta'])):.3e} rad")
+    p_err = np.max(np.abs(got["p"] - ref["p"]))
+    assert p_err <= P_TOL * P.theta0, f"p error {p_err:.3e} rad, theta0 {P.theta0:g} rad"
+    agreement = np.mean(got["sticking"] == ref["sticking"])
+    assert agreement >= FLAG_AGREEMENT, f"stick/slip flags agree at only {agreement:.2%} of the samples"
+
+
+@pytest.fixture(scope="module")
+def shared_cases():
+    if not SHARED_DATA.exists():
+        pytest.skip(f"shared reference data {SHARED_DATA} not available")
+    with np.load(SHARED_DATA) as data:
+        return {key: data[key] for key in data.files}
+
+
+@pytest.mark.parametrize("name", ["E_table1_triangle", "F_dualmode_sine"])
+def test_matches_shared_reference(shared_cases, name):
+    """Against the whole shared case: theta within 1e-6 of max|theta|, friction torque within 1e-6
+    of max|friction torque|, stick/slip flags agree at >= 99% of the samples."""
+    P = PlantParams(*(float(x) for x in shared_cases[f"{name}__params"]))
+    h = float(shared_cases[f"{name}__step"])
+    got = run_stepper(P, shared_cases[f"{name}__torque"], h)
+
+    theta_ref = shared_cases[f"{name}__theta"]
+    theta_err = np.max(np.abs(got["theta"] - theta_ref))
+    assert theta_err <= THETA_TOL * np.max(np.abs(theta_ref)), f"theta error {theta_err:.3e} rad"
+    friction_ref = shared_cases[f"{name}__friction_torque"]
+    friction_err = np.max(np.abs(got["friction_torque"] - friction_ref))
+    assert friction_err <= FRICTION_TOL * np.max(np.abs(friction_ref)), (
+        f"friction torque error {friction_err:.3e} N.m")
+    agreement = np.mean(got["sticking"] == shared_cases[f"{name}__sticking"])
+    assert agreement >= FLAG_AGREEMENT, f"stick/slip flags agree at only {agreement:.2%} of the samples"
+
+
+@pytest.mark.parametrize("preset", list(PRESETS))
+def test_step_size_does_not_change_held_torque_solution(preset):
+    """A constant torque over [0, 0.1 s] that breaks away after ~10 ms (breakaway torque plus the
+    microdynamic damping torque ``(B+Br)*theta0/10 ms``): one step of 0.1 s, 100 steps of 1 ms and
+    100000 steps of 1 us give the same theta to 1e-9 relative and end in the same (slip) mode."""
+    P = PRESETS[preset]
+    torque = P.breakaway_torque + (P.B + P.Br) * P.theta0 / 0.01
+    plant = Plant(P)
+    one = plant.advance(PlantState(), torque, 0.1)
+    assert one.mode == Mode.SLIP_POS, f"the torque {torque:g} N.m did not break away within 0.1 s"
+    for h, n in ((1e-3, 100), (1e-6, 100_000)):
+        state = PlantState()
+        for _ in range(n):
+            state = plant.advance(state, torque, h)
+        assert state.mode == one.mode, f"{n} steps of {h:g} s end in {state.mode!r}, one step in {one.mode!r}"
+        assert abs(state.theta - one.theta) <= SPLIT_TOL * abs(one.theta), (
+            f"{n} steps of {h:g} s: theta {state.theta!r}, one step of 0.1 s: {one.theta!r}")
