@@ -7,8 +7,10 @@ pythonfmu's heap at exit, and it costs time for nothing.
 from __future__ import annotations
 
 import ast
+import itertools
 import re
 import shutil
+import weakref
 from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -82,20 +84,17 @@ class Instance:
     log: list[LogRecord] = field(default_factory=list)
 
     def __post_init__(self) -> None:
+        self._env = next(_ENV_IDS)
+        _LOG_TARGETS[self._env] = self
         self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
+        self._callbacks.logger = _LOGGER
         self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
         self._callbacks.freeMemory = defaultCallbacks.freeMemory
-        addLoggerProxy(byref(self._callbacks))  # formats printf-style messages before _on_log
+        self._callbacks.componentEnvironment = self._env
+        addLoggerProxy(byref(self._callbacks))  # formats printf-style messages, then calls _LOGGER
         self.slave = FMU2Slave(guid=self.fmu.guid, unzipDirectory=str(self.fmu.unzip_dir),
                                modelIdentifier=self.fmu.model_identifier, instanceName=self.name)
         self.slave.instantiate(callbacks=self._callbacks, loggingOn=self.logging_on)
-
-    def _on_log(self, env, instance_name: bytes | None, status: int, category: bytes | None,
-                message: bytes | None) -> None:
-        self.log.append(LogRecord(_text(instance_name),
-                                  STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status),
-                                  _text(category), _text(message)))
 
     def vr(self, name: str) -> int:
         return self.fmu.variable(name).valueReference
@@ -106,7 +105,22 @@ class Instance:
 
     def free(self) -> None:
         self.slave.freeInstance()
+        _LOG_TARGETS.pop(self._env, None)
 
+
+def _dispatch(env, instance_name: bytes | None, status: int, category: bytes | None, message: bytes | None) -> None:
+    """The one logger of the process. fmpy's printf proxy keeps a single global target, so messages
+    of every instance arrive here and are routed by their componentEnvironment."""
+    target = _LOG_TARGETS.get(env or 0)
+    if target is not None:
+        target.log.append(LogRecord(_text(instance_name),
+                                    STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status),
+                                    _text(category), _text(message)))
+
+
+_ENV_IDS = itertools.count(1)
+_LOG_TARGETS: "weakref.WeakValueDictionary[int, Instance]" = weakref.WeakValueDictionary()
+_LOGGER = fmi2CallbackLoggerTYPE(_dispatch)  # kept for the life of the process
 
 _PYTHONFMU_FATAL = re.compile(r"^Fatal py exception encountered: \[[^\]]*\][^\n]*\n(\w+)\((.*)\)$", re.S)
 

@@ -1,0 +1,68 @@
+"""The ``ballscrew`` command line, run as a user would (a subprocess, not a terminal)."""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from cosim.scenario import COLUMNS, read_csv
+
+
+def ballscrew(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True,
+                          timeout=300, cwd=cwd)
+
+
+def _fmus(fmu_dir):
+    return ["--plant", str(fmu_dir / "BallScrewPlant.fmu"), "--controller-fmu", str(fmu_dir / "BallScrewController.fmu")]
+
+
+@pytest.mark.parametrize("preset", ["table1", "dual-mode"])
+@pytest.mark.parametrize("controller", ["pi", "ff", "aff"])
+def test_run_every_controller_and_preset(fmu_dir, tmp_path, preset, controller):
+    out, png = tmp_path / "r.csv", tmp_path / "r.png"
+    run = ballscrew("run", "--preset", preset, "--controller", controller, "--amplitude-nm", "25",
+                    "--stop-time", "0.5", "--step", "1e-3", "--out", str(out), "--plot", str(png), *_fmus(fmu_dir))
+    assert run.returncode == 0, run.stderr
+    assert "RMS tracking error" in run.stdout and "breakaway torque" in run.stdout
+    assert run.stderr == ""  # no progress bar when stderr is not a terminal
+    header = out.read_text().splitlines()[0]
+    assert header == ",".join(f"{n} [{u}]" for n, u in COLUMNS)
+    rows = read_csv(out)
+    assert len(rows) == 501 and rows["time"][-1] == pytest.approx(0.5)
+    assert png.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["run", "--set", "controller.nope=1"], "BallScrewController has no variable 'nope'"),
+    (["run", "--set", "Kc=1"], "expected INSTANCE.NAME=VALUE"),
+    (["run", "--set", "controller.Kc=abc"], "'abc' is not a number"),
+    (["run", "--step", "-1"], "argument --step: '-1' must be a finite number > 0"),
+    (["run", "--controller", "lqr"], "argument --controller: invalid choice: 'lqr'"),
+    (["run", "--scale", "Q=0.7"], "--scale 'Q=0.7': expected NAME=FACTOR"),
+    (["run", "--set", "controller.Kc=-3"], "Kc = -3.0 is out of range (must be >= 0)"),
+])
+def test_bad_input_one_line_exit_2(fmu_dir, tmp_path, args, needle):
+    run = ballscrew(*args, "--stop-time", "0.01", "--out", str(tmp_path / "x.csv"), *_fmus(fmu_dir))
+    assert run.returncode == 2
+    assert len(run.stderr.strip().splitlines()) == 1 and needle in run.stderr, run.stderr
+
+
+def test_missing_fmu_one_line_exit_2(tmp_path):
+    run = ballscrew("run", "--plant", str(tmp_path / "none.fmu"), "--out", str(tmp_path / "x.csv"))
+    assert run.returncode == 2 and run.stderr.strip() == f"ballscrew: error: FMU file '{tmp_path / 'none.fmu'}' does not exist"
+
+
+def test_failed_run_writes_partial_csv_and_exits_1(fmu_dir, tmp_path):
+    out = tmp_path / "fail.csv"
+    run = ballscrew("run", "--set", "controller.Kc=1e306", "--stop-time", "0.1", "--out", str(out), *_fmus(fmu_dir))
+    assert run.returncode == 1
+    assert "plant: fmi2DoStep failed at t = 0.0002 s" in run.stderr
+    assert out.read_text().splitlines()[-1].startswith("# run stopped: plant: fmi2DoStep failed")
+
+
+def test_build_command(tmp_path):
+    run = ballscrew("build", "--out", str(tmp_path))
+    assert run.returncode == 0, run.stderr
+    assert {p.name for p in tmp_path.iterdir()} == {"BallScrewPlant.fmu", "BallScrewController.fmu"}

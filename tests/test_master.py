@@ -1,0 +1,90 @@
+"""The master: checks before a run, orderings, recording, start values and failures mid-run."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cosim.fmu import FmuError
+from cosim.master import Component, CosimError, Master
+from cosim.scenario import CONNECTIONS, RECORD, Scenario, read_csv, run_scenario, write_csv
+
+
+@pytest.fixture()
+def components(plant_file, controller_file):
+    return [Component("plant", plant_file), Component("controller", controller_file)]
+
+
+@pytest.mark.parametrize("connections,needle", [
+    ([("plant.nope", "controller.theta")], "BallScrewPlant has no variable 'nope'"),
+    ([("plant.theta", "controller.torque")], "'controller.torque' is not an input (causality 'output')"),
+    ([("plant.torque", "controller.theta")], "'plant.torque' is not an output (causality 'input')"),
+    ([("motor.theta", "controller.theta")], "'motor.theta': no component 'motor'"),
+    ([("plant.theta", "controller.theta"), ("plant.omega", "controller.theta")], "connected more than once"),
+    ([("plant.sticking", "controller.theta")], "only Real connections are supported"),
+    ([("theta", "controller.theta")], "is not of the form instance.variable"),
+])
+def test_bad_connections_refused_before_any_simulation(components, connections, needle):
+    with pytest.raises(FmuError, match=None) as info:
+        Master(components, connections, 1e-3)
+    assert needle in str(info.value)
+
+
+@pytest.mark.parametrize("kwargs,needle", [
+    ({"step": 0.0}, "communication step = 0.0 is out of range"),
+    ({"step": 1e-3, "start_values": {"plant.theta": 1.0}}, "'plant.theta' cannot be set: causality 'output'"),
+    ({"step": 1e-3, "start_values": {"plant.Jx": 1.0}}, "no variable 'Jx'"),
+    ({"step": 1e-3, "record": ["plant.torque"]}, "'plant.torque' is not an output"),
+    ({"step": 1e-3, "record_every": 0}, "record_every = 0 is out of range"),
+])
+def test_bad_options_refused(components, kwargs, needle):
+    with pytest.raises(FmuError) as info:
+        Master(components, CONNECTIONS, **kwargs)
+    assert needle in str(info.value)
+
+
+def test_refused_start_value_names_fmu_and_value(components):
+    master = Master(components, CONNECTIONS, 1e-3, start_values={"plant.J": -1.0})
+    with pytest.raises(CosimError) as info:
+        master.run(0.01)
+    assert "plant: fmi2ExitInitializationMode failed at t = 0 s" in str(info.value)
+    assert "J = -1.0 is out of range (must be > 0)" in str(info.value)
+
+
+def test_failure_mid_run_keeps_results_and_names_fmu_call_time(plant_file, controller_file, tmp_path):
+    rows, result = run_scenario(Scenario(stop_time=1.0, step=1e-4, overrides={"controller.Kc": 1e306}),
+                                plant_file, controller_file)
+    assert not result.completed
+    assert result.error.startswith("plant: fmi2DoStep failed at t = 0.0002 s (status discard)")
+    assert "torque = -inf is not finite" in result.error
+    assert len(rows) == result.steps + 1 == 3 and np.all(np.isfinite(rows["x"]))
+    path = tmp_path / "partial.csv"
+    write_csv(rows, path, f"run stopped: {result.error}")
+    lines = path.read_text().splitlines()
+    assert lines[-1].startswith("# run stopped: plant: fmi2DoStep failed") and len(lines) == 1 + 3 + 1
+    back = read_csv(path)
+    assert np.array_equal(back["x"], rows["x"])
+
+
+def test_record_every_subsamples_the_same_run(components):
+    full = Master(components, CONNECTIONS, 1e-3, record=RECORD).run(0.5)
+    sparse = Master(components, CONNECTIONS, 1e-3, record=RECORD, record_every=10).run(0.5)
+    assert len(full.data) == 501 and len(sparse.data) == 51
+    for name in full.data.dtype.names:
+        assert np.array_equal(full.data[name][::10], sparse.data[name])
+
+
+def test_progress_is_reported(components):
+    seen = []
+    Master(components, CONNECTIONS, 1e-3).run(1.0, progress=seen.append)
+    assert sum(seen) == 1000
+
+
+def test_gauss_seidel_and_jacobi_differ_by_the_feedthrough_lag(plant_file, controller_file):
+    """Jacobi feeds the controller the angle one step late, so the torques differ; without breakaway
+    (25 nm, dual-mode) the responses stay within 0.1 % of the amplitude at h = 1e-4 s (the convergence
+    test shows the difference is O(h))."""
+    sc = dict(amplitude=25e-9, stop_time=1.0, step=1e-4)
+    gs, _ = run_scenario(Scenario(**sc), plant_file, controller_file)
+    jac, _ = run_scenario(Scenario(**sc, algorithm="jacobi"), plant_file, controller_file)
+    assert not np.array_equal(gs["torque"], jac["torque"])
+    assert np.max(np.abs(gs["x"] - jac["x"])) < 1e-3 * 25e-9
