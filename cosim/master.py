@@ -20,7 +20,9 @@ transfers them once.
 """
 from __future__ import annotations
 
+import base64
 import ctypes
+import json
 import math
 from dataclasses import dataclass, field
 from enum import Enum
@@ -158,72 +160,20 @@ class Master:
     # -- the run ---------------------------------------------------------------------------------------
     def run(self, stop_time: float, start_time: float = 0.0,
             progress: Callable[[int], None] | None = None) -> Result:
-        """Simulate ``[start_time, stop_time]``; ``progress(n)`` is told every ~1 % of the steps."""
-        steps = round((stop_time - start_time) / self.step)
-        if steps < 1:
-            raise FmuError(f"stop time {stop_time!r} gives no step of {self.step!r} s from {start_time!r}")
-        real_fields = [(i, v) for i, v in self.record if self._type(i, v) == "Real"]
-        bool_fields = [(i, v) for i, v in self.record if self._type(i, v) == "Boolean"]
-        dtype = [("time", "f8")] + [(f"{i}.{v}", "f8") for i, v in real_fields] + [
-            (f"{i}.{v}", "?") for i, v in bool_fields]
-        data = np.zeros(steps // self.record_every + 1, dtype=dtype)
-        instances: dict[str, Instance] = {}
-        t, k, rows, call, where = start_time, 0, 0, "fmi2Instantiate", ""
-        error = None
+        """Simulate ``[start_time, stop_time]``; ``progress(n)`` is told every ~1 % of the steps.
+
+        A failed FMI call during the steps ends the run with ``Result.error`` set and the rows
+        recorded so far; a refused start value or initialization raises ``CosimError``."""
+        session = self.start(stop_time, start_time)
         try:
-            for c in self.components:
-                where = c.name
-                instances[c.name] = c.fmu.instantiate(c.name)
-            self._initialize(instances, start_time, stop_time)
-            ports = self._ports(instances, real_fields, bool_fields)
-            order = [ports[c.name] for c in self.components]
-            call = "fmi2GetReal"
-            self._exchange_initial(order)
-            record = self._recorder(ports, real_fields, bool_fields, data)
-            record(0, t)
-            rows, report_every, h = 1, max(1, steps // 100), self.step
-            gauss_seidel = self.algorithm is Algorithm.GAUSS_SEIDEL
-            for k in range(1, steps + 1):
-                if gauss_seidel:
-                    for port in order:
-                        where = port.name
-                        call = "fmi2SetReal"
-                        port.set_inputs()
-                        call = "fmi2DoStep"
-                        _check(port.do_step(port.component, t, h, 1))
-                        call = "fmi2GetReal"
-                        port.get_outputs()
-                else:
-                    call = "fmi2SetReal"
-                    for port in order:
-                        where = port.name
-                        port.set_inputs()
-                    call = "fmi2DoStep"
-                    for port in order:
-                        where = port.name
-                        _check(port.do_step(port.component, t, h, 1))
-                    call = "fmi2GetReal"
-                    for port in order:
-                        where = port.name
-                        port.get_outputs()
-                t = start_time + k * h
-                if k % self.record_every == 0:
-                    call = "fmi2GetBoolean"
-                    record(rows, t)
-                    rows += 1
-                if progress is not None and k % report_every == 0:
-                    progress(report_every)
-        except (FMICallException, _StatusError) as exc:
-            failing = instances.get(where)
-            detail = f"; log: {failing.last_message()}" if failing is not None and failing.log else ""
-            status = exc.status if isinstance(exc, _StatusError) else getattr(exc, "status", None)
-            status_text = STATUS[status] if isinstance(status, int) and 0 <= status < len(STATUS) else status
-            error = f"{where}: {call} failed at t = {t:.9g} s (status {status_text}){detail}"
+            session.advance(session.total_steps, progress)
         finally:
-            logs = {name: list(inst.log) for name, inst in instances.items()}
-            for inst in instances.values():
-                _terminate_and_free(inst)
-        return Result(data[:rows], k if error is None else k - 1, error, logs)
+            session.close()
+        return session.result()
+
+    def start(self, stop_time: float, start_time: float = 0.0) -> "Session":
+        """Instantiate and initialize every FMU: a :class:`Session` to step, save and restore."""
+        return Session(self, start_time, stop_time)
 
     def _initialize(self, instances: dict[str, Instance], start_time: float, stop_time: float) -> None:
         """setupExperiment, enterInitializationMode, start values, exitInitializationMode; a refused
@@ -294,6 +244,154 @@ class Master:
                     j += 1
 
         return record
+
+
+@dataclass
+class Snapshot:
+    """Saved FMU states of every instance, and the master's own state at that step."""
+
+    step: int
+    rows: int
+    states: dict[str, object]
+    outputs: dict[str, list[float]]
+
+
+class Session:
+    """A running co-simulation: ``advance`` steps, ``save``/``restore`` roll every FMU back together."""
+
+    def __init__(self, master: Master, start_time: float, stop_time: float) -> None:
+        self.master, self.start_time = master, start_time
+        self.total_steps = round((stop_time - start_time) / master.step)
+        if self.total_steps < 1:
+            raise FmuError(f"stop time {stop_time!r} gives no step of {master.step!r} s from {start_time!r}")
+        real_fields = [(i, v) for i, v in master.record if master._type(i, v) == "Real"]
+        bool_fields = [(i, v) for i, v in master.record if master._type(i, v) == "Boolean"]
+        dtype = [("time", "f8")] + [(f"{i}.{v}", "f8") for i, v in real_fields] + [
+            (f"{i}.{v}", "?") for i, v in bool_fields]
+        self.data = np.zeros(self.total_steps // master.record_every + 1, dtype=dtype)
+        self.instances: dict[str, Instance] = {}
+        self.logs: dict[str, list] = {}
+        self.k, self.rows, self.error = 0, 0, None
+        self._where, self._call = "", "fmi2Instantiate"
+        try:
+            for c in master.components:
+                self._where = c.name
+                self.instances[c.name] = c.fmu.instantiate(c.name)
+            master._initialize(self.instances, start_time, stop_time)
+            ports = master._ports(self.instances, real_fields, bool_fields)
+            self.order = [ports[c.name] for c in master.components]
+            self._call = "fmi2GetReal"
+            master._exchange_initial(self.order)
+            self._record = master._recorder(ports, real_fields, bool_fields, self.data)
+            self._record(0, start_time)
+            self.rows = 1
+        except (FMICallException, _StatusError) as exc:
+            self.close()
+            raise CosimError(self._describe(exc)) from None
+        except BaseException:
+            self.close()
+            raise
+
+    @property
+    def time(self) -> float:
+        return self.start_time + self.k * self.master.step
+
+    def advance(self, n: int, progress: Callable[[int], None] | None = None) -> bool:
+        """Take up to ``n`` steps (not past the stop time); False if an FMU call failed (``error``)."""
+        if self.error is not None:
+            return False
+        master, order, h = self.master, self.order, self.master.step
+        every, start = master.record_every, self.start_time
+        last = min(self.total_steps, self.k + n)
+        report_every = max(1, self.total_steps // 100)
+        gauss_seidel = master.algorithm is Algorithm.GAUSS_SEIDEL
+        k = self.k
+        try:
+            while k < last:
+                t = start + k * h
+                if gauss_seidel:
+                    for port in order:
+                        self._where = port.name
+                        self._call = "fmi2SetReal"
+                        port.set_inputs()
+                        self._call = "fmi2DoStep"
+                        _check(port.do_step(port.component, t, h, 1))
+                        self._call = "fmi2GetReal"
+                        port.get_outputs()
+                else:
+                    self._call = "fmi2SetReal"
+                    for port in order:
+                        self._where = port.name
+                        port.set_inputs()
+                    self._call = "fmi2DoStep"
+                    for port in order:
+                        self._where = port.name
+                        _check(port.do_step(port.component, t, h, 1))
+                    self._call = "fmi2GetReal"
+                    for port in order:
+                        self._where = port.name
+                        port.get_outputs()
+                k += 1
+                self.k = k
+                if k % every == 0:
+                    self._call = "fmi2GetBoolean"
+                    self._record(self.rows, start + k * h)
+                    self.rows += 1
+                if progress is not None and k % report_every == 0:
+                    progress(report_every)
+        except (FMICallException, _StatusError) as exc:
+            self.error = self._describe(exc)
+            return False
+        return True
+
+    def _describe(self, exc: Exception) -> str:
+        failing = self.instances.get(self._where)
+        detail = f"; log: {failing.last_message()}" if failing is not None and failing.log else ""
+        status = getattr(exc, "status", None)
+        status_text = STATUS[status] if isinstance(status, int) and 0 <= status < len(STATUS) else status
+        return f"{self._where}: {self._call} failed at t = {self.time:.9g} s (status {status_text}){detail}"
+
+    def save(self) -> Snapshot:
+        """The FMU state of every instance (fmi2GetFMUstate) and the master's buffers."""
+        return Snapshot(self.k, self.rows, {p.name: p.inst.slave.getFMUstate() for p in self.order},
+                        {p.name: list(p.val_out) for p in self.order})
+
+    def restore(self, snapshot: Snapshot) -> None:
+        """Roll every FMU and the recorded rows back to ``snapshot`` (fmi2SetFMUstate)."""
+        for port in self.order:
+            port.inst.slave.setFMUstate(snapshot.states[port.name])
+            port.val_out[:] = snapshot.outputs[port.name]
+        self.k, self.rows, self.error = snapshot.step, snapshot.rows, None
+
+    def free(self, snapshot: Snapshot) -> None:
+        for port in self.order:
+            port.inst.slave.freeFMUstate(snapshot.states[port.name])
+
+    def serialize(self, snapshot: Snapshot) -> bytes:
+        """``snapshot`` as bytes (fmi2SerializeFMUstate per FMU), to restore in another session."""
+        return json.dumps({
+            "step": snapshot.step, "outputs": snapshot.outputs,
+            "states": {p.name: base64.b64encode(bytes(p.inst.slave.serializeFMUstate(snapshot.states[p.name])))
+                       .decode("ascii") for p in self.order},
+        }).encode("utf-8")
+
+    def deserialize(self, data: bytes) -> Snapshot:
+        """A snapshot of this session's FMUs from :meth:`serialize`'s bytes (any session of the same
+        system); restoring it continues the saved run. Recorded rows restart after the current ones."""
+        saved = json.loads(data.decode("utf-8"))
+        states = {p.name: p.inst.slave.deSerializeFMUstate(base64.b64decode(saved["states"][p.name]))
+                  for p in self.order}
+        return Snapshot(saved["step"], self.rows, states, saved["outputs"])
+
+    def result(self) -> Result:
+        return Result(self.data[:self.rows].copy(), self.k, self.error, self.logs)
+
+    def close(self) -> None:
+        """Terminate and free every instance (once); the logs are kept."""
+        self.logs = {name: list(inst.log) for name, inst in self.instances.items()}
+        for inst in self.instances.values():
+            _terminate_and_free(inst)
+        self.instances = {}
 
 
 class _StatusError(Exception):

@@ -1,0 +1,161 @@
+"""Invariants of the exact stepper :class:`model.plant.Plant`, property-based (hypothesis).
+
+Random parameter sets within the valid ranges (``J`` in [1e-5, 1e-2] kg.m2, ``B`` in [0, 1],
+``Br`` in [0, 50] N.m.s/rad, ``Kr`` in [0.1, 1e3] N.m/rad, ``theta0`` in [1e-8, 1e-3] rad, ``A`` in
+[0, 0.5]; log-uniform where the range spans decades), random torque sequences of 5-60 held values
+in +/-5 x the breakaway torque ``Kr*(1+A)*theta0`` of the drawn parameters (with exact zeros,
++/- breakaway and +/- Coulomb torque mixed in, and optionally alternating signs), random steps
+``h`` in [1e-6, 0.05] s. Checked after every step, from rest:
+
+* the state is finite; ``|p| <= theta0`` exactly (the stepper clamps, no tolerance);
+* in slip, ``p == mode*theta0`` and ``|friction_torque| == Kr*theta0`` exactly;
+* energy: with the input work ``W_k = sum_j u_j*(theta_{j+1} - theta_j)`` (exact for a held
+  torque) and the stored energy ``E_k = J*omega**2/2 + K*p**2/2``, the dissipated energy
+  ``D_k = W_k - E_k`` is >= -tol and nondecreasing up to tol, ``tol = 1e-9 * max(max_k sum_j
+  |u_j*(theta_{j+1} - theta_j)|, max_k E_k)``.
+
+Splitting: one step ``h`` equals ``n`` steps of ``h/n`` (``n`` in 2..7), from a state reached by a
+random prefix: theta to ``1e-9*max(|theta|, theta0)``, omega to ``1e-9*max(|omega|, theta0/h)``,
+p to ``1e-9*theta0``.
+
+On fixed sequences, ``D_k`` matches the dissipated energy integrated by the independent Radau
+reference (``tests/reference_hybrid.py``, default tolerances) to ``1e-6 * max_k |work_k|``.
+"""
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from model.params import PRESETS, PlantParams
+from model.plant import Mode, Plant, PlantState
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from reference_hybrid import simulate  # noqa: E402
+
+ENERGY_TOL = 1e-9  # x max(work scale, stored-energy scale)
+SPLIT_TOL = 1e-9
+DISSIPATION_TOL = 1e-6  # x max |work| of the reference
+
+HYPOTHESIS = settings(deadline=None, max_examples=300, database=None)
+
+
+def _log_uniform(lo: float, hi: float):
+    return st.floats(math.log10(lo), math.log10(hi)).map(lambda e: min(max(10.0 ** e, lo), hi))
+
+
+params_strategy = st.builds(
+    PlantParams,
+    J=_log_uniform(1e-5, 1e-2),
+    B=st.one_of(st.just(0.0), st.floats(0.0, 1.0)),
+    Br=st.one_of(st.just(0.0), st.floats(0.0, 50.0)),
+    Kr=_log_uniform(0.1, 1e3),
+    theta0=_log_uniform(1e-8, 1e-3),
+    A=st.floats(0.0, 0.5),
+)
+step_strategy = _log_uniform(1e-6, 0.05)
+
+
+@st.composite
+def torque_sequences(draw, P: PlantParams, min_size: int, max_size: int) -> list[float]:
+    """Held torques in +/-5 x breakaway, with the boundary values and optional alternating signs."""
+    special = [0.0, P.breakaway_torque, -P.breakaway_torque, P.coulomb_torque, -P.coulomb_torque]
+    level = st.one_of(st.floats(-5.0, 5.0).map(lambda m: m * P.breakaway_torque), st.sampled_from(special))
+    torques = draw(st.lists(level, min_size=min_size, max_size=max_size))
+    if draw(st.booleans()):
+        torques = [u if i % 2 == 0 else -u for i, u in enumerate(torques)]
+    return torques
+
+
+@st.composite
+def scenarios(draw):
+    P = draw(params_strategy)
+    return P, draw(torque_sequences(P, 5, 60)), draw(step_strategy)
+
+
+def _run(P: PlantParams, torques, h: float) -> list[PlantState]:
+    plant = Plant(P)
+    states = [PlantState()]
+    for u in torques:
+        states.append(plant.advance(states[-1], u, h))
+    return states
+
+
+def _dissipated(P: PlantParams, torques, states) -> tuple[np.ndarray, float]:
+    """``D_k = W_k - E_k`` for k = 0..n and the scale ``max(sum |u*dtheta|, max E)`` of the balance."""
+    theta = np.array([s.theta for s in states])
+    omega = np.array([s.omega for s in states])
+    p = np.array([s.p for s in states])
+    increments = np.asarray(torques) * np.diff(theta)
+    work = np.concatenate(([0.0], np.cumsum(increments)))
+    stored = 0.5 * P.J * omega ** 2 + 0.5 * P.K * p ** 2
+    scale = max(float(np.sum(np.abs(increments))), float(np.max(stored)))
+    return work - stored, scale
+
+
+@HYPOTHESIS
+@given(scenarios())
+def test_state_invariants_and_energy_balance(scenario):
+    P, torques, h = scenario
+    plant = Plant(P)
+    states = _run(P, torques, h)
+    for k, s in enumerate(states):
+        where = f"after step {k}: {s}"
+        assert all(math.isfinite(x) for x in (s.theta, s.omega, s.p)), where
+        assert abs(s.p) <= P.theta0, f"|p| > theta0 = {P.theta0!r} {where}"
+        if s.mode != Mode.STICK:
+            assert s.p == s.mode * P.theta0, f"slip with p != mode*theta0 {where}"
+            assert abs(plant.friction_torque(s)) == P.Kr * P.theta0, f"slip friction != Kr*theta0 {where}"
+    D, scale = _dissipated(P, torques, states)
+    tol = ENERGY_TOL * scale
+    assert np.min(D) >= -tol, f"dissipated energy {np.min(D):.3e} J < 0 (tol {tol:.1e} J)"
+    drop = np.min(np.diff(D))
+    assert drop >= -tol, f"dissipated energy decreases by {-drop:.3e} J in a step (tol {tol:.1e} J)"
+
+
+@st.composite
+def split_scenarios(draw):
+    P = draw(params_strategy)
+    prefix = draw(torque_sequences(P, 0, 20))
+    return (P, prefix, draw(step_strategy), draw(torque_sequences(P, 1, 1))[0], draw(step_strategy),
+            draw(st.integers(2, 7)))
+
+
+@HYPOTHESIS
+@given(split_scenarios())
+def test_one_step_equals_n_substeps(scenario):
+    P, prefix, h_prefix, u, h, n = scenario
+    plant = Plant(P)
+    start = _run(P, prefix, h_prefix)[-1]
+    one = plant.advance(start, u, h)
+    split = start
+    for _ in range(n):
+        split = plant.advance(split, u, h / n)
+    where = f"from {start}, u = {u!r}, h = {h!r}, n = {n}: one step {one}, {n} substeps {split}"
+    assert abs(split.theta - one.theta) <= SPLIT_TOL * max(abs(one.theta), P.theta0), f"theta: {where}"
+    assert abs(split.omega - one.omega) <= SPLIT_TOL * max(abs(one.omega), P.theta0 / h), f"omega: {where}"
+    assert abs(split.p - one.p) <= SPLIT_TOL * P.theta0, f"p: {where}"
+
+
+#: (parameters, held torques in units of the breakaway torque, h [s]); each switches >= 2 times.
+FIXED_SEQUENCES = {
+    "dual-mode": (PRESETS["dual-mode"], [3.0] * 20 + [-3.0] * 20 + [0.6] * 10 + [0.0] * 10, 5e-3),
+    "table1": (PRESETS["table1"], [600.0] * 30 + [-600.0] * 30 + [0.0] * 10, 1e-3),
+    "custom": (PlantParams(J=1e-3, B=0.5, Br=2.0, Kr=50.0, theta0=1e-5, A=0.3),
+               [4.0, -4.0, 2.0, 0.9, -3.0, -3.0, 1.0, 5.0, 0.0, -5.0] * 3, 2e-2),
+}
+
+
+@pytest.mark.parametrize("name", list(FIXED_SEQUENCES))
+def test_dissipation_matches_reference(name):
+    P, multiples, h = FIXED_SEQUENCES[name]
+    torques = [m * P.breakaway_torque for m in multiples]
+    ref = simulate(P.as_dict(), torques, h)
+    assert ref["switches"][-1] >= 2, f"the sequence switched only {ref['switches'][-1]} times"
+    D, _ = _dissipated(P, torques, _run(P, torques, h))
+    err = np.max(np.abs(D - ref["dissipated"]))
+    assert err <= DISSIPATION_TOL * np.max(np.abs(ref["work"])), (
+        f"dissipated energy differs by {err:.3e} J, max |work| {np.max(np.abs(ref['work'])):.3e} J")
