@@ -54,7 +54,7 @@ def _cmd_run(args) -> int:
                         step=args.step, algorithm=args.algorithm, plant_scale=_scales(args.scale),
                         overrides=_overrides(args.set))
     params = scenario.plant_params()
-    with FmuFile(args.plant) as plant, FmuFile(args.controller_fmu) as controller:
+    with _load(args.plant, "plant") as plant, _load(args.controller_fmu, "controller") as controller:
         steps = round(scenario.stop_time / scenario.step)
         with progress_bar(steps, "co-simulation") as advance:
             rows, result = run_scenario(scenario, plant, controller, advance)
@@ -81,6 +81,15 @@ def _cmd_run(args) -> int:
 
 
 _LABELS = {"pi": "PI", "ff": "PI+FF", "aff": "PI+AFF"}
+
+
+def _load(path: Path, which: str):
+    """The FMU file, refused if it is not the build of the current sources (a stale ``dist/``)."""
+    from fmu_build.build import FMUS, expected_guid
+
+    from .fmu import FmuFile
+
+    return FmuFile(path, expected_guid=expected_guid(FMUS[which]))
 
 
 def _overrides(items: list[str]) -> dict[str, float]:

@@ -38,7 +38,7 @@ class LogRecord:
 class FmuFile:
     """``path`` read (modelDescription) and extracted once; ``instantiate`` makes instances."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, expected_guid: str | None = None) -> None:
         self.path = Path(path)
         if not self.path.is_file():
             raise FmuError(f"FMU file {str(self.path)!r} does not exist")
@@ -50,6 +50,9 @@ class FmuFile:
             raise FmuError(f"{self.path}: not a Co-Simulation FMU")
         self.model_identifier = self.model_description.coSimulation.modelIdentifier
         self.guid = self.model_description.guid
+        if expected_guid is not None and self.guid != expected_guid:
+            raise FmuError(f"{self.path}: GUID {self.guid} differs from {expected_guid}, the GUID of the "
+                           f"{self.model_identifier} built from these sources (stale FMU? run `ballscrew build`)")
         self.variables: dict[str, ScalarVariable] = {v.name: v for v in self.model_description.modelVariables}
         self.unzip_dir = Path(extract(str(self.path)))
 

@@ -63,12 +63,22 @@ def _copy_package(src: Path, dest: Path) -> None:
     shutil.copytree(src, dest, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
 
 
-def _source_digest(paths: list[Path]) -> str:
+def _source_digest() -> str:
+    """SHA-256 over the bundled sources (slave framework, slaves and ``model``), names included."""
     digest = hashlib.sha256()
-    for path in sorted(paths):
-        digest.update(path.name.encode())
-        digest.update(path.read_bytes())
+    for root in (SLAVES, MODEL):
+        for path in sorted(root.rglob("*.py")):
+            digest.update(f"{root.name}/{path.relative_to(root)}".encode())
+            digest.update(path.read_bytes())
     return digest.hexdigest()
+
+
+def expected_guid(spec: FmuSpec, version: str | None = None) -> str:
+    """The GUID a build of ``spec`` from the current sources gets (reproducible builds: the same
+    sources and version always give the same GUID, so a stale FMU can be recognized)."""
+    version = version or project_version()
+    return str(uuid.uuid5(uuid.NAMESPACE_URL,
+                          f"ballscrew-cosim/{spec.model_identifier}/{version}/{_source_digest()}"))
 
 
 def build_fmu(spec: FmuSpec, out_dir: Path, version: str | None = None) -> Path:
@@ -94,13 +104,11 @@ def build_fmu(spec: FmuSpec, out_dir: Path, version: str | None = None) -> Path:
             for name in [m for m in sys.modules if m == package or m.startswith(package + ".")
                          or m == script.stem]:
                 del sys.modules[name]
-        guid = uuid.uuid5(uuid.NAMESPACE_URL, f"ballscrew-cosim/{spec.model_identifier}/{version}/"
-                          + _source_digest(list(pkg_dir.rglob("*.py"))))
-    _set_guid(Path(fmu), guid)
+    _set_guid(Path(fmu), expected_guid(spec, version))
     return Path(fmu)
 
 
-def _set_guid(fmu: Path, guid: uuid.UUID) -> None:
+def _set_guid(fmu: Path, guid: str) -> None:
     """Replace pythonfmu's random build-time GUID with one derived from the bundled sources, so
     that the same sources always give the same GUID (reproducible builds, stable SSP references)."""
     with zipfile.ZipFile(fmu) as zin:
@@ -110,7 +118,7 @@ def _set_guid(fmu: Path, guid: uuid.UUID) -> None:
             if info.filename == "modelDescription.xml":
                 text = data.decode("utf-8")
                 start = text.index('guid="') + len('guid="')
-                data = (text[:start] + str(guid) + text[text.index('"', start):]).encode("utf-8")
+                data = (text[:start] + guid + text[text.index('"', start):]).encode("utf-8")
             zout.writestr(info, data)
 
 

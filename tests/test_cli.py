@@ -66,3 +66,31 @@ def test_build_command(tmp_path):
     run = ballscrew("build", "--out", str(tmp_path))
     assert run.returncode == 0, run.stderr
     assert {p.name for p in tmp_path.iterdir()} == {"BallScrewPlant.fmu", "BallScrewController.fmu"}
+
+
+def _rewrite(src, dest, edit):
+    import zipfile
+
+    with zipfile.ZipFile(src) as z:
+        items = [(info, z.read(info)) for info in z.infolist()]
+    with zipfile.ZipFile(dest, "w") as z:
+        for info, data in items:
+            z.writestr(info, edit(info.filename, data))
+
+
+def test_corrupted_fmu_one_line_exit_2(fmu_dir, tmp_path):
+    bad = tmp_path / "corrupt.fmu"
+    bad.write_bytes((fmu_dir / "BallScrewPlant.fmu").read_bytes()[:4000])
+    run = ballscrew("run", "--plant", str(bad), "--out", str(tmp_path / "x.csv"),
+                    "--controller-fmu", str(fmu_dir / "BallScrewController.fmu"))
+    assert run.returncode == 2 and run.stderr.strip() == f"ballscrew: error: {bad}: not a valid FMU (File is not a zip file)"
+
+
+def test_fmu_with_another_guid_one_line_exit_2(fmu_dir, tmp_path):
+    other = tmp_path / "other.fmu"
+    _rewrite(fmu_dir / "BallScrewPlant.fmu", other,
+             lambda name, data: data.replace(b'guid="', b'guid="0', 1) if name == "modelDescription.xml" else data)
+    run = ballscrew("run", "--plant", str(other), "--out", str(tmp_path / "x.csv"),
+                    "--controller-fmu", str(fmu_dir / "BallScrewController.fmu"))
+    assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1
+    assert "differs from" in run.stderr and "stale FMU? run `ballscrew build`" in run.stderr

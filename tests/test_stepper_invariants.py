@@ -50,8 +50,8 @@ def _log_uniform(lo: float, hi: float):
 params_strategy = st.builds(
     PlantParams,
     J=_log_uniform(1e-5, 1e-2),
-    B=st.one_of(st.just(0.0), st.floats(0.0, 1.0)),
-    Br=st.one_of(st.just(0.0), st.floats(0.0, 50.0)),
+    B=st.one_of(st.just(0.0), _log_uniform(1e-4, 1.0)),
+    Br=st.one_of(st.just(0.0), _log_uniform(1e-4, 50.0)),
     Kr=_log_uniform(0.1, 1e3),
     theta0=_log_uniform(1e-8, 1e-3),
     A=st.floats(0.0, 0.5),
@@ -71,21 +71,35 @@ def torque_sequences(draw, P: PlantParams, min_size: int, max_size: int) -> list
 
 
 @st.composite
+def initial_states(draw, P: PlantParams) -> PlantState:
+    """Rest, or a consistent state with ``|omega|`` up to 10 x ``theta0*sqrt(K/J)``: stick with any
+    ``|p| <= theta0`` and velocity, or slip at ``p = mode*theta0`` moving in the slip direction."""
+    mode = draw(st.sampled_from([None, Mode.STICK, Mode.SLIP_POS, Mode.SLIP_NEG]))
+    if mode is None:
+        return PlantState()
+    omega = draw(st.floats(-10.0, 10.0)) * P.theta0 * math.sqrt(P.K / P.J)
+    if mode == Mode.STICK:
+        p = draw(st.one_of(st.floats(-1.0, 1.0), st.sampled_from([-1.0, 1.0]))) * P.theta0
+        return PlantState(0.0, omega, p, mode)
+    return PlantState(0.0, mode * abs(omega), mode * P.theta0, mode)
+
+
+@st.composite
 def scenarios(draw):
     P = draw(params_strategy)
-    return P, draw(torque_sequences(P, 5, 60)), draw(step_strategy)
+    return P, draw(initial_states(P)), draw(torque_sequences(P, 5, 60)), draw(step_strategy)
 
 
-def _run(P: PlantParams, torques, h: float) -> list[PlantState]:
+def _run(P: PlantParams, start: PlantState, torques, h: float) -> list[PlantState]:
     plant = Plant(P)
-    states = [PlantState()]
+    states = [start]
     for u in torques:
         states.append(plant.advance(states[-1], u, h))
     return states
 
 
 def _dissipated(P: PlantParams, torques, states) -> tuple[np.ndarray, float]:
-    """``D_k = W_k - E_k`` for k = 0..n and the scale ``max(sum |u*dtheta|, max E)`` of the balance."""
+    """``D_k = W_k - (E_k - E_0)`` for k = 0..n and the scale ``max(sum |u*dtheta|, max E)``."""
     theta = np.array([s.theta for s in states])
     omega = np.array([s.omega for s in states])
     p = np.array([s.p for s in states])
@@ -93,15 +107,15 @@ def _dissipated(P: PlantParams, torques, states) -> tuple[np.ndarray, float]:
     work = np.concatenate(([0.0], np.cumsum(increments)))
     stored = 0.5 * P.J * omega ** 2 + 0.5 * P.K * p ** 2
     scale = max(float(np.sum(np.abs(increments))), float(np.max(stored)))
-    return work - stored, scale
+    return work - (stored - stored[0]), scale
 
 
 @HYPOTHESIS
 @given(scenarios())
 def test_state_invariants_and_energy_balance(scenario):
-    P, torques, h = scenario
+    P, start, torques, h = scenario
     plant = Plant(P)
-    states = _run(P, torques, h)
+    states = _run(P, start, torques, h)
     for k, s in enumerate(states):
         where = f"after step {k}: {s}"
         assert all(math.isfinite(x) for x in (s.theta, s.omega, s.p)), where
@@ -119,17 +133,16 @@ def test_state_invariants_and_energy_balance(scenario):
 @st.composite
 def split_scenarios(draw):
     P = draw(params_strategy)
-    prefix = draw(torque_sequences(P, 0, 20))
-    return (P, prefix, draw(step_strategy), draw(torque_sequences(P, 1, 1))[0], draw(step_strategy),
+    return (P, draw(initial_states(P)), draw(torque_sequences(P, 0, 20)), draw(step_strategy), draw(torque_sequences(P, 1, 1))[0], draw(step_strategy),
             draw(st.integers(2, 7)))
 
 
 @HYPOTHESIS
 @given(split_scenarios())
 def test_one_step_equals_n_substeps(scenario):
-    P, prefix, h_prefix, u, h, n = scenario
+    P, initial, prefix, h_prefix, u, h, n = scenario
     plant = Plant(P)
-    start = _run(P, prefix, h_prefix)[-1]
+    start = _run(P, initial, prefix, h_prefix)[-1]
     one = plant.advance(start, u, h)
     split = start
     for _ in range(n):
@@ -155,7 +168,7 @@ def test_dissipation_matches_reference(name):
     torques = [m * P.breakaway_torque for m in multiples]
     ref = simulate(P.as_dict(), torques, h)
     assert ref["switches"][-1] >= 2, f"the sequence switched only {ref['switches'][-1]} times"
-    D, _ = _dissipated(P, torques, _run(P, torques, h))
+    D, _ = _dissipated(P, torques, _run(P, PlantState(), torques, h))
     err = np.max(np.abs(D - ref["dissipated"]))
     assert err <= DISSIPATION_TOL * np.max(np.abs(ref["work"])), (
         f"dissipated energy differs by {err:.3e} J, max |work| {np.max(np.abs(ref['work'])):.3e} J")
