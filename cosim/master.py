@@ -2,8 +2,9 @@
 
 One readable loop in the manner of fmpy's ``simulation.py``, on fmpy's low-level ``FMU2Slave``:
 fmpy loads, instantiates and initializes; the loop itself calls the fmi2 functions directly with
-value references batched per FMU and preallocated ctypes buffers (one ``fmi2SetReal``, one
-``fmi2DoStep`` and one ``fmi2GetReal`` per FMU and step).
+value references batched per FMU and preallocated ctypes buffers: one ``fmi2SetReal``, one
+``fmi2DoStep`` and one ``fmi2GetReal`` per FMU and step. An input whose sources are consecutive
+outputs of one FMU is passed to ``fmi2SetReal`` as a pointer into that FMU's output buffer (no copy).
 
 Ordering, at the communication point ``t_k``:
 
@@ -26,6 +27,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from enum import Enum
+from functools import partial
 from typing import Callable, Iterable
 
 import numpy as np
@@ -43,7 +45,7 @@ class Algorithm(str, Enum):
 
 
 class CosimError(Exception):
-    """A failed FMI call during a run: names the FMU instance, the call and the simulation time."""
+    """A failed FMI call before the steps (start values, initialization): names FMU, call and time."""
 
 
 @dataclass(frozen=True)
@@ -76,40 +78,6 @@ def _split(path: str) -> tuple[str, str]:
     return instance, variable
 
 
-class _Port:
-    """Batched value references and preallocated buffers of one FMU instance."""
-
-    def __init__(self, inst: Instance, inputs: list[str], real_outputs: list[str], bool_outputs: list[str]):
-        self.inst = inst
-        s = inst.slave
-        self.component = s.component
-        self.do_step = s._functions["fmi2DoStep"]
-        self.set_real = s._functions["fmi2SetReal"]
-        self.get_real = s._functions["fmi2GetReal"]
-        self.get_boolean = s._functions["fmi2GetBoolean"]
-        self.n_in, self.n_out, self.n_bool = len(inputs), len(real_outputs), len(bool_outputs)
-        self.vr_in = (fmi2ValueReference * self.n_in)(*[inst.vr(n) for n in inputs])
-        self.val_in = (fmi2Real * self.n_in)()
-        self.vr_out = (fmi2ValueReference * self.n_out)(*[inst.vr(n) for n in real_outputs])
-        self.val_out = (fmi2Real * self.n_out)()
-        self.vr_bool = (fmi2ValueReference * self.n_bool)(*[inst.vr(n) for n in bool_outputs])
-        self.val_bool = (fmi2Boolean * self.n_bool)()
-        self.name = inst.name
-        self.out_index = {name: j for j, name in enumerate(real_outputs)}
-        self.sources: list[tuple[ctypes.Array, int]] = []  # (source output buffer, index) per input
-
-    def set_inputs(self) -> None:
-        if self.n_in:
-            val = self.val_in
-            for j, (buffer, index) in enumerate(self.sources):
-                val[j] = buffer[index]
-            _check(self.set_real(self.component, self.vr_in, self.n_in, val))
-
-    def get_outputs(self) -> None:
-        if self.n_out:
-            _check(self.get_real(self.component, self.vr_out, self.n_out, self.val_out))
-
-
 class Master:
     """Fixed-step co-simulation of ``components`` joined by ``connections`` (``"a.y" -> "b.u"``)."""
 
@@ -138,9 +106,10 @@ class Master:
                 raise FmuError(f"connection {si}.{sv} -> {di}.{dv}: only Real connections are supported "
                                f"(got {stype} -> {dtype})")
         self.start_values = {self._variable(k, None): v for k, v in (start_values or {}).items()}
+        for (instance, variable), value in self.start_values.items():
+            _as(self._type(instance, variable), instance, variable, value)
         self.record = [self._variable(r, "output") for r in record]
 
-    # -- checks before any simulation ------------------------------------------------------------------
     def _variable(self, path: str, causality: str | None) -> tuple[str, str]:
         instance, variable = _split(path)
         if instance not in self.by_name:
@@ -157,7 +126,6 @@ class Master:
     def _type(self, instance: str, variable: str) -> str:
         return self.by_name[instance].fmu.variable(variable).type
 
-    # -- the run ---------------------------------------------------------------------------------------
     def run(self, stop_time: float, start_time: float = 0.0,
             progress: Callable[[int], None] | None = None) -> Result:
         """Simulate ``[start_time, stop_time]``; ``progress(n)`` is told every ~1 % of the steps.
@@ -171,79 +139,51 @@ class Master:
             session.close()
         return session.result()
 
-    def start(self, stop_time: float, start_time: float = 0.0) -> "Session":
-        """Instantiate and initialize every FMU: a :class:`Session` to step, save and restore."""
-        return Session(self, start_time, stop_time)
+    def start(self, stop_time: float, start_time: float = 0.0,
+              reuse: dict[str, Instance] | None = None) -> "Session":
+        """Instantiate (or, with ``reuse``, reset) and initialize every FMU: a :class:`Session`."""
+        return Session(self, start_time, stop_time, reuse)
 
-    def _initialize(self, instances: dict[str, Instance], start_time: float, stop_time: float) -> None:
-        """setupExperiment, enterInitializationMode, start values, exitInitializationMode; a refused
-        value or initialization raises ``CosimError`` (nothing has been simulated yet)."""
-        for name, inst in instances.items():
-            inst.slave.setupExperiment(startTime=start_time, stopTime=stop_time)
-            inst.slave.enterInitializationMode()
-        for (instance, variable), value in self.start_values.items():
-            inst, vtype = instances[instance], self._type(instance, variable)
-            setter = {"Real": inst.slave.setReal, "Integer": inst.slave.setInteger,
-                      "Boolean": inst.slave.setBoolean}[vtype]
-            try:
-                setter([inst.vr(variable)], [_as(vtype, instance, variable, value)])
-            except FMICallException as exc:
-                raise CosimError(f"{instance}: setting {variable} = {value!r} failed at t = {start_time:.9g} s "
-                                 f"(status {STATUS[exc.status]}); log: {inst.last_message()}") from None
-        for name, inst in instances.items():
-            try:
-                inst.slave.exitInitializationMode()
-            except FMICallException as exc:
-                raise CosimError(f"{name}: fmi2ExitInitializationMode failed at t = {start_time:.9g} s "
-                                 f"(status {STATUS[exc.status]}); log: {inst.last_message()}") from None
 
-    def _ports(self, instances, real_fields, bool_fields) -> dict[str, _Port]:
-        """One port per instance: its connected inputs, and the Real outputs that are connected or
-        recorded, each input pointing at its source's output buffer."""
-        inputs = {c.name: [] for c in self.components}
-        outputs = {c.name: [] for c in self.components}
-        for (si, sv), (di, dv) in self.connections:
-            inputs[di].append((si, sv, dv))
-            if sv not in outputs[si]:
-                outputs[si].append(sv)
-        for i, v in real_fields:
-            if v not in outputs[i]:
-                outputs[i].append(v)
-        ports = {name: _Port(instances[name], [dv for _, _, dv in inputs[name]], outputs[name],
-                             [v for i, v in bool_fields if i == name]) for name in instances}
-        for name, port in ports.items():
-            port.sources = [(ports[si].val_out, ports[si].out_index[sv]) for si, sv, _ in inputs[name]]
-        return ports
+class _Port:
+    """One FMU instance in the loop: its fmi2 functions, value references and buffers."""
 
-    def _exchange_initial(self, order: list[_Port]) -> None:
-        for port in order:
-            port.get_outputs()
-        gauss_seidel = self.algorithm is Algorithm.GAUSS_SEIDEL
-        for _ in range(len(order) if gauss_seidel else 1):
-            for port in order:
-                port.set_inputs()
-                if gauss_seidel:
-                    port.get_outputs()
+    def __init__(self, inst: Instance, inputs: list[str], real_outputs: list[str], bool_outputs: list[str]):
+        s = inst.slave
+        self.inst, self.name, self.component = inst, inst.name, s.component
+        self.do_step = s._functions["fmi2DoStep"]
+        self.set_real = s._functions["fmi2SetReal"]
+        self.get_real = s._functions["fmi2GetReal"]
+        self.get_boolean = s._functions["fmi2GetBoolean"]
+        self.n_in, self.n_out, self.n_bool = len(inputs), len(real_outputs), len(bool_outputs)
+        self.vr_in = (fmi2ValueReference * self.n_in)(*[inst.vr(n) for n in inputs])
+        self.val_in = (fmi2Real * self.n_in)()
+        self.vr_out = (fmi2ValueReference * self.n_out)(*[inst.vr(n) for n in real_outputs])
+        self.val_out = (fmi2Real * self.n_out)()
+        self.vr_bool = (fmi2ValueReference * self.n_bool)(*[inst.vr(n) for n in bool_outputs])
+        self.val_bool = (fmi2Boolean * self.n_bool)()
+        self.out_index = {name: j for j, name in enumerate(real_outputs)}
+        self.copies: list[tuple[int, ctypes.Array, int]] = []  # (input j, source buffer, index)
+        self.in_pointer = self.val_in  # what fmi2SetReal reads: val_in, or a source's buffer (no copy)
 
-    @staticmethod
-    def _recorder(ports, real_fields, bool_fields, data):
-        real_sources = [(ports[i].val_out, ports[i].out_index[v]) for i, v in real_fields]
-        bool_ports = [ports[c] for c in dict.fromkeys(i for i, _ in bool_fields)]
-        columns = [data[name] for name in data.dtype.names[1:]]
-        time_column = data["time"]
+    def connect(self, sources: list[tuple["_Port", int]]) -> None:
+        """Inputs from ``(source port, output index)``; consecutive outputs of one port are not copied."""
+        if not sources:
+            return
+        first_port, first = sources[0]
+        if all(p is first_port and i == first + j for j, (p, i) in enumerate(sources)):
+            self.in_pointer = ctypes.cast(ctypes.byref(first_port.val_out, first * ctypes.sizeof(fmi2Real)),
+                                          ctypes.POINTER(fmi2Real))
+        else:
+            self.copies = [(j, p.val_out, i) for j, (p, i) in enumerate(sources)]
 
-        def record(row: int, t: float) -> None:
-            time_column[row] = t
-            for column, (buffer, index) in zip(columns, real_sources):
-                column[row] = buffer[index]
-            j = len(real_sources)
-            for port in bool_ports:
-                _check(port.get_boolean(port.component, port.vr_bool, port.n_bool, port.val_bool))
-                for b in range(port.n_bool):
-                    columns[j][row] = bool(port.val_bool[b])
-                    j += 1
+    def set_inputs(self) -> int:
+        for j, buffer, index in self.copies:
+            self.val_in[j] = buffer[index]
+        return self.set_real(self.component, self.vr_in, self.n_in, self.in_pointer) if self.n_in else 0
 
-        return record
+    def get_outputs(self) -> int:
+        return self.get_real(self.component, self.vr_out, self.n_out, self.val_out) if self.n_out else 0
 
 
 @dataclass
@@ -256,101 +196,184 @@ class Snapshot:
     outputs: dict[str, list[float]]
 
 
+class _Failure(Exception):
+    def __init__(self, port: _Port, call: str, status: int) -> None:
+        super().__init__(port.name, call, status)
+        self.port, self.call, self.status = port, call, status
+
+
 class Session:
     """A running co-simulation: ``advance`` steps, ``save``/``restore`` roll every FMU back together."""
 
-    def __init__(self, master: Master, start_time: float, stop_time: float) -> None:
-        self.master, self.start_time = master, start_time
+    def __init__(self, master: Master, start_time: float, stop_time: float,
+                 reuse: dict[str, Instance] | None = None) -> None:
+        self.master, self.start_time, self.h = master, start_time, master.step
         self.total_steps = round((stop_time - start_time) / master.step)
         if self.total_steps < 1:
             raise FmuError(f"stop time {stop_time!r} gives no step of {master.step!r} s from {start_time!r}")
-        real_fields = [(i, v) for i, v in master.record if master._type(i, v) == "Real"]
-        bool_fields = [(i, v) for i, v in master.record if master._type(i, v) == "Boolean"]
-        dtype = [("time", "f8")] + [(f"{i}.{v}", "f8") for i, v in real_fields] + [
-            (f"{i}.{v}", "?") for i, v in bool_fields]
-        self.data = np.zeros(self.total_steps // master.record_every + 1, dtype=dtype)
-        self.instances: dict[str, Instance] = {}
-        self.logs: dict[str, list] = {}
         self.k, self.rows, self.error = 0, 0, None
-        self._where, self._call = "", "fmi2Instantiate"
+        self.logs: dict[str, list] = {}
+        self._owned = reuse is None
+        self.instances: dict[str, Instance] = {}
         try:
             for c in master.components:
-                self._where = c.name
-                self.instances[c.name] = c.fmu.instantiate(c.name)
-            master._initialize(self.instances, start_time, stop_time)
-            ports = master._ports(self.instances, real_fields, bool_fields)
-            self.order = [ports[c.name] for c in master.components]
-            self._call = "fmi2GetReal"
-            master._exchange_initial(self.order)
-            self._record = master._recorder(ports, real_fields, bool_fields, self.data)
-            self._record(0, start_time)
+                if reuse is None:
+                    self.instances[c.name] = c.fmu.instantiate(c.name)
+                else:
+                    self.instances[c.name] = reuse[c.name]
+                    reuse[c.name].log.clear()
+                    reuse[c.name].slave.reset()
+            self._initialize(stop_time)
+            self._build_ports()
+            self._exchange_initial()
+            self._record(0)
             self.rows = 1
-        except (FMICallException, _StatusError) as exc:
+        except _Failure as exc:
             self.close()
-            raise CosimError(self._describe(exc)) from None
+            raise CosimError(self._describe(exc, start_time)) from None
         except BaseException:
             self.close()
             raise
 
+    # -- set-up ------------------------------------------------------------------------------------
+    def _initialize(self, stop_time: float) -> None:
+        """setupExperiment, enterInitializationMode, start values, exitInitializationMode."""
+        m, t0 = self.master, self.start_time
+        for inst in self.instances.values():
+            inst.slave.setupExperiment(startTime=t0, stopTime=stop_time)
+            inst.slave.enterInitializationMode()
+        for (instance, variable), value in m.start_values.items():
+            inst, vtype = self.instances[instance], m._type(instance, variable)
+            setter = {"Real": inst.slave.setReal, "Integer": inst.slave.setInteger,
+                      "Boolean": inst.slave.setBoolean}[vtype]
+            try:
+                setter([inst.vr(variable)], [_as(vtype, instance, variable, value)])
+            except FMICallException as exc:
+                raise CosimError(f"{instance}: setting {variable} = {value!r} failed at t = {t0:.9g} s "
+                                 f"(status {STATUS[exc.status]}); log: {inst.last_message()}") from None
+        for name, inst in self.instances.items():
+            try:
+                inst.slave.exitInitializationMode()
+            except FMICallException as exc:
+                raise CosimError(f"{name}: fmi2ExitInitializationMode failed at t = {t0:.9g} s "
+                                 f"(status {STATUS[exc.status]}); log: {inst.last_message()}") from None
+
+    def _build_ports(self) -> None:
+        m = self.master
+        real_fields = [(i, v) for i, v in m.record if m._type(i, v) == "Real"]
+        bool_fields = [(i, v) for i, v in m.record if m._type(i, v) == "Boolean"]
+        inputs = {c.name: [] for c in m.components}
+        outputs = {c.name: [] for c in m.components}
+        for (si, sv), (di, dv) in m.connections:
+            inputs[di].append((si, sv, dv))
+            if sv not in outputs[si]:
+                outputs[si].append(sv)
+        for i, v in real_fields:
+            if v not in outputs[i]:
+                outputs[i].append(v)
+        ports = {c.name: _Port(self.instances[c.name], [dv for _, _, dv in inputs[c.name]], outputs[c.name],
+                               [v for i, v in bool_fields if i == c.name]) for c in m.components}
+        for name, port in ports.items():
+            port.connect([(ports[si], ports[si].out_index[sv]) for si, sv, _ in inputs[name]])
+        self.order = [ports[c.name] for c in m.components]
+        # recorded rows: raw copies of the ports' buffers, assembled into the structured array at the end
+        rows = self.total_steps // m.record_every + 1
+        self._row_steps = np.zeros(rows, dtype=np.int64)  # the step of each recorded row
+        self._raw = {p.name: np.zeros((rows, max(p.n_out, 1))) for p in self.order}
+        self._raw_bool = {p.name: np.zeros((rows, max(p.n_bool, 1)), dtype=np.int32) for p in self.order}
+        self._fields = ([(f"{i}.{v}", "f8", i, ports[i].out_index[v]) for i, v in real_fields]
+                        + [(f"{i}.{v}", "?", i, [b for b in ports[i].vr_bool].index(self.instances[i].vr(v)))
+                           for i, v in bool_fields])
+        recorded = {i for i, _ in real_fields}
+        self._recorded_ports = [(p, self._raw[p.name].ctypes.data, self._raw[p.name].strides[0])
+                                for p in self.order if p.name in recorded]
+        self._bool_ports = [(p, self._raw_bool[p.name].ctypes.data, self._raw_bool[p.name].strides[0])
+                            for p in self.order if p.n_bool]
+
+    def _exchange_initial(self) -> None:
+        gauss_seidel = self.master.algorithm is Algorithm.GAUSS_SEIDEL
+        for port in self.order:
+            _ok(port, "fmi2GetReal", port.get_outputs())
+        for _ in range(len(self.order) if gauss_seidel else 1):
+            for port in self.order:
+                _ok(port, "fmi2SetReal", port.set_inputs())
+                if gauss_seidel:
+                    _ok(port, "fmi2GetReal", port.get_outputs())
+
+    def _record(self, row: int) -> None:
+        for port, address, stride in self._recorded_ports:
+            ctypes.memmove(address + row * stride, port.val_out, stride)
+        for port, address, stride in self._bool_ports:
+            _ok(port, "fmi2GetBoolean", port.get_boolean(port.component, port.vr_bool, port.n_bool, port.val_bool))
+            ctypes.memmove(address + row * stride, port.val_bool, stride)
+
+    # -- stepping ------------------------------------------------------------------------------------
     @property
     def time(self) -> float:
-        return self.start_time + self.k * self.master.step
+        return self.start_time + self.k * self.h
 
     def advance(self, n: int, progress: Callable[[int], None] | None = None) -> bool:
         """Take up to ``n`` steps (not past the stop time); False if an FMU call failed (``error``)."""
         if self.error is not None:
             return False
-        master, order, h = self.master, self.order, self.master.step
-        every, start = master.record_every, self.start_time
-        last = min(self.total_steps, self.k + n)
-        report_every = max(1, self.total_steps // 100)
-        gauss_seidel = master.algorithm is Algorithm.GAUSS_SEIDEL
-        k = self.k
+        # per port, the three calls with their constant arguments bound (functools.partial is C)
+        plan = [(p, p.copies, p.val_in,
+                 partial(p.set_real, p.component, p.vr_in, p.n_in, p.in_pointer) if p.n_in else None,
+                 partial(p.do_step, p.component),
+                 partial(p.get_real, p.component, p.vr_out, p.n_out, p.val_out) if p.n_out else None)
+                for p in self.order]
+        start, h, every = self.start_time, self.h, self.master.record_every
+        record = self._record if self._recorded_ports or self._bool_ports else None
+        report_every = max(1, self.total_steps // 100) if progress is not None else 0
+        gauss_seidel = self.master.algorithm is Algorithm.GAUSS_SEIDEL
+        k, last, rows, row_steps = self.k, min(self.total_steps, self.k + n), self.rows, self._row_steps
         try:
             while k < last:
                 t = start + k * h
                 if gauss_seidel:
-                    for port in order:
-                        self._where = port.name
-                        self._call = "fmi2SetReal"
-                        port.set_inputs()
-                        self._call = "fmi2DoStep"
-                        _check(port.do_step(port.component, t, h, 1))
-                        self._call = "fmi2GetReal"
-                        port.get_outputs()
+                    for port, copies, val_in, set_in, step, get_out in plan:
+                        for j, buffer, index in copies:
+                            val_in[j] = buffer[index]
+                        if set_in is not None and (status := set_in()) > 1:
+                            raise _Failure(port, "fmi2SetReal", status)
+                        if (status := step(t, h, 1)) > 1:
+                            raise _Failure(port, "fmi2DoStep", status)
+                        if get_out is not None and (status := get_out()) > 1:
+                            raise _Failure(port, "fmi2GetReal", status)
                 else:
-                    self._call = "fmi2SetReal"
-                    for port in order:
-                        self._where = port.name
-                        port.set_inputs()
-                    self._call = "fmi2DoStep"
-                    for port in order:
-                        self._where = port.name
-                        _check(port.do_step(port.component, t, h, 1))
-                    self._call = "fmi2GetReal"
-                    for port in order:
-                        self._where = port.name
-                        port.get_outputs()
+                    for port, copies, val_in, set_in, step, get_out in plan:
+                        for j, buffer, index in copies:
+                            val_in[j] = buffer[index]
+                        if set_in is not None and (status := set_in()) > 1:
+                            raise _Failure(port, "fmi2SetReal", status)
+                    for port, copies, val_in, set_in, step, get_out in plan:
+                        if (status := step(t, h, 1)) > 1:
+                            raise _Failure(port, "fmi2DoStep", status)
+                    for port, copies, val_in, set_in, step, get_out in plan:
+                        if get_out is not None and (status := get_out()) > 1:
+                            raise _Failure(port, "fmi2GetReal", status)
                 k += 1
-                self.k = k
                 if k % every == 0:
-                    self._call = "fmi2GetBoolean"
-                    self._record(self.rows, start + k * h)
-                    self.rows += 1
-                if progress is not None and k % report_every == 0:
+                    row_steps[rows] = k
+                    if record is not None:
+                        record(rows)
+                    rows += 1
+                if report_every and k % report_every == 0:
                     progress(report_every)
-        except (FMICallException, _StatusError) as exc:
-            self.error = self._describe(exc)
+        except _Failure as exc:
+            self.error = self._describe(exc, start + k * h)
             return False
+        finally:
+            self.k, self.rows = k, rows
         return True
 
-    def _describe(self, exc: Exception) -> str:
-        failing = self.instances.get(self._where)
-        detail = f"; log: {failing.last_message()}" if failing is not None and failing.log else ""
-        status = getattr(exc, "status", None)
-        status_text = STATUS[status] if isinstance(status, int) and 0 <= status < len(STATUS) else status
-        return f"{self._where}: {self._call} failed at t = {self.time:.9g} s (status {status_text}){detail}"
+    def _describe(self, exc: _Failure, t: float) -> str:
+        inst = exc.port.inst
+        detail = f"; log: {inst.last_message()}" if inst.log else ""
+        status = STATUS[exc.status] if 0 <= exc.status < len(STATUS) else exc.status
+        return f"{exc.port.name}: {exc.call} failed at t = {t:.9g} s (status {status}){detail}"
 
+    # -- rollback ------------------------------------------------------------------------------------
     def save(self) -> Snapshot:
         """The FMU state of every instance (fmi2GetFMUstate) and the master's buffers."""
         return Snapshot(self.k, self.rows, {p.name: p.inst.slave.getFMUstate() for p in self.order},
@@ -377,42 +400,50 @@ class Session:
 
     def deserialize(self, data: bytes) -> Snapshot:
         """A snapshot of this session's FMUs from :meth:`serialize`'s bytes (any session of the same
-        system); restoring it continues the saved run. Recorded rows restart after the current ones."""
+        system); restoring it continues the saved run. Recorded rows continue after the current ones."""
         saved = json.loads(data.decode("utf-8"))
         states = {p.name: p.inst.slave.deSerializeFMUstate(base64.b64decode(saved["states"][p.name]))
                   for p in self.order}
         return Snapshot(saved["step"], self.rows, states, saved["outputs"])
 
+    # -- results -------------------------------------------------------------------------------------
     def result(self) -> Result:
-        return Result(self.data[:self.rows].copy(), self.k, self.error, self.logs)
+        rows = self.rows
+        data = np.zeros(rows, dtype=[("time", "f8")] + [(name, kind) for name, kind, _, _ in self._fields])
+        data["time"] = self.start_time + self._row_steps[:rows] * self.h
+        for name, kind, instance, index in self._fields:
+            raw = self._raw[instance] if kind == "f8" else self._raw_bool[instance]
+            data[name] = raw[:rows, index]
+        return Result(data, self.k, self.error, self.logs or {n: list(i.log) for n, i in self.instances.items()})
 
     def close(self) -> None:
-        """Terminate and free every instance (once); the logs are kept."""
-        self.logs = {name: list(inst.log) for name, inst in self.instances.items()}
+        """Terminate and free every instance this session created (once); the logs are kept."""
+        if self.instances:
+            self.logs = {name: list(inst.log) for name, inst in self.instances.items()}
         for inst in self.instances.values():
-            _terminate_and_free(inst)
+            try:
+                inst.slave.terminate()
+            except FMICallException:
+                pass  # the error that stopped the run was reported; free the instance regardless
+            if self._owned:
+                inst.free()
         self.instances = {}
 
 
-class _StatusError(Exception):
-    """A raw fmi2 call in the loop returned a status above fmi2Warning."""
-
-    def __init__(self, status: int) -> None:
-        super().__init__(status)
-        self.status = status
-
-
-def _check(status: int) -> None:
-    if status > 1:
-        raise _StatusError(status)
+def _ok(port: _Port, call: str, status: int) -> None:
+    if status > 1:  # above fmi2Warning
+        raise _Failure(port, call, status)
 
 
 def _as(vtype: str, instance: str, variable: str, value):
+    """``value`` as the FMI type of the variable; ``FmuError`` naming it if it cannot be."""
     try:
         if vtype == "Real":
+            if isinstance(value, bool):
+                raise TypeError
             return float(value)
         if vtype == "Integer":
-            if isinstance(value, float) and not value.is_integer():
+            if isinstance(value, bool) or (isinstance(value, float) and not value.is_integer()):
                 raise ValueError
             return int(value)
         if isinstance(value, str):
@@ -421,14 +452,8 @@ def _as(vtype: str, instance: str, variable: str, value):
             if value.lower() in ("false", "0"):
                 return False
             raise ValueError
+        if value not in (0, 1, True, False):
+            raise ValueError
         return bool(value)
     except (TypeError, ValueError):
         raise FmuError(f"{instance}.{variable} = {value!r} is not a valid {vtype}") from None
-
-
-def _terminate_and_free(inst: Instance) -> None:
-    try:
-        inst.slave.terminate()
-    except FMICallException:
-        pass  # the instance is freed regardless; the error that stopped the run was reported
-    inst.free()

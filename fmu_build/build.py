@@ -53,6 +53,8 @@ FMUS: dict[str, FmuSpec] = {
     "plant": FmuSpec("BallScrewPlant", "plant", "BallScrewPlantSlave"),
     "controller": FmuSpec("BallScrewController", "controller", "BallScrewControllerSlave"),
 }
+#: Built on demand by the benchmark only (not part of ``make fmu``).
+PASSTHROUGH = FmuSpec("Passthrough", "passthrough", "PassthroughSlave")
 
 
 def project_version() -> str:
