@@ -109,6 +109,7 @@ class RunMetrics:
     rise_time: float | None  # first time x >= 90 % of max x_ref, from the trajectory start [s]
     rise_time_ref: float  # the reference's own 90 % time [s]
     overshoot: float  # (max x - max x_ref) / amplitude
+    peak: float  # max x / amplitude
     stick_fraction: float
     switches: int
     completed: bool
@@ -185,7 +186,8 @@ def run_metrics(rows: np.ndarray, amplitude: float, error: str | None) -> RunMet
     amp = abs(amplitude)
     finite = len(rows) > 0 and all(np.all(np.isfinite(rows[n])) for n in rows.dtype.names)
     if len(rows):
-        m = metrics(rows)
+        with np.errstate(all="ignore"):
+            m = metrics(rows)
         rms, mx, stick, switches = m.rms_error, m.max_error, m.stick_fraction, m.switches
     else:
         rms = mx = math.inf
@@ -195,10 +197,11 @@ def run_metrics(rows: np.ndarray, amplitude: float, error: str | None) -> RunMet
     rise = _first_time(t, x, level)
     rise_ref = _first_time(t, xr, level)
     overshoot = (float(np.max(x)) - float(np.max(xr))) / amp if len(rows) else math.nan
+    peak = float(np.max(x)) / amp if len(rows) else math.nan
     diverged = error is not None or not finite or not (mx <= DIVERGENCE_FACTOR * amp)
     final_w = tuple(float(rows[f"w{i}"][-1]) for i in range(4)) if len(rows) else (math.nan,) * 4
     return RunMetrics(rms, mx, rms / amp, mx / amp, rise, rise_ref if rise_ref is not None else math.nan,
-                      overshoot, stick, switches, error is None, diverged, final_w)
+                      overshoot, peak, stick, switches, error is None, diverged, final_w)
 
 
 def _first_time(t: np.ndarray, y: np.ndarray, level: float) -> float | None:
@@ -261,7 +264,8 @@ def judge_claims(name: str, runs: dict[str, Run]) -> list[Claim]:
     different = (r1 > RATIO_DIFFERENT or r1 < 1 / RATIO_DIFFERENT) and not _same(p400.nrms, p25.nrms)
     claims.append(Claim(1, CLAIM_TEXT[1], name, bool(different and not (p25.diverged or p400.diverged)),
                         {"nrms_pi_25": p25.nrms, "nrms_pi_400": p400.nrms, "R1": r1,
-                         "nmax_pi_25": p25.nmax, "nmax_pi_400": p400.nmax,
+                         "nmax_pi_25": p25.nmax, "nmax_pi_400": p400.nmax, "peak_pi_25": p25.peak,
+                         "peak_pi_400": p400.peak,
                          "shape_difference": shape_difference(runs["pi_25"].rows, runs["pi125_400"].rows)},
                         CRITERIA[1]))
 
@@ -506,11 +510,12 @@ def draw_figures(p: PresetResult, out: Path) -> list[Path]:
         fig, ax = plt.subplots(figsize=(8, 4.8))
         ref = r[keys[0]].rows
         ax.plot(ref["time"], ref["x_ref"] * NM, "k--", lw=1.4, label="desired path")
-        styles = ("C0", "C1", "C2", "0.55")
-        for key, color in zip(keys, styles):
+        styles = (dict(color="C0", lw=1.3), dict(color="C1", lw=2.8, alpha=0.6), dict(color="C2", lw=1.3),
+                  dict(color="0.45", lw=1.0, ls=":"))
+        for key, style in zip(keys, styles):
             run = r[key]
-            ax.plot(run.rows["time"], run.rows["x"] * NM, color=color, lw=1.2 if color != "0.55" else 0.9,
-                    ls="-" if color != "0.55" else ":", label=run.label + (" [diverged]" if run.metrics.diverged else ""))
+            ax.plot(run.rows["time"], _clip(run.rows["x"], amp_nm * 1e-9) * NM, **style,
+                    label=run.label + (" [diverged]" if run.metrics.diverged else ""))
         ax.set_xlabel("time [s]")
         ax.set_ylabel("nut displacement [nm]")
         ax.set_title(f"Figure {fig_no}: responses to a maximum desired displacement of {amp_nm} nm, preset {name}")
@@ -542,7 +547,8 @@ def draw_figures(p: PresetResult, out: Path) -> list[Path]:
         ax.plot(ref["time"], ref["x_ref"] / np.max(ref["x_ref"]), "k--", lw=1.2, label="desired path")
         for key, color, amp_nm in ((k25, "C0", 25), (k400, "C3", 400)):
             rows = r[key].rows
-            ax.plot(rows["time"], rows["x"] / (amp_nm * 1e-9), color=color, lw=1.1, label=f"{amp_nm} nm")
+            ax.plot(rows["time"], _clip(rows["x"], amp_nm * 1e-9) / (amp_nm * 1e-9), color=color, lw=1.1,
+                    label=f"{amp_nm} nm" + (" [diverged]" if r[key].metrics.diverged else ""))
         ax.set_title(f"{title}, preset {name}", fontsize=10)
         ax.set_xlabel("time [s]")
         ax.grid(True, alpha=0.3)
@@ -553,15 +559,15 @@ def draw_figures(p: PresetResult, out: Path) -> list[Path]:
 
     # Rate sweep.
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    for amp, color in zip(AMPLITUDES, ("C0", "C3")):
+    for amp, color, y_div, marker in zip(AMPLITUDES, ("C0", "C3"), (1e3, 3e3), ("x", "+")):
         pts = [s for s in p.sweep if s.amplitude == amp]
         ok = [s for s in pts if not s.metrics.diverged]
         bad = [s for s in pts if s.metrics.diverged]
         ax.loglog([s.rate for s in ok], [100 * s.metrics.nrms for s in ok], "o-", color=color,
                   label=f"{amp * NM:g} nm")
         if bad:
-            ax.loglog([s.rate for s in bad], [100 * DIVERGENCE_FACTOR] * len(bad), "x", color=color, ms=10,
-                      mew=2, label=f"{amp * NM:g} nm diverged (plotted at {100 * DIVERGENCE_FACTOR:g} %)")
+            ax.loglog([s.rate for s in bad], [y_div] * len(bad), marker, color=color, ms=10,
+                      mew=2, label=f"{amp * NM:g} nm diverged (drawn at {y_div:g} %)")
     ax.axvline(p.rate, color="k", lw=1, ls="--", label=f"chosen rate {p.rate:.3g}")
     if p.rate_divergent is not None:
         ax.axvline(p.rate_divergent, color="C3", lw=1, ls=":", label=f"first divergence {p.rate_divergent:.3g}")
@@ -572,6 +578,12 @@ def draw_figures(p: PresetResult, out: Path) -> list[Path]:
     ax.legend(fontsize=8)
     save(fig, "sweep")
     return paths
+
+
+def _clip(y: np.ndarray, amplitude: float) -> np.ndarray:
+    """``y`` with the values of a diverged run beyond 100 x amplitude blanked (so the axes stay usable)."""
+    with np.errstate(all="ignore"):
+        return np.where(np.abs(y) < 100 * abs(amplitude), y, np.nan)
 
 
 def _limit(ax, ref_nm: np.ndarray) -> None:
@@ -585,8 +597,10 @@ def _sym(par: str) -> str:
 
 
 def _error_panel(ax, nominal: Run, poor: Run, par: str, amp_nm: int) -> None:
-    ax.plot(nominal.rows["time"], nominal.rows["error"] * NM, "C0", lw=1.1, label="nominal (design) plant")
-    ax.plot(poor.rows["time"], poor.rows["error"] * NM, "C3", lw=1.0, alpha=0.85,
+    amp = amp_nm * 1e-9
+    ax.plot(nominal.rows["time"], _clip(nominal.rows["error"], amp) * NM, "C0", lw=1.1,
+            label="nominal (design) plant")
+    ax.plot(poor.rows["time"], _clip(poor.rows["error"], amp) * NM, "C3", lw=1.0, alpha=0.85,
             label=f"plant {par} at {100 * POOR_FACTOR:g} %" + (" [diverged]" if poor.metrics.diverged else ""))
     ax.axhline(0.0, color="0.6", lw=0.6)
     ax.set_xlabel("time [s]")
@@ -656,6 +670,12 @@ def render_report(paper: PaperResult) -> str:
         "real, but G(s) = s/(a s^3 + b s^2 + (c + Kc) s + 1/tau) has relative degree 2, so it is not SPR "
         "(its phase goes to -180 deg); the argument does not hold, and the adaptive loop is stable only for "
         "small enough gains. The sweep below measures where it goes unstable.\n")
+    add(f"Sampling: over a communication step the torque is held (zero-order hold). While the plant slips "
+        f"(damping B only) the sampled proportional loop is stable only for about Kc < 2B/h "
+        f"({', '.join(f'{2 * get_preset(p.preset).B / paper.step:.4g} N.m/rad for `{p.preset}`' for p in paper.presets)} "
+        f"at h = {paper.step:g} s; poles of the ZOH-discretized J s^2 + B s + Kc: their product is about exp(-B h/J) + Kc h^2/(2J)); "
+        f"stick phases are damped by Br. High gains (the paper's Kc = 1800 and the re-tuning grid) therefore "
+        f"need a small step in a slip-dominated preset.\n")
     for p in paper.presets:
         L.extend(_preset_section(p, paper))
     add("## Files\n")
@@ -693,6 +713,71 @@ def _claim_numbers(c: Claim) -> str:
                           for p in POOR)
         parts.append(f"{a} nm: nominal {_pct(n[f'nrms_nominal_{a}'])}; {items}")
     return "; ".join(parts)
+
+
+def _why(c: Claim, p: PresetResult, step: float) -> str:
+    """What decides the verdict, from the runs' numbers (mechanisms stated only where the data show them)."""
+    d, m, n = get_preset(p.preset), {k: r.metrics for k, r in p.runs.items()}, c.numbers
+    travel = d.breakaway_travel * NM
+    in_stick_25 = m["aff_25"].switches == 0 and m["aff_25"].stick_fraction == 1.0
+    s = []
+    if c.number == 1:
+        if travel < 25:
+            s.append(f"The breakaway travel ({travel:.3g} nm) is far below both amplitudes: the friction is "
+                     f"mostly the constant Coulomb torque Kr*theta0 = {d.coulomb_torque:.3g} N.m, whose effect "
+                     f"relative to the move shrinks with the amplitude; that is what changes nRMS here, not a "
+                     f"change between micro- and macrodynamics.")
+        elif m["pi_25"].switches == 0:
+            s.append(f"At 25 nm the plant stays in stick, where a proportional loop settles at "
+                     f"Kc/(Kc + Kr(1+A)) = {KC_PAPER / (KC_PAPER + d.K):.2f} of the reference before the slow "
+                     f"integral (1/tau = {1 / TAU_PAPER:g} N.m/(rad.s)) catches up: the response peaks at "
+                     f"{_pct(n['peak_pi_25'])} of the amplitude. At 400 nm the breakaways "
+                     f"({m['pi125_400'].switches} switches) release the spring and the response peaks at "
+                     f"{_pct(n['peak_pi_400'])}: the responses differ in shape (shape difference "
+                     f"{_f(n['shape_difference'])}), but both are poor and the normalized RMS errors are close.")
+        if not c.holds:
+            s.append("By the RMS criterion fixed in advance the claim is not reproduced.")
+    elif c.number == 2:
+        for a, key in ((25, "ff_25"), (400, "ff_400")):
+            if not n[f"overshoots_{a}"]:
+                why = ""
+                if a == 25 and in_stick_25:
+                    why = (" (the plant stays in stick, where the Eq. 14 micro coefficients are the exact "
+                           "design model: the feedforward inverts the plant and the response follows the path)")
+                s.append(f"At {a} nm PI+FF does not overshoot by more than {100 * OVERSHOOT_MIN:g} % "
+                         f"({_pct(n[f'overshoot_ff_{a}'])}){why}.")
+            if not n[f"faster_{a}"]:
+                s.append(f"At {a} nm PI+FF is not much faster than the PI (lags {_f(n[f'lag_ff_{a}'])} s vs "
+                         f"{_f(n[f'lag_pi_{a}'])} s).")
+        if travel < 25 and n["overshoot_ff_25"] > OVERSHOOT_MIN:
+            s.append("At 25 nm the plant mostly slips (damping B only) while the feedforward uses the micro "
+                     "coefficients (w1 = B + Br): it over-drives the plant, the response leads the desired path "
+                     "and overshoots at the turn, as the paper describes.")
+        s.append(f"The paper's rise time of 0.1 s cannot be a 90 % time here (the reference itself needs "
+                 f"{_f(n['rise_ref_25'])} s); the lags are the comparable numbers.")
+    elif c.number == 3:
+        if m["aff_25"].nrms < EQUAL_FLOOR and in_stick_25:
+            s.append(f"At 25 nm the plant stays in stick and the PI+AFF error ({_pct(n['nrms_aff_25'])}) is only "
+                     f"the co-simulation's (the Eq. 14 feedforward of the exact design model inverts the stick "
+                     f"dynamics; the continuous loop's error is 0 and this one shrinks with the step); at 400 nm "
+                     f"every breakaway ({m['aff_400'].switches} switches) leaves an error burst "
+                     f"({_pct(n['nrms_aff_400'])}), so the ratio compares a breakaway error with about zero.")
+        s.append(f"PI+AFF against PI with the same gains: {_pct(n['nrms_aff_25'])} vs {_pct(m['pi_25'].nrms)} at "
+                 f"25 nm, {_pct(n['nrms_aff_400'])} vs {_pct(m['pi125_400'].nrms)} at 400 nm (shape difference "
+                 f"{_f(n['shape_difference'])} vs {_f(p.claims[0].numbers['shape_difference'])} for the PI).")
+    elif c.number == 4:
+        bad = [(p_, a) for a in (25, 400) for p_ in POOR if not n[f"ok_{p_}_{a}"]]
+        for p_, a in bad:
+            change_nm = abs(n[f"nrms_{p_}70_{a}"] - n[f"nrms_nominal_{a}"]) * a
+            s.append(f"{p_} at 70 %, {a} nm: nRMS {_pct(n[f'nrms_nominal_{a}'])} -> {_pct(n[f'nrms_{p_}70_{a}'])} "
+                     f"(RMS change {change_nm:.3g} nm).")
+        if any(a == 25 for _, a in bad) and m["aff_25"].nrms < EQUAL_FLOOR:
+            s.append("At 25 nm the nominal error is about zero (exact design model in stick), so any model "
+                     "error is a large relative change, although it stays a fraction of a nanometre.")
+        if travel < 25:
+            s.append(f"The plant is mostly past breakaway (travel {travel:.3g} nm), where Kr, theta0 and Br "
+                     f"only set a tiny Coulomb torque: the micro-model parameters hardly matter.")
+    return " ".join(s)
 
 
 def _preset_section(p: PresetResult, paper: PaperResult) -> list[str]:
@@ -758,7 +843,7 @@ def _preset_section(p: PresetResult, paper: PaperResult) -> list[str]:
     add("### Claims\n")
     for c in p.claims:
         add(f"* **Claim {c.number}** ({c.name}): {'**holds**' if c.holds else '**does not hold**'}. "
-            f"{_claim_numbers(c)}.")
+            f"{_claim_numbers(c)}. {_why(c, p, paper.step)}")
     add("")
     add("### Figures\n")
     for fig in p.figures:

@@ -276,10 +276,16 @@ def validate_ssp(path: Path) -> list[str]:
             schema = ssd_schema if name.endswith(".ssd") else ssv_schema if name.endswith(".ssv") else None
             if schema is None:
                 continue
-            for error in schema.iter_errors(z.read(name).decode("utf-8")):
-                problems.append(f"{name}: {error.reason} (at {error.path})")
+            try:
+                for error in schema.iter_errors(z.read(name).decode("utf-8")):
+                    problems.append(f"{name}: {error.reason} (at {error.path})")
+            except Exception as exc:  # not well-formed XML, not UTF-8
+                problems.append(f"{name}: cannot be read as XML ({exc})")
         for name in [n for n in names if n.endswith(".ssd")]:
-            root = ET.fromstring(z.read(name))
+            try:
+                root = ET.fromstring(z.read(name))
+            except ET.ParseError:
+                continue  # reported above
             for ref in root.iter():
                 source = ref.get("source")
                 if source is not None and ref.tag in (_q("ssd", "Component"), _q("ssd", "ParameterBinding")):

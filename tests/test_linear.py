@@ -15,6 +15,11 @@ mode grows like ``q*t``)::
 
 Coefficients whose exact value is below 1e-280 in magnitude are not compared; there
 ``|got| < 1e-270`` is required instead (they must underflow rather than blow up).
+
+``velocity_zeros(v0, dv0, t_end)`` is checked against the velocity ``vx*x0 + vv*v0 + vf*f``
+evaluated through ``response`` (itself verified above), with ``dv0 = (f - c*v0 - k*x0)/J``: the
+velocity must vanish at each returned zero to ``1e-9*max|v|``, and every sign change must lie within
+``1e-9*t_end`` of a returned zero.
 """
 import math
 import random
@@ -36,6 +41,10 @@ PRESET_TIMES = (1e-6, 1e-5, 1e-3, 1e-2, 0.1, 1.0)
 
 def _log_uniform(rng, lo, hi):
     return 10.0 ** rng.uniform(math.log10(lo), math.log10(hi))
+
+
+def _ids(cases):
+    return [f"case{i}" for i in range(len(cases))]
 
 
 def _exact_response(J, c, k, t):
@@ -88,6 +97,7 @@ def _preset_cases():
 
 
 def _check_response(J, c, k, t):
+    """All six coefficients against the reference, to the tolerance of the module docstring."""
     mode = LinearMode(J, c, k)
     got = mode.response(t)
     ref = _exact_response(J, c, k, t)
@@ -103,26 +113,25 @@ def _check_response(J, c, k, t):
     assert not failures, f"LinearMode({J!r}, {c!r}, {k!r}).response({t!r}): " + "; ".join(failures)
 
 
-def _ids(cases):
-    return [f"case{i}" for i in range(len(cases))]
-
-
 RANDOM_CASES = _random_cases(250, seed=1)
 NEAR_CRITICAL_CASES = _near_critical_cases(12, seed=2)
 
 
 @pytest.mark.parametrize("J, c, k, t", RANDOM_CASES, ids=_ids(RANDOM_CASES))
 def test_response_random(J, c, k, t):
+    """J in [1e-6, 10], c in {0} + [1e-6, 1e3], k in {0} + [1e-4, 1e4], t in [1e-7, 10] s."""
     _check_response(J, c, k, t)
 
 
 @pytest.mark.parametrize("J, c, k, t", NEAR_CRITICAL_CASES, ids=_ids(NEAR_CRITICAL_CASES))
 def test_response_near_critical_damping(J, c, k, t):
+    """c = 2*sqrt(J*k)*(1 + d), d in {0, +/-1e-12, +/-1e-6, +/-1e-3}."""
     _check_response(J, c, k, t)
 
 
 @pytest.mark.parametrize("J, c, k, t", _preset_cases())
 def test_response_presets(J, c, k, t):
+    """Stick (c = B + Br, k = Kr*(1+A)) and slip (c = B, k = 0) modes of both presets."""
     _check_response(J, c, k, t)
 
 
@@ -134,7 +143,7 @@ BISECTION_WIDTH = 1e-10  # sign changes found on the grid are narrowed to this *
 
 
 def _velocity(mode, x0, v0, f, t):
-    """``(v(t), |vx*x0| + |vv*v0| + |vf*f|, resolved)`` from ``response``.
+    """``(v(t), resolved)`` with ``v(t) = vx*x0 + vv*v0 + vf*f`` from ``response``.
 
     ``resolved`` is False where the sign of ``v`` is not determined by the coefficients' accuracy
     (``|v|`` below 10x the error bound ``1e-11*(1 + q*t)`` of the summed terms) or where a
@@ -145,7 +154,7 @@ def _velocity(mode, x0, v0, f, t):
     size = abs(r.vx * x0) + abs(r.vv * v0) + abs(r.vf * f)
     coefficients_normal = all(x == 0.0 or abs(x) >= UNDERFLOW_REF for x in (r.vx, r.vv, r.vf))
     resolved = coefficients_normal and abs(v) > 10.0 * REL_TOL * (1.0 + mode.q * t) * size
-    return v, size, resolved
+    return v, resolved
 
 
 def _sign_changes(mode, x0, v0, f, t_end):
@@ -155,7 +164,7 @@ def _sign_changes(mode, x0, v0, f, t_end):
     vmax = 0.0
     for i in range(GRID_POINTS + 1):
         t = t_end * i / GRID_POINTS
-        v, _, resolved = _velocity(mode, x0, v0, f, t)
+        v, resolved = _velocity(mode, x0, v0, f, t)
         vmax = max(vmax, abs(v))
         if resolved:
             points.append((t, v))
@@ -177,6 +186,8 @@ def _sign_changes(mode, x0, v0, f, t_end):
 
 
 def _check_velocity_zeros(J, c, k, x0, v0, f, t_end):
+    """``velocity_zeros(v0, dv0, t_end)`` with ``dv0 = (f - c*v0 - k*x0)/J`` against the velocity
+    evaluated through ``response`` (see ``test_velocity_zeros_random``)."""
     mode = LinearMode(J, c, k)
     dv0 = (f - c * v0 - k * x0) / J
     zeros = mode.velocity_zeros(v0, dv0, t_end)

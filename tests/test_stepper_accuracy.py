@@ -14,7 +14,7 @@ Profiles, with ``T`` the period chosen per ``h`` (table ``HORIZONS``):
 * ``sine`` / ``triangle``: amplitude 2.5 x the *dynamic* breakaway torque at ``w = 2*pi/T``,
   ``theta0*|K - J*w**2 + i*(B + Br)*w|``, the amplitude at which the steady stick response reaches
   ``|p| = theta0``. For slow torques this is the static breakaway torque; for fast ones the
-  microdynamic damping dominates (Table 1: 2.5 x static breakaway moves ``p`` by only ~6e-10 rad
+  microdynamic damping dominates (Table 1: 2.5 x static breakaway moves ``p`` by less than 5e-10 rad
   within 15 ms), and an amplitude of 2-3 x the static value would never leave stick.
 
 Sample ``k`` of the stepper is its state after ``k`` steps, with the boundary mode decision made

@@ -1,25 +1,30 @@
 """Invariants of the exact stepper :class:`model.plant.Plant`, property-based (hypothesis).
 
-Random parameter sets within the valid ranges (``J`` in [1e-5, 1e-2] kg.m2, ``B`` in [0, 1],
+Random parameter sets within the valid ranges (``J`` in [1e-5, 1e-2] kg.m2, ``B`` in [0, 1] and
 ``Br`` in [0, 50] N.m.s/rad, ``Kr`` in [0.1, 1e3] N.m/rad, ``theta0`` in [1e-8, 1e-3] rad, ``A`` in
-[0, 0.5]; log-uniform where the range spans decades), random torque sequences of 5-60 held values
-in +/-5 x the breakaway torque ``Kr*(1+A)*theta0`` of the drawn parameters (with exact zeros,
-+/- breakaway and +/- Coulomb torque mixed in, and optionally alternating signs), random steps
-``h`` in [1e-6, 0.05] s. Checked after every step, from rest:
+[0, 0.5]; log-uniform where the range spans decades, exact zeros for ``B`` and ``Br``), random
+torque sequences of 5-60 held values in +/-5 x the breakaway torque ``Kr*(1+A)*theta0`` of the
+drawn parameters (exact zeros, +/- breakaway and +/- Coulomb torque mixed in, optionally with
+alternating signs), random steps ``h`` in [1e-6, 0.05] s, starting from rest or from a random
+consistent state (stick anywhere in ``|p| <= theta0``, or slip at ``p = +/-theta0``). Checked after
+every step:
 
 * the state is finite; ``|p| <= theta0`` exactly (the stepper clamps, no tolerance);
 * in slip, ``p == mode*theta0`` and ``|friction_torque| == Kr*theta0`` exactly;
 * energy: with the input work ``W_k = sum_j u_j*(theta_{j+1} - theta_j)`` (exact for a held
   torque) and the stored energy ``E_k = J*omega**2/2 + K*p**2/2``, the dissipated energy
-  ``D_k = W_k - E_k`` is >= -tol and nondecreasing up to tol, ``tol = 1e-9 * max(max_k sum_j
-  |u_j*(theta_{j+1} - theta_j)|, max_k E_k)``.
+  ``D_k = W_k - (E_k - E_0)`` is >= -tol and nondecreasing up to tol, where
+  ``tol = 1e-9 * max(max_k sum_j |u_j*(theta_{j+1} - theta_j)|, max_k E_k)``.
 
-Splitting: one step ``h`` equals ``n`` steps of ``h/n`` (``n`` in 2..7), from a state reached by a
-random prefix: theta to ``1e-9*max(|theta|, theta0)``, omega to ``1e-9*max(|omega|, theta0/h)``,
-p to ``1e-9*theta0``.
+Splitting: one step ``h`` under a torque ``u`` equals ``n`` steps of ``h/n`` (``n`` in 2..7), from a
+state reached by a random prefix of up to 20 steps: theta to ``1e-9*max(|theta|, theta0)``, omega to
+``1e-9*max(|omega|, theta0/h)`` (``theta0/h``: the velocity that covers ``theta0`` in one step), p to
+``1e-9*theta0``.
 
-On fixed sequences, ``D_k`` matches the dissipated energy integrated by the independent Radau
-reference (``tests/reference_hybrid.py``, default tolerances) to ``1e-6 * max_k |work_k|``.
+On fixed sequences from rest, ``D_k`` matches the dissipated energy integrated by the independent
+Radau reference (``tests/reference_hybrid.py``, default tolerances) to ``1e-6 * max_k |work_k|``.
+
+The explicit ``@example`` cases are failures these properties found (each is commented).
 """
 import math
 import sys
@@ -27,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from model.params import PRESETS, PlantParams
@@ -40,7 +45,12 @@ ENERGY_TOL = 1e-9  # x max(work scale, stored-energy scale)
 SPLIT_TOL = 1e-9
 DISSIPATION_TOL = 1e-6  # x max |work| of the reference
 
-HYPOTHESIS = settings(deadline=None, max_examples=300, database=None)
+HYPOTHESIS = settings(deadline=None, max_examples=500, database=None)
+
+DUAL = PRESETS["dual-mode"]
+#: Found by these tests; kept as explicit examples (see the comments at their use).
+UNDAMPED = PlantParams(J=0.01, B=0.0, Br=0.0, Kr=75.0, theta0=1e-3, A=0.5)
+AT_BREAKAWAY = PlantParams(J=1e-3, B=1.0, Br=0.0, Kr=1.0, theta0=1e-4, A=0.125)
 
 
 def _log_uniform(lo: float, hi: float):
@@ -59,12 +69,16 @@ params_strategy = st.builds(
 step_strategy = _log_uniform(1e-6, 0.05)
 
 
+def torque_levels(P: PlantParams):
+    """A held torque in +/-5 x breakaway, or exactly 0, +/- breakaway or +/- Coulomb torque."""
+    special = [0.0, P.breakaway_torque, -P.breakaway_torque, P.coulomb_torque, -P.coulomb_torque]
+    return st.one_of(st.floats(-5.0, 5.0).map(lambda m: m * P.breakaway_torque), st.sampled_from(special))
+
+
 @st.composite
 def torque_sequences(draw, P: PlantParams, min_size: int, max_size: int) -> list[float]:
-    """Held torques in +/-5 x breakaway, with the boundary values and optional alternating signs."""
-    special = [0.0, P.breakaway_torque, -P.breakaway_torque, P.coulomb_torque, -P.coulomb_torque]
-    level = st.one_of(st.floats(-5.0, 5.0).map(lambda m: m * P.breakaway_torque), st.sampled_from(special))
-    torques = draw(st.lists(level, min_size=min_size, max_size=max_size))
+    """Held torque levels, with alternating signs imposed in half of the draws."""
+    torques = draw(st.lists(torque_levels(P), min_size=min_size, max_size=max_size))
     if draw(st.booleans()):
         torques = [u if i % 2 == 0 else -u for i, u in enumerate(torques)]
     return torques
@@ -86,11 +100,13 @@ def initial_states(draw, P: PlantParams) -> PlantState:
 
 @st.composite
 def scenarios(draw):
+    """``(params, initial state, torques, h)``."""
     P = draw(params_strategy)
     return P, draw(initial_states(P)), draw(torque_sequences(P, 5, 60)), draw(step_strategy)
 
 
 def _run(P: PlantParams, start: PlantState, torques, h: float) -> list[PlantState]:
+    """States after 0..n steps of ``h`` under the held ``torques``."""
     plant = Plant(P)
     states = [start]
     for u in torques:
@@ -112,7 +128,14 @@ def _dissipated(P: PlantParams, torques, states) -> tuple[np.ndarray, float]:
 
 @HYPOTHESIS
 @given(scenarios())
+# From rest: slip(-), then the Coulomb torque holds the (decaying) slip velocity near -1e-35 rad/s,
+# then a smaller torque reverses it: the reversal must be located at the start of the step.
+@example((DUAL, PlantState(), [-5.0 * DUAL.breakaway_torque] * 2 + [-DUAL.coulomb_torque] * 4
+          + [-0.5 * DUAL.coulomb_torque] * 2, 0.05))
+# Sticking at p = theta0 at rest under exactly the breakaway torque (an equilibrium).
+@example((DUAL, PlantState(0.0, 0.0, DUAL.theta0, Mode.STICK), [DUAL.breakaway_torque] * 5, 1e-3))
 def test_state_invariants_and_energy_balance(scenario):
+    """Finite state, ``|p| <= theta0``, exact slip friction and clamping, energy balance."""
     P, start, torques, h = scenario
     plant = Plant(P)
     states = _run(P, start, torques, h)
@@ -132,14 +155,23 @@ def test_state_invariants_and_energy_balance(scenario):
 
 @st.composite
 def split_scenarios(draw):
+    """``(params, initial state, prefix torques, prefix step, u, h, n)``."""
     P = draw(params_strategy)
-    return (P, draw(initial_states(P)), draw(torque_sequences(P, 0, 20)), draw(step_strategy), draw(torque_sequences(P, 1, 1))[0], draw(step_strategy),
-            draw(st.integers(2, 7)))
+    return (P, draw(initial_states(P)), draw(torque_sequences(P, 0, 20)), draw(step_strategy),
+            draw(torque_levels(P)), draw(step_strategy), draw(st.integers(2, 7)))
 
 
 @HYPOTHESIS
 @given(split_scenarios())
+# Slip(+) at p = theta0 with 1e-17 rad/s and no torque: the velocity reverses after 1.6e-19 s.
+@example((DUAL, PlantState(0.0, 1e-17, DUAL.theta0, Mode.SLIP_POS), [], 1e-3, 0.0, 1e-3, 2))
+# Sticking at p = theta0 at rest under exactly the breakaway torque: the exact solution stays there.
+@example((AT_BREAKAWAY, PlantState(0.0, 0.0, AT_BREAKAWAY.theta0, Mode.STICK), [], 1e-2,
+          AT_BREAKAWAY.breakaway_torque, 0.03924189758484536, 2))
+# Undamped stick mode released at p = theta0: p = theta0*cos(w*t) touches -theta0 at t = 29.6 ms.
+@example((UNDAMPED, PlantState(0.0, 0.0, UNDAMPED.theta0, Mode.STICK), [], 1e-2, 0.0, 0.03, 2))
 def test_one_step_equals_n_substeps(scenario):
+    """The exact solution for a held torque does not depend on how the step is subdivided."""
     P, initial, prefix, h_prefix, u, h, n = scenario
     plant = Plant(P)
     start = _run(P, initial, prefix, h_prefix)[-1]
@@ -164,6 +196,7 @@ FIXED_SEQUENCES = {
 
 @pytest.mark.parametrize("name", list(FIXED_SEQUENCES))
 def test_dissipation_matches_reference(name):
+    """``D_k`` of the stepper vs the reference's integrated dissipation, to 1e-6 of max |work|."""
     P, multiples, h = FIXED_SEQUENCES[name]
     torques = [m * P.breakaway_torque for m in multiples]
     ref = simulate(P.as_dict(), torques, h)

@@ -32,6 +32,7 @@ import ctypes
 import functools
 import json
 import math
+import operator
 from dataclasses import dataclass
 from typing import Any, Callable
 from xml.etree.ElementTree import Element, SubElement
@@ -148,6 +149,11 @@ class ModelSlave(Fmi2Slave):
         self.time = 0.0
         self._by_name = {v.name: v for v in self.VARIABLES}
         self._pending: dict[str, Any] = {}  # tunables set between steps, applied at the next step
+        self._getters: dict[tuple, Callable] = {}
+        self._input_setters: dict[tuple, tuple[str, ...]] = {}
+        self._input_names = tuple(v.name for v in self.VARIABLES if v.causality == "input")
+        fetch = operator.attrgetter(*self._input_names) if self._input_names else (lambda obj: ())
+        self._inputs = fetch if len(self._input_names) != 1 else (lambda obj: (fetch(obj),))
         for var in self.VARIABLES:
             if self._stored(var):
                 setattr(self, var.name, var.start)
@@ -180,51 +186,77 @@ class ModelSlave(Fmi2Slave):
         setattr(self, var.name, value)
 
     # -- value access: every entry point of the binary is guarded ------------------------------------
-    def _known(self, vrs) -> None:
+    # A host asks for the same value references at every step, so each list of references is checked
+    # once and compiled into one C-level attribute fetch (operator.attrgetter) or, for inputs, one
+    # dict update; parameters keep the checked setter.
+    def _compile_get(self, vrs, kind) -> Callable[[Any], list]:
+        names = []
         for vr in vrs:
-            if vr not in self.vars:
+            var = self.vars.get(vr)
+            if var is None:
                 raise ValueError(f"value reference {vr} is unknown ({self.modelName} has value references "
                                  f"0..{len(self.vars) - 1})")
+            if not isinstance(var, kind):
+                raise ValueError(f"value reference {vr} ({var.name}) is not of type {kind.__name__}")
+            names.append(var.name)
+        convert = {Real: float, Integer: int, Boolean: bool}[kind]
+        fetch = operator.attrgetter(*names)
+        if len(names) == 1:
+            fetcher = lambda obj: [convert(fetch(obj))]  # noqa: E731
+        else:
+            fetcher = lambda obj: list(map(convert, fetch(obj)))  # noqa: E731
+        self._getters[(kind, tuple(vrs))] = fetcher
+        return fetcher
+
+    def _get(self, vrs, kind) -> list:
+        fetch = self._getters.get((kind, tuple(vrs)))
+        return (fetch or self._compile_get(vrs, kind))(self)
+
+    def _put(self, vrs, values, kind) -> None:
+        key = (kind, tuple(vrs))
+        names = self._input_setters.get(key)
+        if names is None:
+            self._compile_get(vrs, kind)  # the same checks of the references
+            variables = [self.vars[vr] for vr in vrs]
+            if not all(v.causality == Fmi2Causality.input for v in variables):
+                for var, value in zip(variables, values):
+                    var.setter(value)
+                return
+            names = self._input_setters[key] = tuple(v.name for v in variables)
+        convert = {Real: float, Integer: int, Boolean: bool}[kind]
+        self.__dict__.update(zip(names, map(convert, values)))
 
     @_entry
     def get_real(self, vrs):
-        self._known(vrs)
-        return super().get_real(vrs)
+        return self._get(vrs, Real)
 
     @_entry
     def get_integer(self, vrs):
-        self._known(vrs)
-        return super().get_integer(vrs)
+        return self._get(vrs, Integer)
 
     @_entry
     def get_boolean(self, vrs):
-        self._known(vrs)
-        return super().get_boolean(vrs)
+        return self._get(vrs, Boolean)
 
     @_entry
     def get_string(self, vrs):
-        self._known(vrs)
-        return super().get_string(vrs)
+        raise ValueError(f"value references {list(vrs)}: {self.modelName} has no String variables")
 
     @_entry
     def set_real(self, vrs, values):
-        self._known(vrs)
-        super().set_real(vrs, values)
+        self._put(vrs, values, Real)
 
     @_entry
     def set_integer(self, vrs, values):
-        self._known(vrs)
-        super().set_integer(vrs, values)
+        self._put(vrs, values, Integer)
 
     @_entry
     def set_boolean(self, vrs, values):
-        self._known(vrs)
-        super().set_boolean(vrs, values)
+        self._put(vrs, values, Boolean)
 
     @_entry
     def set_string(self, vrs, values):
-        self._known(vrs)
-        super().set_string(vrs, values)
+        raise ValueError(f"value references {list(vrs)}: {self.modelName} has no String variables")
 
     # -- modelDescription ------------------------------------------------------------------------
     def to_xml(self, model_options: dict[str, str] = dict()) -> Element:
@@ -292,12 +324,10 @@ class ModelSlave(Fmi2Slave):
         if not (step_size > 0.0 and math.isfinite(step_size)):
             return self._refuse(f"step size = {step_size!r} at t = {current_time!r} refused "
                                 "(must be a finite number > 0)")
-        for var in self.VARIABLES:
-            if var.causality == "input" and var.check is not None:
-                try:
-                    var.check(getattr(self, var.name))
-                except ValueError as exc:
-                    return self._refuse(f"input {exc} at t = {current_time!r}: step refused")
+        if not all(map(math.isfinite, self._inputs(self))):
+            name, value = next((n, getattr(self, n)) for n in self._input_names if not math.isfinite(getattr(self, n)))
+            return self._refuse(f"input {name} = {value!r} is not finite (must be a finite number) at "
+                                f"t = {current_time!r}: step refused")
         if self._pending:
             pending, self._pending = self._pending, {}
             try:

@@ -21,7 +21,7 @@
  * A pythonfmu FMU needs libpython in the process: run with LD_PRELOAD=<LIBDIR>/<LDLIBRARY> and,
  * unless that interpreter is the system one, PYTHONHOME (and PYTHONPATH) set.
  */
-#define _POSIX_C_SOURCE 200809L
+#define _XOPEN_SOURCE 700 /* realpath, strtod, dlopen */
 #include <dlfcn.h>
 #include <limits.h>
 #include <stdarg.h>

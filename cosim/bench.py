@@ -1,0 +1,217 @@
+"""``ballscrew bench``: the cost of one communication step, against its floor and another engine.
+
+Every figure is the median over repeated runs (with min and max) of the wall time per communication
+step, measured in this process on this machine (libcosim in a subprocess of its own, since pythonfmu
+FMUs share one interpreter per process):
+
+* floor, direct: two trivial pythonfmu FMUs (``y = u``) stepped by a hand loop of ctypes calls with
+  preallocated buffers: what any pythonfmu pair costs;
+* floor, master: the same pair through the project's master;
+* project: plant + controller through the master (Gauss-Seidel, Jacobi), the default scenario and one
+  with many stick/slip switches, recording every step as ``ballscrew run`` does;
+* libcosim: the same plant + controller pair and step, run by libcosim;
+* physics alone: the same loop on the ``model`` classes (``cosim.direct``), no FMI.
+"""
+from __future__ import annotations
+
+import json
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+
+from fmu_build.build import FMUS, PASSTHROUGH, build_fmu
+
+from .direct import run_direct
+from .fmu import FmuFile
+from .master import Component, Master
+from .scenario import Scenario, metrics, run_scenario
+
+DEFAULT = Scenario(stop_time=2.0)  # PI+AFF, 400 nm, dual-mode, step 1e-4
+SWITCHING = Scenario(profile="sine", time_scale=0.1, amplitude=400e-9, stop_time=2.0)  # 10 Hz: many switches
+
+
+@dataclass
+class Figure:
+    name: str
+    median_us: float
+    min_us: float
+    max_us: float
+    steps: int
+    note: str = ""
+
+
+def _figure(name: str, per_step_us: list[float], steps: int, note: str = "") -> Figure:
+    return Figure(name, statistics.median(per_step_us), min(per_step_us), max(per_step_us), steps, note)
+
+
+def _time(fn, steps: int, repeats: int) -> list[float]:
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append((time.perf_counter() - t0) / steps * 1e6)
+    return out
+
+
+def _direct_floor(fmu: FmuFile, steps: int) -> None:
+    insts = [fmu.instantiate(f"floor{i}") for i in range(2)]
+    for inst in insts:
+        inst.slave.setupExperiment(startTime=0.0)
+        inst.slave.enterInitializationMode()
+        inst.slave.exitInitializationMode()
+    (a, b), h = (i.slave for i in insts), 1e-4
+    ca, cb = a.component, b.component
+    sa, da, ga = (a._functions[f] for f in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"))
+    sb, db, gb = (b._functions[f] for f in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"))
+    vu = (fmi2ValueReference * 1)(insts[0].vr("u"))
+    vy = (fmi2ValueReference * 1)(insts[0].vr("y"))
+    ya, yb = (fmi2Real * 1)(), (fmi2Real * 1)()
+    for k in range(steps):
+        t = k * h
+        sa(ca, vu, 1, yb)
+        da(ca, t, h, 1)
+        ga(ca, vy, 1, ya)
+        sb(cb, vu, 1, ya)
+        db(cb, t, h, 1)
+        gb(cb, vy, 1, yb)
+    for inst in insts:
+        inst.slave.terminate()
+        inst.free()
+
+
+def _master_floor(fmu: FmuFile, steps: int, algorithm: str) -> None:
+    master = Master([Component("a", fmu), Component("b", fmu)], [("a.y", "b.u"), ("b.y", "a.u")], 1e-4, algorithm)
+    session = master.start(steps * 1e-4)
+    session.advance(steps)
+    session.close()
+
+
+_LIBCOSIM = '''
+import json, sys, time
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimSlave import CosimLocalSlave
+plant_fmu, controller_fmu, values, steps, step_ns, repeats = json.loads(sys.argv[1])
+out = []
+for _ in range(repeats):
+    ex = CosimExecution.from_step_size(step_size=step_ns)
+    idx = {name: ex.add_local_slave(CosimLocalSlave(fmu_path=path, instance_name=name))
+           for name, path in (("plant", plant_fmu), ("controller", controller_fmu))}
+    refs = {name: {v.name.decode(): (v.reference, v.type) for v in ex.slave_variables(i)} for name, i in idx.items()}
+    for path, value in values.items():
+        name, var = path.split(".", 1)
+        ref, kind = refs[name][var]
+        if isinstance(value, bool):
+            ex.boolean_initial_value(idx[name], ref, value)
+        elif isinstance(value, int):
+            ex.integer_initial_value(idx[name], ref, value)
+        else:
+            ex.real_initial_value(idx[name], ref, float(value))
+    ex.connect_real_variables(idx["controller"], refs["controller"]["torque"][0], idx["plant"], refs["plant"]["torque"][0])
+    ex.connect_real_variables(idx["plant"], refs["plant"]["theta"][0], idx["controller"], refs["controller"]["theta"][0])
+    t0 = time.perf_counter()
+    ex.simulate_until(steps * step_ns)
+    out.append((time.perf_counter() - t0) / steps * 1e6)
+    del ex
+print(json.dumps(out))
+'''
+
+
+def _libcosim(plant: Path, controller: Path, scenario: Scenario, steps: int, repeats: int) -> list[float] | str:
+    """Per-step times of libcosim on the pair, or the reason it could not run."""
+    values = scenario.start_values()
+    args = json.dumps([str(plant), str(controller), values, steps, round(scenario.step * 1e9), repeats])
+    run = subprocess.run([sys.executable, "-c", textwrap.dedent(_LIBCOSIM), args], capture_output=True,
+                         text=True, timeout=600)
+    if run.returncode != 0:
+        return f"libcosim failed: {run.stderr.strip().splitlines()[-1] if run.stderr.strip() else run.returncode}"
+    return json.loads(run.stdout.strip().splitlines()[-1])
+
+
+def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
+    """Measure every figure, write ``bench.md`` and ``bench.json`` into ``out_dir``, return the data."""
+    figures: list[Figure] = []
+    with tempfile.TemporaryDirectory(prefix="bench_") as tmp:
+        tmp = Path(tmp)
+        passthrough = FmuFile(build_fmu(PASSTHROUGH, tmp))
+        plant_path, controller_path = (build_fmu(FMUS[n], tmp) for n in ("plant", "controller"))
+        plant, controller = FmuFile(plant_path), FmuFile(controller_path)
+        figures.append(_figure("floor: trivial pair, direct ctypes loop",
+                               _time(lambda: _direct_floor(passthrough, steps), steps, repeats), steps))
+        for algorithm in ("gauss-seidel", "jacobi"):
+            figures.append(_figure(f"floor: trivial pair, project master ({algorithm})",
+                                   _time(lambda: _master_floor(passthrough, steps, algorithm), steps, repeats), steps))
+        for label, scenario in (("default scenario", DEFAULT), ("many switches", SWITCHING)):
+            n = round(scenario.stop_time / scenario.step)
+            for algorithm in ("gauss-seidel", "jacobi"):
+                sc = Scenario(**{**asdict(scenario), "algorithm": algorithm})
+                rows, _ = run_scenario(sc, plant, controller)
+                note = f"{metrics(rows).switches} stick/slip switches"
+                figures.append(_figure(f"project: plant + controller, {label} ({algorithm})",
+                                       _time(lambda: run_scenario(sc, plant, controller), n, repeats), n, note))
+            figures.append(_figure(f"physics alone (model/ classes, no FMI), {label}",
+                                   _time(lambda: run_direct(scenario), n, repeats), n))
+        n = round(DEFAULT.stop_time / DEFAULT.step)
+        cosim = _libcosim(plant_path, controller_path, DEFAULT, n, repeats)
+        if isinstance(cosim, str):
+            figures.append(Figure("libcosim: plant + controller, default scenario", float("nan"), float("nan"),
+                                  float("nan"), n, cosim))
+        else:
+            figures.append(_figure("libcosim: plant + controller, default scenario", cosim, n))
+        for f in (plant, controller, passthrough):
+            f.close()
+    data = {"machine": _machine(), "figures": [asdict(f) for f in figures], "ratios": _ratios(figures)}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "bench.json").write_text(json.dumps(data, indent=2))
+    (out_dir / "bench.md").write_text(_markdown(data))
+    return data
+
+
+def _by_name(figures: list[Figure], prefix: str) -> float:
+    return next(f.median_us for f in figures if f.name.startswith(prefix))
+
+
+def _ratios(figures: list[Figure]) -> dict[str, dict]:
+    floor = _by_name(figures, "floor: trivial pair, direct")
+    master = _by_name(figures, "floor: trivial pair, project master (gauss-seidel)")
+    project = _by_name(figures, "project: plant + controller, default scenario (gauss-seidel)")
+    physics = _by_name(figures, "physics alone (model/ classes, no FMI), default")
+    libcosim = _by_name(figures, "libcosim")
+    return {
+        "master over trivial pair / direct floor": {"value": master / floor, "target": "<= 1.15"},
+        "plant + controller step / direct floor": {"value": project / floor, "target": "<= 1.6"},
+        "libcosim / project (same pair, same step)": {"value": libcosim / project, "target": ">= 2.5"},
+        "physics share of a project step": {"value": physics / project, "target": ""},
+    }
+
+
+def _machine() -> dict:
+    import os
+
+    return {"platform": platform.platform(), "python": platform.python_version(),
+            "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+            "date": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
+
+
+def _markdown(data: dict) -> str:
+    m = data["machine"]
+    lines = ["# Benchmark: cost of one communication step", "",
+             f"Machine: {m['platform']}, Python {m['python']}, {m['cpus']} CPUs, {m['date']}. "
+             "Median of repeated runs, min-max in brackets; written by `ballscrew bench`.", "",
+             "| what | us per step | min-max | steps | note |", "| --- | ---: | --- | ---: | --- |"]
+    for f in data["figures"]:
+        lines.append(f"| {f['name']} | {f['median_us']:.2f} | {f['min_us']:.2f}-{f['max_us']:.2f} | "
+                     f"{f['steps']} | {f['note']} |")
+    lines += ["", "| ratio | value | target |", "| --- | ---: | --- |"]
+    for name, r in data["ratios"].items():
+        lines.append(f"| {name} | {r['value']:.3f} | {r['target']} |")
+    for name, r in data.get("sweep", {}).items():
+        lines.append(f"| {name} | {r['value']:.3f} | {r['target']} |")
+    return "\n".join(lines) + "\n"
