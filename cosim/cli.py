@@ -119,6 +119,51 @@ def _scales(items: list[str]) -> dict[str, float]:
     return out
 
 
+def _cmd_sweep(args) -> int:
+    from .progress import progress_bar
+    from .scenario import Scenario
+    from .sweep import Range, plot_rows, read_rows, run_sweep, write_rows
+
+    if args.out.suffix not in (".csv", ".parquet"):
+        raise UsageError(f"--out {str(args.out)!r}: the extension must be .csv or .parquet")
+    if args.plot_only:
+        plot_rows(read_rows(args.out), args.plot or args.out.with_suffix(".png"))
+        return 0
+    ranges = [Range.parse(v) for v in args.vary]
+    if not ranges:
+        raise UsageError("give at least one --vary NAME=LOW:HIGH")
+    controllers = args.controller.split(",")
+    base = Scenario(preset=args.preset, amplitude=args.amplitude_nm * 1e-9, stop_time=args.stop_time,
+                    step=args.step)
+    fmus = {"plant": args.plant, "controller": args.controller_fmu}
+    for which, path in fmus.items():
+        _load(path, which).close()  # refuse missing, corrupted or stale FMUs before starting workers
+    total = len(controllers) * (args.samples if args.method == "random" else args.samples ** len(ranges))
+    with progress_bar(total, "sweep") as advance:
+        rows = run_sweep(base, controllers, ranges, args.samples, args.seed, fmus, args.method,
+                         args.workers, args.scheduler, progress=advance)
+    write_rows(rows, args.out)
+    failed = sum(1 for r in rows if r["error"])
+    print(f"sweep: {len(rows)} runs ({failed} failed) of {', '.join(controllers)}, preset {args.preset}, "
+          f"{args.amplitude_nm:g} nm, varying {', '.join(f'{r.name} x{r.low:g}..{r.high:g}' for r in ranges)}")
+    ok = [r["rms_error"] for r in rows if not r["error"]]
+    if ok:
+        print(f"  RMS tracking error: median {1e9 * sorted(ok)[len(ok) // 2]:.4g} nm, max {1e9 * max(ok):.4g} nm")
+    print(f"  results: {args.out}")
+    if args.plot is not None:
+        plot_rows(rows, args.plot)
+        print(f"  plot: {args.plot}")
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    from .bench import run_bench
+
+    data = run_bench(args.out, repeats=args.repeats, steps=args.steps)
+    print((args.out / "bench.md").read_text())
+    return 0 if data else 1
+
+
 def _positive(text: str) -> float:
     try:
         value = float(text)
@@ -126,6 +171,16 @@ def _positive(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
     if not value > 0.0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
+    return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be an integer >= 1")
     return value
 
 
@@ -184,6 +239,33 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, default=Path("results/run.csv"))
     run.add_argument("--plot", type=Path, default=None, help="PNG of reference, response and error")
     run.set_defaults(func=_cmd_run)
+
+    sweep = sub.add_parser("sweep", help="Monte-Carlo or grid sweep of plant parameter scalings on Dask")
+    sweep.add_argument("--preset", choices=list(PRESETS), default="dual-mode")
+    sweep.add_argument("--controller", default="aff", help="pi, ff, aff or a comma list (default aff)")
+    sweep.add_argument("--vary", action="append", default=[], metavar="NAME=LOW:HIGH",
+                       help="scale a plant parameter by a factor in [LOW, HIGH], e.g. Kr=0.7:1.3 (repeatable)")
+    sweep.add_argument("--samples", type=_count, default=200, help="samples (random) or points per axis (grid)")
+    sweep.add_argument("--method", choices=["random", "grid"], default="random")
+    sweep.add_argument("--seed", type=int, default=0)
+    sweep.add_argument("--amplitude-nm", type=_nonzero, default=400.0)
+    sweep.add_argument("--stop-time", type=_positive, default=4.0)
+    sweep.add_argument("--step", type=_positive, default=1e-4)
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_count, default=None, help="local worker processes (default: one per core)")
+    where.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT", help="an existing Dask cluster")
+    sweep.add_argument("--plant", type=Path, default=DIST / "BallScrewPlant.fmu")
+    sweep.add_argument("--controller-fmu", type=Path, default=DIST / "BallScrewController.fmu")
+    sweep.add_argument("--out", type=Path, default=Path("results/sweep.parquet"), help=".csv or .parquet")
+    sweep.add_argument("--plot", type=Path, default=None, help="PNG of the error distribution per controller")
+    sweep.add_argument("--plot-only", action="store_true", help="only plot an existing --out file")
+    sweep.set_defaults(func=_cmd_sweep)
+
+    bench = sub.add_parser("bench", help="measure the cost of a communication step (writes bench.md, bench.json)")
+    bench.add_argument("--out", type=Path, default=Path("results"))
+    bench.add_argument("--repeats", type=_count, default=5)
+    bench.add_argument("--steps", type=_count, default=20000)
+    bench.set_defaults(func=_cmd_bench)
     return top
 
 

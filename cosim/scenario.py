@@ -118,10 +118,12 @@ class Metrics:
 
 
 def metrics(rows: np.ndarray) -> Metrics:
+    """RMS and maximum of the nut tracking error, time in stick, number of stick/slip switches."""
     e = rows["error"]
     stick = rows["sticking"] > 0.5
-    return Metrics(float(np.sqrt(np.mean(e * e))), float(np.max(np.abs(e))), float(np.mean(stick)),
-                   int(np.count_nonzero(stick[1:] != stick[:-1])))
+    peak = float(np.max(np.abs(e)))
+    rms = peak * float(np.sqrt(np.mean((e / peak) ** 2))) if 0.0 < peak < math.inf else peak  # no overflow
+    return Metrics(rms, peak, float(np.mean(stick)), int(np.count_nonzero(stick[1:] != stick[:-1])))
 
 
 def write_csv(rows: np.ndarray, path: Path, note: str | None = None) -> None:

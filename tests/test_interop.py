@@ -7,8 +7,11 @@ test without taking the session down or touching the fmpy instances of this proc
 """
 from __future__ import annotations
 
+import os
+import shutil
 import subprocess
 import sys
+import sysconfig
 import xml.etree.ElementTree as ET
 import zipfile
 
@@ -250,7 +253,7 @@ def test_fmpy_ssp_starts_its_connectors_at_zero(artifacts, reference):
 
 @pytest.fixture(scope="module")
 def c_host_exe(tmp_path_factory):
-    if interop.shutil.which("cc") is None:
+    if shutil.which("cc") is None:
         pytest.skip("no C compiler (cc) on PATH")
     return interop.compile_c_host(tmp_path_factory.mktemp("c_host"))
 
@@ -279,9 +282,6 @@ def test_c_host_logger_prints_the_fmus_message_and_the_host_stops_cleanly(artifa
 
 
 def test_c_host_environment_comes_from_sysconfig():
-    import os
-    import sysconfig
-
     env = interop.python_host_environment()
     assert env["LD_PRELOAD"] == os.path.join(sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("LDLIBRARY"))
     assert env["PYTHONHOME"] == sys.base_prefix

@@ -66,7 +66,7 @@ def _torque(profile: str, P: PlantParams, h: float) -> np.ndarray:
     return amplitude * (2.0 / np.pi) * np.arcsin(np.sin(2.0 * np.pi * phase))
 
 
-def run_stepper(P: PlantParams, torque, h: float) -> dict[str, np.ndarray]:
+def _run_stepper(P: PlantParams, torque, h: float) -> dict[str, np.ndarray]:
     """Samples at ``t = k*h``, ``k = 0..n``, from rest, of theta, omega, p, friction torque and the
     stick flag (1.0 stick, 0.0 slip), as defined by the references (see the module docstring)."""
     plant = Plant(P)
@@ -98,7 +98,7 @@ def test_matches_radau_reference(preset, profile, h):
         assert switches == 0, f"the stick profile switched {switches} times in the reference"
     else:
         assert switches >= 2, f"the {profile} profile switched only {switches} times in the reference"
-    got = run_stepper(P, torque, h)
+    got = _run_stepper(P, torque, h)
 
     theta_err = np.max(np.abs(got["theta"] - ref["theta"]))
     assert theta_err <= THETA_TOL * np.max(np.abs(ref["theta"])), (
@@ -123,7 +123,7 @@ def test_matches_shared_reference(shared_cases, name):
     of max|friction torque|, stick/slip flags agree at >= 99% of the samples."""
     P = PlantParams(*(float(x) for x in shared_cases[f"{name}__params"]))
     h = float(shared_cases[f"{name}__step"])
-    got = run_stepper(P, shared_cases[f"{name}__torque"], h)
+    got = _run_stepper(P, shared_cases[f"{name}__torque"], h)
 
     theta_ref = shared_cases[f"{name}__theta"]
     theta_err = np.max(np.abs(got["theta"] - theta_ref))

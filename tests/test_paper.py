@@ -1,0 +1,142 @@
+"""The paper reproduction (``cosim.paper``) at a coarse communication step, as a regression test.
+
+The full report runs at h = 1e-4 s (``ballscrew paper``, about 2.5 minutes). Here the same
+reproduction runs at h = 5e-4 s: the dual-mode preset completely (figures, CSVs, report), the table1
+preset without writing files. 5e-4 s is accurate enough for what is asserted (checked once against
+the 1e-4 s report): the same adaptation rate, first diverging rate and re-tuned Kc for dual-mode; the
+PI normalized RMS errors within 1 %; PI+AFF at 400 nm 4.2 % vs 3.75 %; PI+FF overshoot at 400 nm
+7.3 % vs 7.5 %; table1 R1 = 0.21 vs 0.22 and R3 = 0.89 vs 0.91. (table1's high-gain runs, Kc >= 1000
+and PI+FF with Kc = 1800, exceed the sampled loop's slip-mode stability bound Kc < 2B/h = 400 N.m/rad
+at this step and diverge; nothing below depends on them.)
+
+The claims the 1e-4 s report finds reproduced must hold here too (:data:`HOLDS`); for the dual-mode
+preset, where the report finds none of the four reproduced, the numbers that decide them are held
+to their 1e-4 s values instead, so that a regression in the physics or the controllers shows up.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cosim import paper
+from cosim.scenario import COLUMNS
+
+STEP = 5e-4
+#: Claims that the 1e-4 s report finds reproduced, per preset.
+HOLDS = {"dual-mode": set(), "table1": {1, 3, 4}}
+#: Deciding numbers of the dual-mode preset in the 1e-4 s report, and the relative tolerance at STEP.
+DUAL_MODE_1E4 = {
+    (1, "nrms_pi_25"): (0.2278, 0.02),
+    (1, "nrms_pi_400"): (0.2416, 0.03),
+    (1, "peak_pi_25"): (0.44, 0.05),
+    (3, "nrms_aff_400"): (0.0375, 0.25),
+    (2, "overshoot_ff_400"): (0.0749, 0.15),
+}
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def dual_mode(tmp_path_factory, plant_file, controller_file):
+    out = tmp_path_factory.mktemp("paper")
+    result = paper.reproduce(["dual-mode"], out, STEP, plant=plant_file, controller=controller_file)
+    return result
+
+
+@pytest.fixture(scope="module")
+def table1(tmp_path_factory, plant_file, controller_file):
+    out = tmp_path_factory.mktemp("paper_table1")
+    return paper.reproduce(["table1"], out, STEP, plant=plant_file, controller=controller_file, write=False)
+
+
+def _claims(result, name):
+    return {c.number: c for c in result.claims() if c.preset == name}
+
+
+def test_report_and_files(dual_mode):
+    out = dual_mode.out
+    text = dual_mode.report.read_text()
+    assert dual_mode.report == out / "report.md"
+    for n in range(1, 5):
+        assert f"| {n}. {paper.CLAIM_TEXT[n]} |" in text
+    assert "Preset `dual-mode`" in text and "Breakaway torque" in text and "breakaway travel" in text
+    assert "Adaptation-rate sweep" in text and "strictly positive real" in text
+    for stem in ("fig4", "fig5", "fig6", "fig7", "fig8", "fig9", "fig_br", "fig_consistency", "sweep"):
+        png = out / f"{stem}_dual-mode.png"
+        assert png.stat().st_size > 10_000, png
+        assert f"]({png.name})" in text
+    (pre,) = dual_mode.presets
+    csvs = sorted((out / "csv" / "dual-mode").rglob("*.csv"))
+    assert len(csvs) == len(pre.runs) + len(pre.grid_runs)
+    header = (out / "csv" / "dual-mode" / "aff_400.csv").read_text().splitlines()[0]
+    assert header == ",".join(f"{n} [{u}]" for n, u in COLUMNS)
+
+
+def test_every_experiment_ran(dual_mode):
+    (pre,) = dual_mode.presets
+    assert set(pre.runs) == {"pi_25", "pi125_400", "pi_retuned_400", "ff_25", "ff_400", "aff_25", "aff_400",
+                             *(f"aff_{p}70_{a}" for p in paper.POOR for a in (25, 400))}
+    assert len(pre.sweep) == 2 * len(paper.RATES) and len(pre.retune) == len(paper.RETUNE_KC)
+    s = {k: r.scenario for k, r in pre.runs.items()}
+    assert s["ff_400"].overrides["controller.Kc"] == 1800.0 and s["ff_25"].overrides["controller.Kc"] == 125.0
+    assert s["pi125_400"].overrides["controller.Kc"] == 125.0
+    assert s["aff_Kr70_400"].plant_scale == {"Kr": 0.7}
+    assert s["aff_Kr70_400"].overrides == s["aff_400"].overrides  # the controller keeps the design values
+    for key in pre.runs:
+        if not key.startswith("sweep"):
+            assert not pre.runs[key].metrics.diverged, key
+
+
+def test_dual_mode_claims_and_numbers(dual_mode):
+    claims = _claims(dual_mode, "dual-mode")
+    for n in HOLDS["dual-mode"]:
+        assert claims[n].holds, (n, claims[n].numbers)
+    for (n, name), (value, rel) in DUAL_MODE_1E4.items():
+        assert claims[n].numbers[name] == pytest.approx(value, rel=rel), (n, name)
+    (pre,) = dual_mode.presets
+    # the gain rule and the re-tuning give what the 1e-4 s report gives
+    assert pre.rate == pytest.approx(10 ** -0.5) and pre.rate_divergent == pytest.approx(10 ** 0.5)
+    assert pre.kc_retuned == 8000.0
+    m = {k: r.metrics for k, r in pre.runs.items()}
+    # the 25 nm move stays in microdynamics; the 400 nm one breaks away
+    for key in ("pi_25", "ff_25", "aff_25"):
+        assert m[key].stick_fraction == 1.0 and m[key].switches == 0, key
+    assert m["aff_400"].switches > 5
+    # in stick the Eq. 14 feedforward is the exact inverse: only the co-simulation's error is left
+    assert m["ff_25"].nrms < 0.1 * paper.EQUAL_FLOOR and m["aff_25"].nrms < 0.1 * paper.EQUAL_FLOOR
+    # the PI in stick peaks near Kc/(Kc + Kr(1+A)) of the reference
+    assert m["pi_25"].peak == pytest.approx(125 / (125 + 168), abs=0.03)
+    # PI+AFF beats the same PI at 400 nm by far, and the adaptation moved w
+    assert m["aff_400"].nrms < 0.3 * m["pi125_400"].nrms
+    assert m["aff_400"].final_w != m["ff_25"].final_w
+
+
+def test_table1_claims(table1):
+    claims = _claims(table1, "table1")
+    for n in HOLDS["table1"]:
+        assert claims[n].holds, (n, claims[n].numbers)
+    (pre,) = table1.presets
+    assert pre.rate == 1.0
+
+
+def test_rate_rule_and_divergence():
+    m = paper.run_metrics
+
+    def rows(err):
+        out = np.zeros(3, dtype=[(n, "f8") for n, _ in COLUMNS])
+        out["x_ref"] = [0.0, 1e-7, 0.0]
+        out["x"] = out["x_ref"] - err
+        out["error"] = err
+        return out
+
+    ok = m(rows(np.array([0.0, 1e-9, 0.0])), 1e-7, None)
+    blown = m(rows(np.array([0.0, 2e-6, 0.0])), 1e-7, None)
+    failed = m(rows(np.array([0.0, 1e-9, 0.0])), 1e-7, "plant: fmi2DoStep failed")
+    assert not ok.diverged and blown.diverged and failed.diverged
+    pts = [paper.SweepPoint(r, a, ok if r < 10 else blown, None) for r in (0.1, 1.0, 10.0) for a in (25e-9, 4e-7)]
+    rate, r_div = paper.choose_rate(pts)
+    assert r_div == 10.0 and rate == 0.1  # one decade of margin below the first divergence
+    assert math.isclose(paper.choose_rate(pts[:4])[0], 0.1) and paper.choose_rate(pts[:4])[1] is None
+
