@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv fmu run test clean
+.PHONY: venv fmu run test paper interop bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -14,6 +14,7 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+# dist/BallScrewPlant.fmu, dist/BallScrewController.fmu and dist/BallScrewSystem.ssp
 fmu: $(STAMP)
 	$(BIN)/python -m fmu_build --out dist
 
@@ -24,6 +25,15 @@ run: fmu
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+paper: fmu
+	$(BIN)/ballscrew paper --out results/paper
+
+interop: fmu
+	$(BIN)/python -m cosim.interop --dist dist
+
+bench: fmu
+	$(BIN)/ballscrew bench --out results
 
 clean:
 	rm -rf dist build results

@@ -28,6 +28,20 @@ def _cmd_build(args) -> int:
     return 0
 
 
+def _cmd_ssp(args) -> int:
+    from fmu_build.ssp import build_ssp, validate_ssp
+
+    plant, controller = (args.out / f"{name}.fmu" for name in ("BallScrewPlant", "BallScrewController"))
+    for path, which in ((plant, "plant"), (controller, "controller")):
+        load_fmu(path, which).close()
+    ssp = build_ssp(args.out, plant, controller)
+    problems = validate_ssp(ssp)
+    if problems:
+        raise UsageError(f"{ssp} does not validate against the SSP 1.0 schemas: {problems[0]}")
+    print(ssp)
+    return 0
+
+
 def _cmd_plant(args) -> int:
     from .plant_run import run_plant
 
@@ -54,7 +68,7 @@ def _cmd_run(args) -> int:
                         step=args.step, algorithm=args.algorithm, plant_scale=_scales(args.scale),
                         overrides=_overrides(args.set))
     params = scenario.plant_params()
-    with _load(args.plant, "plant") as plant, _load(args.controller_fmu, "controller") as controller:
+    with load_fmu(args.plant, "plant") as plant, load_fmu(args.controller_fmu, "controller") as controller:
         steps = round(scenario.stop_time / scenario.step)
         with progress_bar(steps, "co-simulation") as advance:
             rows, result = run_scenario(scenario, plant, controller, advance)
@@ -83,8 +97,9 @@ def _cmd_run(args) -> int:
 _LABELS = {"pi": "PI", "ff": "PI+FF", "aff": "PI+AFF"}
 
 
-def _load(path: Path, which: str):
-    """The FMU file, refused if it is not the build of the current sources (a stale ``dist/``)."""
+def load_fmu(path: Path, which: str):
+    """The FMU file ``which`` (plant or controller), refused if it is missing, corrupted or not the
+    build of the current sources (a stale ``dist/``)."""
     from fmu_build.build import FMUS, expected_guid
 
     from .fmu import FmuFile
@@ -137,7 +152,7 @@ def _cmd_sweep(args) -> int:
                     step=args.step)
     fmus = {"plant": args.plant, "controller": args.controller_fmu}
     for which, path in fmus.items():
-        _load(path, which).close()  # refuse missing, corrupted or stale FMUs before starting workers
+        load_fmu(path, which).close()  # refuse missing, corrupted or stale FMUs before starting workers
     total = len(controllers) * (args.samples if args.method == "random" else args.samples ** len(ranges))
     with progress_bar(total, "sweep") as advance:
         rows = run_sweep(base, controllers, ranges, args.samples, args.seed, fmus, args.method,
@@ -208,6 +223,10 @@ def parser() -> argparse.ArgumentParser:
     build.add_argument("--out", type=Path, default=DIST, help="output folder (default: dist/)")
     build.set_defaults(func=_cmd_build)
 
+    ssp = sub.add_parser("ssp", help="write dist/BallScrewSystem.ssp (SSP 1.0) from the built FMUs")
+    ssp.add_argument("--out", type=Path, default=DIST, help="folder of the FMUs and the SSP (default: dist/)")
+    ssp.set_defaults(func=_cmd_ssp)
+
     plant = sub.add_parser("plant", help="run the plant FMU alone on a sine torque")
     plant.add_argument("--fmu", type=Path, default=DIST / "BallScrewPlant.fmu")
     plant.add_argument("--preset", choices=list(PRESETS), default="dual-mode")
@@ -260,6 +279,12 @@ def parser() -> argparse.ArgumentParser:
     sweep.add_argument("--plot", type=Path, default=None, help="PNG of the error distribution per controller")
     sweep.add_argument("--plot-only", action="store_true", help="only plot an existing --out file")
     sweep.set_defaults(func=_cmd_sweep)
+
+    from . import paper
+
+    paper_parser = sub.add_parser("paper", help="reproduce the paper's experiments (figures, CSVs, report.md)")
+    paper.add_arguments(paper_parser)
+    paper_parser.set_defaults(func=paper.command)
 
     bench = sub.add_parser("bench", help="measure the cost of a communication step (writes bench.md, bench.json)")
     bench.add_argument("--out", type=Path, default=Path("results"))

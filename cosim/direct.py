@@ -10,7 +10,7 @@ from model.plant import Mode, Plant, PlantState
 from model.trajectories import make_profile
 
 from .master import Algorithm
-from .scenario import CONTROLLERS, Scenario, adaptation_gains
+from .scenario import CONTROLLERS, Scenario
 
 
 def run_direct(scenario: Scenario) -> np.ndarray:
@@ -22,7 +22,7 @@ def run_direct(scenario: Scenario) -> np.ndarray:
         raise ValueError(f"run_direct takes no overrides (got {sorted(scenario.overrides)})")
     design, params = scenario.design(), scenario.plant_params()
     mode = CONTROLLERS[scenario.controller]
-    gamma = adaptation_gains(design, scenario.amplitude) if mode == ControllerMode.PI_AFF else (0.0,) * 4
+    gamma = scenario.gains() if mode == ControllerMode.PI_AFF else (0.0,) * 4
     controller = Controller(ControllerParams(mode, 125.0, 0.05, gamma, 1.0),
                             model_coefficients(design, FFCoefficients.MICRO))
     profile = make_profile(scenario.profile, scenario.amplitude, scenario.time_scale)

@@ -4,8 +4,8 @@
 plant and controller FMUs and the fmpy master (:func:`cosim.scenario.run_scenario`; one
 :class:`~cosim.fmu.FmuFile` per FMU for the whole report), writes one PNG per figure, the CSV of every
 run and ``report.md`` with the metrics and, for each of the four claims of ``NOTES.md``, a verdict
-computed by the criteria fixed below (:data:`CRITERIA`; chosen before any result was looked at, and
-never tuned to make a claim hold). :func:`reproduce` returns the same as data (:class:`PaperResult`,
+computed by the criteria fixed below (:data:`CRITERIA`: the thresholds suggested in the issue plus the
+0.1 % equality floor, fixed before the reproduction was run and not tuned to make a claim hold). :func:`reproduce` returns the same as data (:class:`PaperResult`,
 with the :class:`Claim` verdicts), which the tests assert on.
 
 Experiments per preset (trajectory ``rise-return``, ``time_scale`` 1 s, stop time 4 s):
@@ -474,9 +474,17 @@ def _write_csvs(p: PresetResult, out: Path, step: float) -> None:
     """Every run's CSV: figure runs every ``CSV_SPACING`` s, sweep and grid runs 10x coarser."""
     every = max(1, round(CSV_SPACING / step))
     for key, run in p.runs.items():
-        write_csv(run.rows[::every], out / "csv" / p.preset / f"{key}.csv", _note(run.error))
+        write_csv(_every(run.rows, every), out / "csv" / p.preset / f"{key}.csv", _note(run.error))
     for key, run in p.grid_runs.items():
-        write_csv(run.rows[::10 * every], out / "csv" / p.preset / "grid" / f"{key}.csv", _note(run.error))
+        write_csv(_every(run.rows, 10 * every), out / "csv" / p.preset / "grid" / f"{key}.csv", _note(run.error))
+
+
+def _every(rows: np.ndarray, n: int) -> np.ndarray:
+    """Every ``n``-th row, and always the last one (where a failed run stopped)."""
+    index = np.arange(0, len(rows), n)
+    if len(rows) and index[-1] != len(rows) - 1:
+        index = np.append(index, len(rows) - 1)
+    return rows[index]
 
 
 def _note(error: str | None) -> str | None:
@@ -644,7 +652,7 @@ def render_report(paper: PaperResult) -> str:
             cells.append(("**holds**" if c.holds else "**does not hold**") + ": " + _claim_numbers(c))
         add(f"| {n}. {CLAIM_TEXT[n]} | " + " | ".join(cells) + " |")
     add("")
-    add("## Definitions and criteria (fixed before the runs)\n")
+    add("## Definitions and criteria (fixed before the reproduction was run)\n")
     add(f"* Tracking error `e = x_ref - x` (nut, nm). **RMS** and **max** over all communication points of "
         f"[0, {STOP_TIME:g}] s; **nRMS**, **nmax**: the same divided by the amplitude (25 or 400 nm).")
     add("* **Rise time** t90: time from the trajectory start (t = 0) until the response first reaches 90 % of "
@@ -690,6 +698,10 @@ def render_report(paper: PaperResult) -> str:
     return "\n".join(L) + "\n"
 
 
+def _lag(v: float) -> str:
+    return "not reached" if math.isnan(v) else f"{v:.3g} s"
+
+
 def _claim_numbers(c: Claim) -> str:
     n = c.numbers
     if c.number == 1:
@@ -698,7 +710,7 @@ def _claim_numbers(c: Claim) -> str:
     if c.number == 2:
         parts = []
         for a in (25, 400):
-            parts.append(f"{a} nm: lag FF {_f(n[f'lag_ff_{a}'])} s vs PI {_f(n[f'lag_pi_{a}'])} s "
+            parts.append(f"{a} nm: lag FF {_lag(n[f'lag_ff_{a}'])} vs PI {_lag(n[f'lag_pi_{a}'])} "
                          f"({'ok' if n[f'faster_{a}'] else 'not much faster'}), overshoot "
                          f"{_pct(n[f'overshoot_ff_{a}'])} ({'ok' if n[f'overshoots_{a}'] else f'needs > {100 * OVERSHOOT_MIN:g} %'})")
         return "; ".join(parts)
@@ -723,8 +735,10 @@ def _why(c: Claim, p: PresetResult, step: float) -> str:
     s = []
     if c.number == 1:
         if travel < 25:
-            s.append(f"The breakaway travel ({travel:.3g} nm) is far below both amplitudes: the friction is "
-                     f"mostly the constant Coulomb torque Kr*theta0 = {d.coulomb_torque:.3g} N.m, whose effect "
+            s.append(f"The breakaway travel ({travel:.3g} nm) is far below both amplitudes: no stick phase "
+                     f"moves the nut by more than that (stick {_pct(m['pi_25'].stick_fraction)} of the 25 nm "
+                     f"run, {m['pi_25'].switches} switches), and while moving the friction is the constant "
+                     f"Coulomb torque Kr*theta0 = {d.coulomb_torque:.3g} N.m, whose effect "
                      f"relative to the move shrinks with the amplitude; that is what changes nRMS here, not a "
                      f"change between micro- and macrodynamics.")
         elif m["pi_25"].switches == 0:
@@ -747,8 +761,8 @@ def _why(c: Claim, p: PresetResult, step: float) -> str:
                 s.append(f"At {a} nm PI+FF does not overshoot by more than {100 * OVERSHOOT_MIN:g} % "
                          f"({_pct(n[f'overshoot_ff_{a}'])}){why}.")
             if not n[f"faster_{a}"]:
-                s.append(f"At {a} nm PI+FF is not much faster than the PI (lags {_f(n[f'lag_ff_{a}'])} s vs "
-                         f"{_f(n[f'lag_pi_{a}'])} s).")
+                s.append(f"At {a} nm PI+FF is not much faster than the PI (lags {_lag(n[f'lag_ff_{a}'])} vs "
+                         f"{_lag(n[f'lag_pi_{a}'])}).")
         if travel < 25 and n["overshoot_ff_25"] > OVERSHOOT_MIN:
             s.append("At 25 nm the plant mostly slips (damping B only) while the feedforward uses the micro "
                      "coefficients (w1 = B + Br): it over-drives the plant, the response leads the desired path "
@@ -765,6 +779,8 @@ def _why(c: Claim, p: PresetResult, step: float) -> str:
         s.append(f"PI+AFF against PI with the same gains: {_pct(n['nrms_aff_25'])} vs {_pct(m['pi_25'].nrms)} at "
                  f"25 nm, {_pct(n['nrms_aff_400'])} vs {_pct(m['pi125_400'].nrms)} at 400 nm (shape difference "
                  f"{_f(n['shape_difference'])} vs {_f(p.claims[0].numbers['shape_difference'])} for the PI).")
+        if n["nrms_aff_25"] > m["pi_25"].nrms and n["nrms_aff_400"] > m["pi125_400"].nrms:
+            s.append("PI+AFF is consistent here but less accurate than the plain PI at both amplitudes.")
     elif c.number == 4:
         bad = [(p_, a) for a in (25, 400) for p_ in POOR if not n[f"ok_{p_}_{a}"]]
         for p_, a in bad:
@@ -775,8 +791,8 @@ def _why(c: Claim, p: PresetResult, step: float) -> str:
             s.append("At 25 nm the nominal error is about zero (exact design model in stick), so any model "
                      "error is a large relative change, although it stays a fraction of a nanometre.")
         if travel < 25:
-            s.append(f"The plant is mostly past breakaway (travel {travel:.3g} nm), where Kr, theta0 and Br "
-                     f"only set a tiny Coulomb torque: the micro-model parameters hardly matter.")
+            s.append(f"No stick phase lasts beyond {travel:.3g} nm of travel, and while moving Kr and theta0 "
+                     f"only set a tiny Coulomb torque (Br none): the micro-model parameters hardly matter.")
     return " ".join(s)
 
 
@@ -860,19 +876,34 @@ def add_arguments(parser) -> None:
     parser.add_argument("--preset", action="append", choices=list(PRESETS), default=None,
                         help="preset to reproduce (repeatable; default: table1 and dual-mode)")
     parser.add_argument("--out", type=Path, default=Path("results/paper"), help="output folder (default results/paper)")
-    parser.add_argument("--step", type=float, default=1e-4, help="communication step [s] (default 1e-4)")
+    parser.add_argument("--step", type=_positive_step, default=1e-4, help="communication step [s] (default 1e-4)")
     parser.add_argument("--plant", type=Path, default=DIST / "BallScrewPlant.fmu")
     parser.add_argument("--controller-fmu", type=Path, default=DIST / "BallScrewController.fmu")
+
+
+def _positive_step(text: str) -> float:
+    import argparse
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
+    return value
 
 
 def command(args) -> int:
     from .progress import progress_bar
 
-    presets = args.preset or ["table1", "dual-mode"]
-    if not (math.isfinite(args.step) and args.step > 0):
-        raise ValueError(f"--step {args.step!r} must be a finite number > 0")
-    with progress_bar(total_steps(presets, args.step), "paper") as advance:
-        paper = reproduce(presets, args.out, args.step, advance, plant=args.plant, controller=args.controller_fmu)
+    from .cli import load_fmu  # refuses missing, corrupted or stale FMUs (not built from the current sources)
+
+    presets = list(dict.fromkeys(args.preset or ["table1", "dual-mode"]))
+    for name in presets:
+        get_preset(name)
+    with load_fmu(args.plant, "plant") as plant, load_fmu(args.controller_fmu, "controller") as controller:
+        with progress_bar(total_steps(presets, args.step), "paper") as advance:
+            paper = reproduce(presets, args.out, args.step, advance, plant=plant, controller=controller)
     for c in paper.claims():
         print(f"{c.preset}: claim {c.number} {'holds' if c.holds else 'does not hold'}: {_claim_numbers(c)}")
     print(f"report: {paper.report} ({paper.seconds:.0f} s)")

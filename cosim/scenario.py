@@ -47,6 +47,13 @@ def adaptation_gains(model: PlantParams, amplitude: float, rate: float = 1.0) ->
     return tuple(rate * w / (phi * e_ref) for w, phi in zip(scales, phis))
 
 
+#: Default multiplier of :func:`adaptation_gains` per preset, chosen by the rule of the paper report
+#: (``ballscrew paper``): the rate of its sweep with the smallest worst-case error among the rates at
+#: least a decade below the smallest one at which the loop diverges (dual-mode diverges from 3.16 at
+#: 400 nm, table1 from 31.6).
+ADAPTATION_RATES = {"table1": 1.0, "dual-mode": 10 ** -0.5}
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One closed-loop run. Amplitude in metres; ``overrides`` by ``instance.variable`` name."""
@@ -61,12 +68,18 @@ class Scenario:
     algorithm: str = "gauss-seidel"
     plant_scale: dict[str, float] = field(default_factory=dict)
     overrides: dict[str, float] = field(default_factory=dict)
+    adaptation_rate: float | None = None  # None: ADAPTATION_RATES of the preset
 
     def design(self) -> PlantParams:
         return preset(self.preset)
 
     def plant_params(self) -> PlantParams:
         return self.design().scaled(**self.plant_scale)
+
+    def gains(self) -> tuple[float, float, float, float]:
+        """Diagonal Gamma of the PI+AFF controller for this preset and amplitude."""
+        rate = ADAPTATION_RATES[self.preset] if self.adaptation_rate is None else self.adaptation_rate
+        return adaptation_gains(self.design(), self.amplitude, rate)
 
     def start_values(self) -> dict[str, float | int | bool]:
         if self.controller not in CONTROLLERS:
@@ -80,8 +93,7 @@ class Scenario:
                        "controller.trajectory": PROFILE_INDEX[self.profile],
                        "controller.amplitude": self.amplitude, "controller.time_scale": self.time_scale})
         if self.controller == "aff":
-            values.update({f"controller.gamma{i}": g
-                           for i, g in enumerate(adaptation_gains(design, self.amplitude))})
+            values.update({f"controller.gamma{i}": g for i, g in enumerate(self.gains())})
         values.update(self.overrides)
         return values
 
@@ -148,8 +160,3 @@ def read_csv(path: Path) -> np.ndarray:
     return np.rec.fromarrays(data.T, names=names) if data.size else np.zeros(0, dtype=[(n, "f8") for n in names])
 
 
-def is_finite_table(rows: np.ndarray) -> bool:
-    return all(np.all(np.isfinite(rows[name])) for name in rows.dtype.names)
-
-
-__all__ = ["Scenario", "run_scenario", "metrics", "write_csv", "read_csv", "adaptation_gains", "math"]

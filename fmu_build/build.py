@@ -125,8 +125,13 @@ def _set_guid(fmu: Path, guid: str) -> None:
 
 
 def build_all(out_dir: Path, names: list[str] | None = None) -> list[Path]:
-    """Build the named FMUs (default: all) into ``out_dir``."""
-    return [build_fmu(FMUS[name], out_dir) for name in (names or list(FMUS))]
+    """Build the named FMUs (default: both, and then the SSP system of both) into ``out_dir``."""
+    paths = [build_fmu(FMUS[name], out_dir) for name in (names or list(FMUS))]
+    if not names:
+        from .ssp import build_ssp
+
+        paths.append(build_ssp(out_dir, *paths))
+    return paths
 
 
 def main(argv: list[str] | None = None) -> int:

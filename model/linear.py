@@ -106,24 +106,25 @@ class LinearMode:
         return y1, dy1, Y
 
     # -- where the velocity vanishes ------------------------------------------------------------
-    def velocity_zeros(self, v0: float, dv0: float, t_end: float) -> list[float]:
-        """Times in ``(0, t_end)`` [s] where the free-plus-forced velocity changes sign.
+    def velocity_zeros(self, x0: float, v0: float, f: float, t_end: float) -> list[float]:
+        """Times in ``(0, t_end)`` [s] where the velocity from ``(x0, v0)`` under ``f`` changes sign.
 
-        ``v0`` is the velocity and ``dv0`` the acceleration at ``t = 0``. The velocity of every mode is
-        ``alpha*exp(lam1*t) + beta*exp(lam2*t)`` (real eigenvalues: at most one zero),
-        ``(alpha + beta*t)*exp(s*t)`` (critical) or ``exp(s*t)*(alpha*cos(q*t) + beta*sin(q*t))``
-        (complex: zeros every ``pi/q``). The zeros only split a step into intervals on which the
-        position is monotone; events are then located on the exact position by root finding.
+        The velocity of every mode is ``alpha*exp(lam1*t) + beta*exp(lam2*t)`` (real eigenvalues: at
+        most one zero), ``(alpha + beta*t)*exp(s*t)`` (critical) or
+        ``exp(s*t)*(alpha*cos(q*t) + beta*sin(q*t))`` (complex: zeros every ``pi/q``). With real
+        eigenvalues ``alpha = (f/J + lam1*(v0 - lam2*x0))/(lam1 - lam2)``, which has no cancellation
+        between the large terms ``dv0`` and ``lam2*v0`` of the stiff stick mode, and the zero is
+        ``log1p(-v0/alpha)/(lam1 - lam2)``, accurate however close it is to the start.
         """
         s, q = self.s, self.q
         if self.disc > 0.0 and q * t_end > 1e-6:
             l1, l2 = self.lam1, self.lam2
-            alpha = (dv0 - l2 * v0) / (l1 - l2)
-            beta = v0 - alpha
-            if alpha == 0.0 or -beta / alpha <= 1.0:
+            alpha = (f / self.J + l1 * (v0 - l2 * x0)) / (l1 - l2)
+            if alpha == 0.0 or -v0 / alpha <= 0.0:  # -beta/alpha = 1 - v0/alpha must exceed 1
                 return []
-            t = math.log(-beta / alpha) / (l1 - l2)
+            t = math.log1p(-v0 / alpha) / (l1 - l2)
             return [t] if 0.0 < t < t_end else []
+        dv0 = (f - self.c * v0 - self.k * x0) / self.J
         if self.disc >= 0.0 or q * t_end <= 1e-6:
             beta = dv0 - s * v0
             if beta == 0.0:

@@ -149,8 +149,7 @@ class Plant:
         """
         lin, x0, f = self._mode_inputs(state, torque)
         v0 = state.omega
-        dv0 = (f - lin.c * v0 - lin.k * x0) / lin.J
-        t_event = self._first_event(state, lin, x0, v0, f, dv0, h)
+        t_event = self._first_event(state, lin, x0, v0, f, h)
         t = h if t_event is None else t_event
         r = lin.response(t)
         x1 = r.xx * x0 + r.xv * v0 + r.xf * f
@@ -160,6 +159,12 @@ class Plant:
             p1 = x1
             if t_event is not None:  # the event is |p| = theta0: clamp rounding onto the boundary
                 p1 = math.copysign(theta0, x1)
+            elif abs(x1) >= theta0:
+                # No crossing was found, so p ended on the boundary within rounding (a state that started
+                # there and moved inward or stayed): clamp, and drop a rounding-level outward velocity.
+                p1 = math.copysign(theta0, x1)
+                if v1 * p1 > 0.0:
+                    v1 = 0.0
             new = PlantState(state.theta + (p1 - x0), v1, p1, state.mode)
         else:
             if t_event is not None:  # the event is omega = 0
@@ -169,22 +174,28 @@ class Plant:
             return new, None
         return self.settle(new, torque), t_event
 
-    def _first_event(self, state, lin, x0, v0, f, dv0, h) -> float | None:
+    def _first_event(self, state, lin, x0, v0, f, h) -> float | None:
         """Time of the first switch in ``(0, h]``, or ``None``."""
         if state.mode != Mode.STICK:
             # slip: the event is the velocity crossing zero against the slip direction
-            zeros = lin.velocity_zeros(v0, dv0, h)
+            zeros = lin.velocity_zeros(x0, v0, f, h)
             if zeros:
                 return zeros[0]
             r = lin.response(h)
             v1 = r.vv * v0 + r.vf * f
             return h if state.mode * v1 < 0.0 else None
         theta0 = self.params.theta0
-        edges = [0.0, *lin.velocity_zeros(v0, dv0, h), h]
-        for ta, tb in zip(edges, edges[1:]):
+        zeros = lin.velocity_zeros(x0, v0, f, h)
+        edges = [0.0, *zeros, h]
+        touch = 4.0 * math.ulp(theta0)
+        for i, (ta, tb) in enumerate(zip(edges, edges[1:])):
             pa, pb = self._position(lin, x0, v0, f, ta), self._position(lin, x0, v0, f, tb)
             for bound in (theta0, -theta0):  # p monotone on [ta, tb]: a crossing brackets
                 if (pa - bound) * (pb - bound) <= 0.0 and pa != bound and (pb - pa) * bound > 0.0:
+                    if i < len(zeros) and abs(pb) - theta0 <= touch:
+                        # p turns at tb, on the boundary within rounding: it touches the limit with
+                        # zero velocity and stays in stick (a tangency, not a breakaway)
+                        continue
                     return _bracketed_root(lambda t: self._position(lin, x0, v0, f, t) - bound,
                                            lambda t: self._velocity(lin, x0, v0, f, t), ta, tb)
         return None

@@ -29,7 +29,7 @@ import pytest
 
 from cosim.direct import run_direct
 from cosim.fmu import FmuFile
-from cosim.scenario import Scenario, adaptation_gains, run_scenario
+from cosim.scenario import Scenario, run_scenario
 from model.control import FFCoefficients, model_coefficients
 from model.params import preset
 
@@ -121,7 +121,7 @@ def reference():
         if key not in cache:
             plant = DESIGN.scaled(**(plant_scale or {}))  # the controller keeps the design values
             grids = [_grid(h) for h in H_LIST]
-            gamma = adaptation_gains(DESIGN, amplitude) if controller == "aff" else (0.0,) * 4
+            gamma = Scenario(amplitude=amplitude).gains() if controller == "aff" else (0.0,) * 4
             t0 = time.perf_counter()
             res = simulate_closed_loop(plant.as_dict(), controller, KC, TAU, gamma, V_C,
                                        model_coefficients(DESIGN, FFCoefficients.MICRO), amplitude,

@@ -99,12 +99,14 @@ def test_a_million_steps_keep_the_stick_slip_logic(plant_file):
     inst.free()
 
 
-@pytest.mark.parametrize("repeat", range(8))
+@pytest.mark.parametrize("repeat", range(24))
 def test_separate_extractions_then_live_instances_exit_cleanly(plant_fmu, repeat):
     """What repeated fmpy.simulate_fmu calls do: 40 instances each from its own extraction, created
     and freed, then 40 live ones. With stock pythonfmu 0.7 this aborted at interpreter exit in about
-    half of the runs (heap corruption from findClass's reference drop on the entry module's globals,
-    see fmu_build/slaves/framework.py). Any abnormal exit, at exit time included, fails."""
+    half of the runs; with findClass's reference drop balanced, still in about 1 run in 10 on a loaded
+    machine (4 of 36, measured), from the double release of the binary's static PyState at exit, which
+    the bundled atexit hook now prevents (0 of 36; see fmu_build/slaves/framework.py). 24 runs, each
+    in its own process; any abnormal exit, at exit time included, fails."""
     run = _subprocess(f"""
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave

@@ -16,8 +16,8 @@ mode grows like ``q*t``)::
 Coefficients whose exact value is below 1e-280 in magnitude are not compared; there
 ``|got| < 1e-270`` is required instead (they must underflow rather than blow up).
 
-``velocity_zeros(v0, dv0, t_end)`` is checked against the velocity ``vx*x0 + vv*v0 + vf*f``
-evaluated through ``response`` (itself verified above), with ``dv0 = (f - c*v0 - k*x0)/J``: the
+``velocity_zeros(x0, v0, f, t_end)`` is checked against the velocity ``vx*x0 + vv*v0 + vf*f``
+evaluated through ``response`` (itself verified above): the
 velocity must vanish at each returned zero to ``1e-9*max|v|``, and every sign change must lie within
 ``1e-9*t_end`` of a returned zero.
 """
@@ -186,11 +186,10 @@ def _sign_changes(mode, x0, v0, f, t_end):
 
 
 def _check_velocity_zeros(J, c, k, x0, v0, f, t_end):
-    """``velocity_zeros(v0, dv0, t_end)`` with ``dv0 = (f - c*v0 - k*x0)/J`` against the velocity
-    evaluated through ``response`` (see ``test_velocity_zeros_random``)."""
+    """``velocity_zeros(x0, v0, f, t_end)`` against the velocity evaluated through ``response``
+    (see ``test_velocity_zeros_random``)."""
     mode = LinearMode(J, c, k)
-    dv0 = (f - c * v0 - k * x0) / J
-    zeros = mode.velocity_zeros(v0, dv0, t_end)
+    zeros = mode.velocity_zeros(x0, v0, f, t_end)
     label = f"LinearMode({J!r}, {c!r}, {k!r}), x0={x0!r}, v0={v0!r}, f={f!r}, t_end={t_end!r}"
     assert all(0.0 < z < t_end for z in zeros), f"{label}: zeros {zeros} outside (0, t_end)"
     assert zeros == sorted(zeros), f"{label}: zeros not increasing"
@@ -255,7 +254,7 @@ def test_velocity_zero_late_in_step_of_table1_stick_mode():
         l1, l2 = (-cm / Jm + root) / 2, (-cm / Jm - root) / 2
         alpha = ((mp.mpf(f) - km * x0) / Jm + l1 * v0) / (l1 - l2)  # v = alpha*e^(l1 t) + beta*e^(l2 t)
         exact = float(mp.log((alpha - v0) / alpha) / (l1 - l2))
-    zeros = LinearMode(J, c, k).velocity_zeros(v0, (f - c * v0 - k * x0) / J, t_end)
+    zeros = LinearMode(J, c, k).velocity_zeros(x0, v0, f, t_end)
     assert len(zeros) == 1 and abs(zeros[0] - exact) <= ZERO_LOCATION_TOL * t_end, (
         f"velocity_zeros returned {zeros}, exact zero {exact!r} (tolerance {ZERO_LOCATION_TOL * t_end:g} s)")
     _check_velocity_zeros(J, c, k, x0, v0, f, t_end)

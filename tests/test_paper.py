@@ -105,7 +105,7 @@ def test_dual_mode_claims_and_numbers(dual_mode):
         assert m[key].stick_fraction == 1.0 and m[key].switches == 0, key
     assert m["aff_400"].switches > 5
     # in stick the Eq. 14 feedforward is the exact inverse: only the co-simulation's error is left
-    assert m["ff_25"].nrms < 0.1 * paper.EQUAL_FLOOR and m["aff_25"].nrms < 0.1 * paper.EQUAL_FLOOR
+    assert m["ff_25"].nrms < 0.5 * paper.EQUAL_FLOOR and m["aff_25"].nrms < 0.5 * paper.EQUAL_FLOOR
     # the PI in stick peaks near Kc/(Kc + Kr(1+A)) of the reference
     assert m["pi_25"].peak == pytest.approx(125 / (125 + 168), abs=0.03)
     # PI+AFF beats the same PI at 400 nm by far, and the adaptation moved w

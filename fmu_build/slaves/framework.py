@@ -18,6 +18,17 @@ fails ("module 'fmi2CancelStep' has no attribute ...", measured). The generated 
 :func:`balance_find_class` with its globals at top level, which that re-execution repeats, so every
 instantiation adds the reference it takes away.
 
+A third bug is in the binary's teardown: its static ``std::shared_ptr<PyState> pyState`` is destroyed
+by the C++ exit handlers, and then the library's ``__attribute__((destructor))`` assigns ``nullptr`` to
+it again, releasing the freed control block a second time (valgrind: invalid read in
+``finalizePythonInterpreter`` of a block freed by ``__run_exit_handlers``). Every copy of the binary
+still loaded at exit does this, so a process holding instances from many extractions aborts at exit
+("corrupted double-linked list", measured in about 1 run in 10 with 40 extractions). In a Python host
+the bundled code therefore registers an ``atexit`` hook that calls the binary's exported
+``finalizePythonInterpreter`` while the interpreter is still alive; the handlers that run later then
+find an empty pointer. (In a C host pythonfmu's own thread finalizes Python from inside that teardown,
+so the hook is not registered there.)
+
 Statuses (stock pythonfmu 0.7 cannot return fmi2Error):
 * invalid parameters at ``exitInitializationMode``, a fixed parameter set after initialization, a
   corrupted or foreign FMU state: a ``ValueError`` naming the variable, the value and the limit, which
@@ -28,8 +39,11 @@ Statuses (stock pythonfmu 0.7 cannot return fmi2Error):
 """
 from __future__ import annotations
 
+import atexit
 import ctypes
 import functools
+import os
+import sys
 import json
 import math
 import operator
@@ -68,6 +82,28 @@ PHASES = ("instantiated", "initialization", "stepping", "terminated")
 _incref = ctypes.pythonapi.Py_IncRef
 _incref.argtypes = [ctypes.py_object]
 _incref.restype = None
+
+
+_BINARIES: set[str] = set()  # every copy of the binary an instance of this package was created from
+
+
+def _remember_binary(resources: str | None, model_identifier: str) -> None:
+    if resources and sys.platform.startswith("linux"):
+        _BINARIES.add(os.path.join(os.path.dirname(resources), "binaries", "linux64", f"{model_identifier}.so"))
+
+
+def _reset_binaries_before_exit() -> None:
+    """atexit: empty each still-loaded binary's static ``pyState`` before the C++ exit handlers run."""
+    for path in sorted(_BINARIES):
+        try:
+            library = ctypes.CDLL(path, mode=os.RTLD_NOLOAD)  # only if it is still loaded
+        except OSError:
+            continue
+        library.finalizePythonInterpreter()
+
+
+if sys.platform.startswith("linux") and sys.orig_argv:  # a Python host (a C host has no argv here)
+    atexit.register(_reset_binaries_before_exit)
 
 
 def balance_find_class(module_globals: dict) -> None:
@@ -144,6 +180,7 @@ class ModelSlave(Fmi2Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
+        _remember_binary(self.resources, self.modelName)
         self.default_experiment = self.DEFAULT_EXPERIMENT
         self.phase = "instantiated"
         self.time = 0.0
