@@ -32,10 +32,10 @@ from fmu_build.build import FMUS, PASSTHROUGH, build_fmu
 from .direct import run_direct
 from .fmu import FmuFile
 from .master import Component, Master
-from .scenario import Scenario, metrics, run_scenario
+from .scenario import CONNECTIONS, Scenario, metrics, run_scenario
 
 DEFAULT = Scenario(stop_time=2.0)  # PI+AFF, 400 nm, dual-mode, step 1e-4
-SWITCHING = Scenario(profile="sine", time_scale=0.1, amplitude=400e-9, stop_time=2.0)  # 10 Hz: many switches
+SWITCHING = Scenario(controller="ff", stop_time=2.0)  # PI+FF at 400 nm: a stick/slip switch every ~25 ms
 
 
 @dataclass
@@ -94,6 +94,14 @@ def _master_floor(fmu: FmuFile, steps: int, algorithm: str) -> None:
     session.close()
 
 
+def _connections_only(plant: FmuFile, controller: FmuFile, algorithm: str) -> None:
+    master = Master([Component("plant", plant), Component("controller", controller)], CONNECTIONS,
+                    DEFAULT.step, algorithm, DEFAULT.start_values())
+    session = master.start(DEFAULT.stop_time)
+    session.advance(session.total_steps)
+    session.close()
+
+
 _LIBCOSIM = '''
 import json, sys, time
 from libcosimpy.CosimExecution import CosimExecution
@@ -135,6 +143,26 @@ def _libcosim(plant: Path, controller: Path, scenario: Scenario, steps: int, rep
     return json.loads(run.stdout.strip().splitlines()[-1])
 
 
+def _sweep_throughput(fmus: dict[str, Path], workers: int, samples: int) -> float:
+    """Runs per second of a sweep on a warm local cluster of ``workers`` processes (the cluster start
+    and each worker's first load of the FMUs are excluded: a warm-up sweep of one run per worker)."""
+    from distributed import Client
+
+    from .sweep import Range, local_cluster, run_sweep
+
+    base = Scenario(stop_time=1.0)
+    ranges = [Range("Kr", 0.7, 1.3), Range("theta0", 0.7, 1.3), Range("Br", 0.7, 1.3)]
+    with local_cluster(workers) as cluster, Client(cluster) as client:
+        run_sweep(base, ["aff"], ranges, workers, 0, fmus, client=client)
+        t0 = time.perf_counter()
+        rows = run_sweep(base, ["aff"], ranges, samples, 1, fmus, client=client)
+        elapsed = time.perf_counter() - t0
+    failed = [r for r in rows if r["error"]]
+    if failed:
+        raise RuntimeError(f"sweep benchmark: {len(failed)} runs failed: {failed[0]['error']}")
+    return samples / elapsed
+
+
 def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
     """Measure every figure, write ``bench.md`` and ``bench.json`` into ``out_dir``, return the data."""
     figures: list[Figure] = []
@@ -148,13 +176,18 @@ def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
         for algorithm in ("gauss-seidel", "jacobi"):
             figures.append(_figure(f"floor: trivial pair, project master ({algorithm})",
                                    _time(lambda: _master_floor(passthrough, steps, algorithm), steps, repeats), steps))
+        n = round(DEFAULT.stop_time / DEFAULT.step)
+        for algorithm in ("gauss-seidel", "jacobi"):
+            figures.append(_figure(f"project: plant + controller, default scenario, connections only ({algorithm})",
+                                   _time(lambda: _connections_only(plant, controller, algorithm), n, repeats), n,
+                                   "no output recorded but the two connected ones"))
         for label, scenario in (("default scenario", DEFAULT), ("many switches", SWITCHING)):
             n = round(scenario.stop_time / scenario.step)
             for algorithm in ("gauss-seidel", "jacobi"):
                 sc = Scenario(**{**asdict(scenario), "algorithm": algorithm})
                 rows, _ = run_scenario(sc, plant, controller)
                 note = f"{metrics(rows).switches} stick/slip switches"
-                figures.append(_figure(f"project: plant + controller, {label} ({algorithm})",
+                figures.append(_figure(f"project: plant + controller, {label}, 13 outputs recorded ({algorithm})",
                                        _time(lambda: run_scenario(sc, plant, controller), n, repeats), n, note))
             figures.append(_figure(f"physics alone (model/ classes, no FMI), {label}",
                                    _time(lambda: run_direct(scenario), n, repeats), n))
@@ -167,7 +200,12 @@ def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
             figures.append(_figure("libcosim: plant + controller, default scenario", cosim, n))
         for f in (plant, controller, passthrough):
             f.close()
-    data = {"machine": _machine(), "figures": [asdict(f) for f in figures], "ratios": _ratios(figures)}
+        fmus = {"plant": plant_path, "controller": controller_path}
+        throughput = {w: _sweep_throughput(fmus, w, samples=24) for w in (1, 2)}
+    data = {"machine": _machine(), "figures": [asdict(f) for f in figures], "ratios": _ratios(figures),
+            "sweep": {"runs per second, 1 worker": {"value": throughput[1], "target": ""},
+                      "runs per second, 2 workers": {"value": throughput[2], "target": ""},
+                      "2 workers / 1 worker": {"value": throughput[2] / throughput[1], "target": ">= 1.7"}}}
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "bench.json").write_text(json.dumps(data, indent=2))
     (out_dir / "bench.md").write_text(_markdown(data))
@@ -181,12 +219,14 @@ def _by_name(figures: list[Figure], prefix: str) -> float:
 def _ratios(figures: list[Figure]) -> dict[str, dict]:
     floor = _by_name(figures, "floor: trivial pair, direct")
     master = _by_name(figures, "floor: trivial pair, project master (gauss-seidel)")
-    project = _by_name(figures, "project: plant + controller, default scenario (gauss-seidel)")
+    project = _by_name(figures, "project: plant + controller, default scenario, connections only (gauss-seidel)")
+    recorded = _by_name(figures, "project: plant + controller, default scenario, 13 outputs recorded (gauss-seidel)")
     physics = _by_name(figures, "physics alone (model/ classes, no FMI), default")
     libcosim = _by_name(figures, "libcosim")
     return {
         "master over trivial pair / direct floor": {"value": master / floor, "target": "<= 1.15"},
         "plant + controller step / direct floor": {"value": project / floor, "target": "<= 1.6"},
+        "plant + controller step, 13 outputs recorded / direct floor": {"value": recorded / floor, "target": ""},
         "libcosim / project (same pair, same step)": {"value": libcosim / project, "target": ">= 2.5"},
         "physics share of a project step": {"value": physics / project, "target": ""},
     }
@@ -212,6 +252,8 @@ def _markdown(data: dict) -> str:
     lines += ["", "| ratio | value | target |", "| --- | ---: | --- |"]
     for name, r in data["ratios"].items():
         lines.append(f"| {name} | {r['value']:.3f} | {r['target']} |")
-    for name, r in data.get("sweep", {}).items():
+    lines += ["", "Sweep throughput (1 s runs of PI+AFF at 400 nm, 24 samples on a warm local cluster):", "",
+              "| sweep | value | target |", "| --- | ---: | --- |"]
+    for name, r in data["sweep"].items():
         lines.append(f"| {name} | {r['value']:.3f} | {r['target']} |")
     return "\n".join(lines) + "\n"

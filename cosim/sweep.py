@@ -116,7 +116,7 @@ def local_cluster(workers: int | None = None):
     from distributed import LocalCluster
 
     return LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                        dashboard_address=None)
+                        dashboard_address=":0")
 
 
 def run_sweep(base: Scenario, controllers: list[str], ranges: list[Range], n: int, seed: int,
@@ -142,7 +142,7 @@ def run_sweep(base: Scenario, controllers: list[str], ranges: list[Range], n: in
     own_client = client is None
     client = client or Client(scheduler or cluster)
     try:
-        shared = client.scatter(blobs, broadcast=True)
+        shared = client.scatter([blobs], broadcast=True, hash=False)[0]  # one future for the whole dict
         futures = {client.submit(run_sample, shared, sc, i, pure=False): (c, i, scale) for c, i, scale, sc in jobs}
         done: dict[tuple[str, int], dict] = {}
         for future in as_completed(futures):

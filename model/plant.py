@@ -73,6 +73,8 @@ class Plant:
         P = self.params
         theta, omega, p, mode = state
         if mode == Mode.STICK:
+            if -P.theta0 < p < P.theta0:  # inside the stick region: nothing to decide
+                return state
             for sign, slip_mode in ((1.0, Mode.SLIP_POS), (-1.0, Mode.SLIP_NEG)):
                 if sign * p >= P.theta0:
                     outward = sign * omega
@@ -91,7 +93,8 @@ class Plant:
 
         ``h`` must be > 0 and ``torque`` finite (checked by the callers that take outside input).
         """
-        state = self.settle(state, torque)
+        if state.mode != Mode.STICK or not -self.params.theta0 < state.p < self.params.theta0:
+            state = self.settle(state, torque)  # (a state inside the stick region needs no decision)
         fast = self._step_without_event(state, torque, h)
         if fast is not None:
             return fast
@@ -127,7 +130,7 @@ class Plant:
         Slip: the velocity is monotone, so a switch happened iff its sign changed.
         """
         theta, omega, p, mode = state
-        r_stick, r_slip = self._responses(h)
+        r_stick, r_slip = self._cache if h == self._cache_h else self._responses(h)
         if mode == Mode.STICK:
             if self.stick.disc <= 0.0:
                 return None

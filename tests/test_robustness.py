@@ -141,8 +141,11 @@ def test_tampered_state_values_refused(plant_file):
     inst = initialized(plant_file, "tamper")
     inst.slave.doStep(0.0, 1e-3)
     state = json.loads(bytes(inst.slave.serializeFMUstate(inst.slave.getFMUstate())))
-    for key, value, needle in (("mode", 5, "mode = 5 is not one of -1, 0, 1"),
-                               ("p", 1.0, "exceeds theta0"), ("J", -1.0, "J = -1.0 is out of range")):
+    theta, omega, p, mode = state["state"]
+    for key, value, needle in (("state", [theta, omega, p, 5], "mode = 5 is not one of -1, 0, 1"),
+                               ("state", [theta, omega, 1.0, mode], "exceeds theta0"),
+                               ("state", [theta, "x", p, mode], "omega = 'x' is not a number"),
+                               ("J", -1.0, "J = -1.0 is out of range")):
         bad = dict(state, **{key: value})
         with pytest.raises(FMICallException):
             inst.slave.setFMUstate(inst.slave.deSerializeFMUstate(json.dumps(bad).encode()))

@@ -109,11 +109,10 @@ class BallScrewControllerSlave(ModelSlave):
                    "disturbance compensator (Eq. 7-10) for nanometer positioning of a ball screw")
     VARIABLES = VARIABLES
     DEFAULT_EXPERIMENT = DefaultExperiment(start_time=0.0, stop_time=4.0, step_size=1e-4)
-    STATE_KEYS = ("integral", "psi")
+    STATE_KEYS = ("controller_state",)  # [integral of e, [w0, w1, w2, w3]]
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        self.integral, self.psi = 0.0, [0.0, 0.0, 0.0, 0.0]
         self.controller = Controller(ControllerParams())
         self.profile = make_profile("rise-return", 25e-9, 1.0)
         self._ref = Reference(0.0, 0.0, 0.0)
@@ -135,10 +134,20 @@ class BallScrewControllerSlave(ModelSlave):
     def error(self) -> float:
         return self.reference().theta - self.theta
 
-    w0 = property(lambda self: self.psi[0])
-    w1 = property(lambda self: self.psi[1])
-    w2 = property(lambda self: self.psi[2])
-    w3 = property(lambda self: self.psi[3])
+    w0 = property(lambda self: self.controller.state.psi[0])
+    w1 = property(lambda self: self.controller.state.psi[1])
+    w2 = property(lambda self: self.controller.state.psi[2])
+    w3 = property(lambda self: self.controller.state.psi[3])
+
+    @property
+    def controller_state(self) -> list:
+        integral, psi = self.controller.state
+        return [integral, list(psi)]
+
+    @controller_state.setter
+    def controller_state(self, value: list) -> None:
+        integral, psi = value
+        self.controller.state = ControllerState(integral, tuple(psi))
 
     def reference(self) -> Reference:
         if self.external_reference:
@@ -155,7 +164,6 @@ class BallScrewControllerSlave(ModelSlave):
             if var.causality == "parameter" and var.check is not None:
                 var.check(getattr(self, var.name))
         self._build()
-        self._sync_from_controller()
 
     def _build(self) -> None:
         """Profile, controller (from its initial psi) and reference at the current time."""
@@ -182,25 +190,24 @@ class BallScrewControllerSlave(ModelSlave):
         end = current_time + step_size
         ref_end = self.reference() if self.external_reference else self._reference_at(end)
         self.controller.advance(ref_end, self.theta, step_size)
-        self._sync_from_controller()
         self._ref = ref_end
 
-    def _sync_from_controller(self) -> None:
-        self.integral, psi = self.controller.state
-        self.psi = list(psi)
-
     def _check_state(self, internal, values):
-        integral, psi = internal["integral"], internal["psi"]
+        state = internal["controller_state"]
+        if not (isinstance(state, list) and len(state) == 2):
+            raise ValueError(f"FMU state refused: controller_state = {state!r} is not [integral, [w0..w3]]")
+        integral, psi = state
         if not (isinstance(psi, list) and len(psi) == 4):
             raise ValueError(f"FMU state refused: psi = {psi!r} is not a list of 4 numbers")
         for name, value in (("integral", integral), *((f"w{i}", w) for i, w in enumerate(psi))):
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ValueError(f"FMU state refused: {name} = {value!r} is not a number")
             finite(name)(value)
-        return {"integral": float(integral), "psi": [float(w) for w in psi]}
+        return {"controller_state": [float(integral), [float(w) for w in psi]]}
 
     def _restored(self) -> None:
-        """After a state is restored: rebuild profile, controller and reference, then its state."""
+        """After a state is restored: rebuild profile, controller and reference around its state."""
         if self.phase in ("stepping", "terminated"):
+            state = self.controller.state
             self._build()
-            self.controller.state = ControllerState(self.integral, tuple(self.psi))
+            self.controller.state = state

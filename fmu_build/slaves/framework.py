@@ -111,19 +111,24 @@ def balance_find_class(module_globals: dict) -> None:
     _incref(module_globals)
 
 
+def _balanced(slave, exc: Exception) -> ValueError:
+    """Give back the references the binary's exception handler will drop, and the exception to raise:
+    a ``ValueError`` with a one-line message."""
+    for obj in (slave, type(slave), slave.log_queue):  # what cleanPyObject() will Py_XDECREF
+        _incref(obj)
+    return exc if isinstance(exc, ValueError) else ValueError(f"{type(exc).__name__}: {exc}")
+
+
 def _entry(method):
-    """Wrap a method that pythonfmu's binary calls: balance its reference drop on exceptions."""
+    """Wrap a method that pythonfmu's binary calls: balance its reference drop on exceptions. (The
+    methods called at every step inline the same ``try``/``_balanced`` to save a call.)"""
 
     @functools.wraps(method)
     def wrapper(self, *args):
         try:
             return method(self, *args)
         except Exception as exc:
-            for obj in (self, type(self), self.log_queue):  # what cleanPyObject() will Py_XDECREF
-                _incref(obj)
-            if isinstance(exc, ValueError):
-                raise
-            raise ValueError(f"{type(exc).__name__}: {exc}") from None
+            raise _balanced(self, exc) from None
 
     return wrapper
 
@@ -187,7 +192,7 @@ class ModelSlave(Fmi2Slave):
         self._by_name = {v.name: v for v in self.VARIABLES}
         self._pending: dict[str, Any] = {}  # tunables set between steps, applied at the next step
         self._getters: dict[tuple, Callable] = {}
-        self._input_setters: dict[tuple, tuple[str, ...]] = {}
+        self._input_setters: dict[tuple, Callable[[list], None]] = {}
         self._input_names = tuple(v.name for v in self.VARIABLES if v.causality == "input")
         fetch = operator.attrgetter(*self._input_names) if self._input_names else (lambda obj: ())
         self._inputs = fetch if len(self._input_names) != 1 else (lambda obj: (fetch(obj),))
@@ -245,43 +250,61 @@ class ModelSlave(Fmi2Slave):
         self._getters[(kind, tuple(vrs))] = fetcher
         return fetcher
 
-    def _get(self, vrs, kind) -> list:
-        fetch = self._getters.get((kind, tuple(vrs)))
-        return (fetch or self._compile_get(vrs, kind))(self)
 
     def _put(self, vrs, values, kind) -> None:
-        key = (kind, tuple(vrs))
-        names = self._input_setters.get(key)
-        if names is None:
+        put = self._input_setters.get((kind, tuple(vrs)))
+        if put is None:
             self._compile_get(vrs, kind)  # the same checks of the references
             variables = [self.vars[vr] for vr in vrs]
             if not all(v.causality == Fmi2Causality.input for v in variables):
                 for var, value in zip(variables, values):
                     var.setter(value)
                 return
-            names = self._input_setters[key] = tuple(v.name for v in variables)
-        convert = {Real: float, Integer: int, Boolean: bool}[kind]
-        self.__dict__.update(zip(names, map(convert, values)))
+            put = self._compile_put(vrs, [v.name for v in variables], kind)
+        put(values)
 
-    @_entry
+    def _compile_put(self, vrs, names: list[str], kind) -> Callable[[list], None]:
+        """Inputs only: one dict update (the binary passes Python floats for Reals, ints for Integers)."""
+        attributes = self.__dict__
+        if kind is Real and len(names) == 1:
+            name = names[0]
+            put = lambda values: attributes.__setitem__(name, values[0])  # noqa: E731
+        else:
+            convert = {Real: float, Integer: int, Boolean: bool}[kind]
+            put = lambda values: attributes.update(zip(names, map(convert, values)))  # noqa: E731
+        self._input_setters[(kind, tuple(vrs))] = put
+        return put
+
     def get_real(self, vrs):
-        return self._get(vrs, Real)
+        try:
+            return (self._getters.get((Real, tuple(vrs))) or self._compile_get(vrs, Real))(self)
+        except Exception as exc:
+            raise _balanced(self, exc) from None
 
-    @_entry
     def get_integer(self, vrs):
-        return self._get(vrs, Integer)
+        try:
+            return (self._getters.get((Integer, tuple(vrs))) or self._compile_get(vrs, Integer))(self)
+        except Exception as exc:
+            raise _balanced(self, exc) from None
 
-    @_entry
     def get_boolean(self, vrs):
-        return self._get(vrs, Boolean)
+        try:
+            return (self._getters.get((Boolean, tuple(vrs))) or self._compile_get(vrs, Boolean))(self)
+        except Exception as exc:
+            raise _balanced(self, exc) from None
 
     @_entry
     def get_string(self, vrs):
         raise ValueError(f"value references {list(vrs)}: {self.modelName} has no String variables")
 
-    @_entry
     def set_real(self, vrs, values):
-        self._put(vrs, values, Real)
+        try:
+            put = self._input_setters.get((Real, tuple(vrs)))
+            if put is None:
+                return self._put(vrs, values, Real)
+            put(values)
+        except Exception as exc:
+            raise _balanced(self, exc) from None
 
     @_entry
     def set_integer(self, vrs, values):
@@ -352,30 +375,38 @@ class ModelSlave(Fmi2Slave):
     def terminate(self) -> None:
         self.phase = "terminated"
 
-    @_entry
     def do_step(self, current_time: float, step_size: float) -> bool:
-        if self.phase != "stepping":
-            return self._refuse(f"doStep at t = {current_time!r} refused: the FMU is {self.phase}, not "
-                                "initialized (call exitInitializationMode first)" if self.phase != "terminated"
-                                else f"doStep at t = {current_time!r} refused: the FMU is terminated")
-        if not (step_size > 0.0 and math.isfinite(step_size)):
-            return self._refuse(f"step size = {step_size!r} at t = {current_time!r} refused "
-                                "(must be a finite number > 0)")
-        if not all(map(math.isfinite, self._inputs(self))):
-            name, value = next((n, getattr(self, n)) for n in self._input_names if not math.isfinite(getattr(self, n)))
-            return self._refuse(f"input {name} = {value!r} is not finite (must be a finite number) at "
-                                f"t = {current_time!r}: step refused")
-        if self._pending:
-            pending, self._pending = self._pending, {}
-            try:
-                self._validate_tunables(pending)
-            except ValueError as exc:
-                return self._refuse(f"parameter {exc}; the new value is rejected, the step refused and the "
-                                    "previous parameter values are kept")
-            for name, value in pending.items():
-                setattr(self, name, value)
-        self._step(current_time, step_size)
-        self.time = current_time + step_size
+        try:
+            if self.phase != "stepping":
+                return self._refuse(f"doStep at t = {current_time!r} refused: the FMU is {self.phase}, not "
+                                    "initialized (call exitInitializationMode first)" if self.phase != "terminated"
+                                    else f"doStep at t = {current_time!r} refused: the FMU is terminated")
+            if not (step_size > 0.0 and math.isfinite(step_size)):
+                return self._refuse(f"step size = {step_size!r} at t = {current_time!r} refused "
+                                    "(must be a finite number > 0)")
+            if not all(map(math.isfinite, self._inputs(self))):
+                name, value = next((n, getattr(self, n)) for n in self._input_names
+                                   if not math.isfinite(getattr(self, n)))
+                return self._refuse(f"input {name} = {value!r} is not finite (must be a finite number) at "
+                                    f"t = {current_time!r}: step refused")
+            if self._pending and not self._apply_pending():
+                return False
+            self._step(current_time, step_size)
+            self.time = current_time + step_size
+            return True
+        except Exception as exc:
+            raise _balanced(self, exc) from None
+
+    def _apply_pending(self) -> bool:
+        """Validate the tunables set since the last step and apply them, or refuse them all."""
+        pending, self._pending = self._pending, {}
+        try:
+            self._validate_tunables(pending)
+        except ValueError as exc:
+            return self._refuse(f"parameter {exc}; the new value is rejected, the step refused and the "
+                                "previous parameter values are kept")
+        for name, value in pending.items():
+            setattr(self, name, value)
         return True
 
     def _refuse(self, message: str) -> bool:

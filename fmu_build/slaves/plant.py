@@ -47,13 +47,22 @@ class BallScrewPlantSlave(ModelSlave):
                    "friction; exact per-mode solution with every stick/slip switch located in the step")
     VARIABLES = VARIABLES
     DEFAULT_EXPERIMENT = DefaultExperiment(start_time=0.0, stop_time=2.0, step_size=1e-4)
-    STATE_KEYS = ("mode",)
+    STATE_KEYS = ("state",)  # the PlantState (theta, omega, p, mode); the outputs are read from it
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        self.mode = int(Mode.STICK)
         self.plant = Plant(_DEFAULTS)
+        self.state = PlantState()
 
+    # -- outputs, read from the state when asked for ------------------------------------------------
+    theta = property(lambda self: self.state.theta)
+    omega = property(lambda self: self.state.omega)
+    p = property(lambda self: self.state.p)
+    x = property(lambda self: self.plant.params.lead * self.state.theta)
+    friction_torque = property(lambda self: self.plant.friction_torque(self.state))
+    sticking = property(lambda self: self.state.mode == Mode.STICK)
+
+    # -- hooks of the framework ------------------------------------------------------------------------
     def _params(self, **overrides) -> PlantParams:
         values = {name: getattr(self, name) for name in PARAMETER_NAMES}
         return PlantParams(**{**values, **overrides})
@@ -63,8 +72,7 @@ class BallScrewPlantSlave(ModelSlave):
             if var.causality == "parameter" and var.check is not None:
                 var.check(getattr(self, var.name))
         self.plant = Plant(self._params())
-        self._publish(self.plant.settle(PlantState(self.theta_start, self.omega_start, 0.0, Mode.STICK),
-                                        self.torque))
+        self.state = self.plant.settle(PlantState(self.theta_start, self.omega_start, 0.0, Mode.STICK), self.torque)
 
     def _validate_tunables(self, pending) -> None:
         for name, value in pending.items():
@@ -75,29 +83,24 @@ class BallScrewPlantSlave(ModelSlave):
             # a smaller theta0 takes effect on the next step: settle() clamps p onto the new limit
 
     def _step(self, current_time: float, step_size: float) -> None:
-        self._publish(self.plant.advance(self._state(), self.torque, step_size))
-
-    def _state(self) -> PlantState:
-        return PlantState(self.theta, self.omega, self.p, Mode(self.mode))
-
-    def _publish(self, state: PlantState) -> None:
-        self.theta, self.omega, self.p = state.theta, state.omega, state.p
-        self.mode = int(state.mode)
-        self.sticking = state.mode == Mode.STICK
-        self.x = self.plant.params.lead * state.theta
-        self.friction_torque = self.plant.friction_torque(state)
+        self.state = self.plant.advance(self.state, self.torque, step_size)
 
     def _check_state(self, internal, values):
-        mode = internal["mode"]
+        state = internal["state"]
+        if not (isinstance(state, (list, tuple)) and len(state) == 4):
+            raise ValueError(f"FMU state refused: state = {state!r} is not [theta, omega, p, mode]")
+        theta, omega, p, mode = state
         if isinstance(mode, bool) or mode not in (-1, 0, 1):
             raise ValueError(f"FMU state refused: mode = {mode!r} is not one of -1, 0, 1")
+        for name, value in (("theta", theta), ("omega", omega), ("p", p), ("torque", values["torque"])):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"FMU state refused: {name} = {value!r} is not a number")
+            finite(name)(value)
         for name in PARAMETER_NAMES:
             check_value(name, values[name])
         params = PlantParams(**{name: values[name] for name in PARAMETER_NAMES})
-        for name in ("theta", "omega", "p", "x", "friction_torque", "torque"):
-            finite(name)(values[name])
-        if abs(values["p"]) > params.theta0:
-            raise ValueError(f"FMU state refused: |p| = {abs(values['p'])!r} exceeds theta0 = {params.theta0!r}")
+        if abs(p) > params.theta0:
+            raise ValueError(f"FMU state refused: |p| = {abs(p)!r} exceeds theta0 = {params.theta0!r}")
         if params != self.plant.params:
             self.plant = Plant(params)
-        return {"mode": mode}
+        return {"state": PlantState(float(theta), float(omega), float(p), Mode(mode))}
