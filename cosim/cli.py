@@ -10,6 +10,7 @@ from pathlib import Path
 
 from model.params import PRESETS, preset
 
+from .argtypes import count, nonzero, positive
 from .fmu import FmuError
 from .master import CosimError
 
@@ -130,7 +131,10 @@ def _scales(items: list[str]) -> dict[str, float]:
         name, sep, text = item.partition("=")
         if not sep or name not in PARAMETER_NAMES:
             raise UsageError(f"--scale {item!r}: expected NAME=FACTOR with NAME one of {', '.join(PARAMETER_NAMES)}")
-        out[name] = _positive(text)
+        try:
+            out[name] = positive(text)
+        except argparse.ArgumentTypeError as exc:
+            raise UsageError(f"--scale {item!r}: {exc}") from None
     return out
 
 
@@ -179,36 +183,6 @@ def _cmd_bench(args) -> int:
     return 0 if data else 1
 
 
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value > 0.0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
-    return value
-
-
-def _count(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} must be an integer >= 1")
-    return value
-
-
-def _nonzero(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if value == 0.0 or value != value or abs(value) == float("inf"):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a finite, non-zero number")
-    return value
-
-
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, exit status 2
         print(f"{self.prog}: error: {message}", file=sys.stderr)
@@ -230,11 +204,11 @@ def parser() -> argparse.ArgumentParser:
     plant = sub.add_parser("plant", help="run the plant FMU alone on a sine torque")
     plant.add_argument("--fmu", type=Path, default=DIST / "BallScrewPlant.fmu")
     plant.add_argument("--preset", choices=list(PRESETS), default="dual-mode")
-    plant.add_argument("--torque-factor", type=_positive, default=2.0,
+    plant.add_argument("--torque-factor", type=positive, default=2.0,
                        help="torque amplitude as a multiple of the breakaway torque (default 2)")
-    plant.add_argument("--frequency", type=_positive, default=1.0, help="[Hz] (default 1)")
-    plant.add_argument("--stop-time", type=_positive, default=2.0, help="[s] (default 2)")
-    plant.add_argument("--step", type=_positive, default=1e-4, help="communication step [s] (default 1e-4)")
+    plant.add_argument("--frequency", type=positive, default=1.0, help="[Hz] (default 1)")
+    plant.add_argument("--stop-time", type=positive, default=2.0, help="[s] (default 2)")
+    plant.add_argument("--step", type=positive, default=1e-4, help="communication step [s] (default 1e-4)")
     plant.set_defaults(func=_cmd_plant)
 
     from model.trajectories import PROFILES
@@ -242,12 +216,12 @@ def parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="closed-loop co-simulation of the plant and controller FMUs")
     run.add_argument("--preset", choices=list(PRESETS), default="dual-mode")
     run.add_argument("--controller", choices=["pi", "ff", "aff"], default="aff")
-    run.add_argument("--amplitude-nm", type=_nonzero, default=400.0, help="maximum nut displacement [nm]")
+    run.add_argument("--amplitude-nm", type=nonzero, default=400.0, help="maximum nut displacement [nm]")
     run.add_argument("--profile", choices=list(PROFILES), default="rise-return")
-    run.add_argument("--time-scale", type=_positive, default=1.0,
+    run.add_argument("--time-scale", type=positive, default=1.0,
                      help="rise time, move time or period of the profile [s] (default 1)")
-    run.add_argument("--step", type=_positive, default=1e-4, help="communication step [s] (default 1e-4)")
-    run.add_argument("--stop-time", type=_positive, default=4.0, help="[s] (default 4)")
+    run.add_argument("--step", type=positive, default=1e-4, help="communication step [s] (default 1e-4)")
+    run.add_argument("--stop-time", type=positive, default=4.0, help="[s] (default 4)")
     run.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel")
     run.add_argument("--set", action="append", default=[], metavar="INSTANCE.NAME=VALUE",
                      help="set an FMU parameter, e.g. controller.Kc=1800 (repeatable)")
@@ -264,14 +238,14 @@ def parser() -> argparse.ArgumentParser:
     sweep.add_argument("--controller", default="aff", help="pi, ff, aff or a comma list (default aff)")
     sweep.add_argument("--vary", action="append", default=[], metavar="NAME=LOW:HIGH",
                        help="scale a plant parameter by a factor in [LOW, HIGH], e.g. Kr=0.7:1.3 (repeatable)")
-    sweep.add_argument("--samples", type=_count, default=200, help="samples (random) or points per axis (grid)")
+    sweep.add_argument("--samples", type=count, default=200, help="samples (random) or points per axis (grid)")
     sweep.add_argument("--method", choices=["random", "grid"], default="random")
     sweep.add_argument("--seed", type=int, default=0)
-    sweep.add_argument("--amplitude-nm", type=_nonzero, default=400.0)
-    sweep.add_argument("--stop-time", type=_positive, default=4.0)
-    sweep.add_argument("--step", type=_positive, default=1e-4)
+    sweep.add_argument("--amplitude-nm", type=nonzero, default=400.0)
+    sweep.add_argument("--stop-time", type=positive, default=4.0)
+    sweep.add_argument("--step", type=positive, default=1e-4)
     where = sweep.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_count, default=None, help="local worker processes (default: one per core)")
+    where.add_argument("--workers", type=count, default=None, help="local worker processes (default: one per core)")
     where.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT", help="an existing Dask cluster")
     sweep.add_argument("--plant", type=Path, default=DIST / "BallScrewPlant.fmu")
     sweep.add_argument("--controller-fmu", type=Path, default=DIST / "BallScrewController.fmu")
@@ -288,8 +262,8 @@ def parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="measure the cost of a communication step (writes bench.md, bench.json)")
     bench.add_argument("--out", type=Path, default=Path("results"))
-    bench.add_argument("--repeats", type=_count, default=5)
-    bench.add_argument("--steps", type=_count, default=20000)
+    bench.add_argument("--repeats", type=count, default=5)
+    bench.add_argument("--steps", type=count, default=20000)
     bench.set_defaults(func=_cmd_bench)
     return top
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 from pythonfmu import Boolean, Integer, Real
 from pythonfmu.default_experiment import DefaultExperiment
 
-from .framework import ModelSlave, Var, finite, one_of
+from .framework import ModelSlave, Var, finite, nonnegative, one_of, positive
 from .model.control import (Controller, ControllerMode, ControllerParams, ControllerState, FFCoefficients,
                             Reference, model_coefficients)
 from .model.params import PlantParams, check_value
@@ -19,22 +19,6 @@ _MODEL_NAMES = ("J", "B", "Br", "Kr", "A")
 _GAMMA_UNITS = ("N.m/(rad3.s)", "N.m.s/rad3", "N.m.s3/rad3", "N.m/(rad.s)")
 _W_UNITS = ("N.m/rad", "N.m.s/rad", "N.m.s2/rad", "N.m")
 _REF_INPUTS = ("theta_ref_in", "dtheta_ref_in", "ddtheta_ref_in")
-
-
-def _nonnegative(name: str):
-    def check(value: float) -> None:
-        finite(name)(value)
-        if value < 0.0:
-            raise ValueError(f"{name} = {value!r} is out of range (must be >= 0)")
-    return check
-
-
-def _positive(name: str):
-    def check(value: float) -> None:
-        finite(name)(value)
-        if value <= 0.0:
-            raise ValueError(f"{name} = {value!r} is out of range (must be > 0)")
-    return check
 
 
 def _model_check(name: str):
@@ -67,13 +51,13 @@ VARIABLES = (
     Var("mode", Integer, "parameter", "fixed", int(ControllerMode.PI_AFF), "0 PI, 1 PI+FF, 2 PI+AFF",
         check=one_of("mode", {0: "PI", 1: "PI+FF", 2: "PI+AFF"})),
     Var("Kc", Real, "parameter", "tunable", 125.0, "Proportional gain of Eq. 6 (>= 0)", "N.m/rad",
-        check=_nonnegative("Kc")),
+        check=nonnegative("Kc")),
     Var("tau", Real, "parameter", "tunable", 0.05, "Eq. 6 as written: u = Kc*e + (1/tau)*integral(e) (> 0)",
-        "rad.s/(N.m)", check=_positive("tau")),
+        "rad.s/(N.m)", check=positive("tau")),
     *(Var(f"gamma{i}", Real, "parameter", "tunable", 0.0, f"Adaptation gain of w{i} (Eq. 10, >= 0)", unit,
-          check=_nonnegative(f"gamma{i}")) for i, unit in enumerate(_GAMMA_UNITS)),
+          check=nonnegative(f"gamma{i}")) for i, unit in enumerate(_GAMMA_UNITS)),
     Var("v_c", Real, "parameter", "fixed", 1.0, "Constant of the disturbance compensator (Eq. 7)", "1",
-        check=_nonnegative("v_c")),
+        check=nonnegative("v_c")),
     Var("ff_coefficients", Integer, "parameter", "fixed", int(FFCoefficients.MICRO),
         "Eq. 14 coefficients: 0 micro (J, B+Br, Kr*(1+A)), 1 macro (J, B, Kr)",
         check=one_of("ff_coefficients", {0: "micro", 1: "macro"})),
@@ -94,9 +78,9 @@ VARIABLES = (
     Var("amplitude", Real, "parameter", "fixed", 25e-9, "Maximum nut displacement of the trajectory", "m",
         check=finite("amplitude")),
     Var("time_scale", Real, "parameter", "fixed", 1.0,
-        "Rise time (rise-return), move time (quintic) or period (sine)", "s", check=_positive("time_scale")),
+        "Rise time (rise-return), move time (quintic) or period (sine)", "s", check=positive("time_scale")),
     Var("blend", Real, "parameter", "fixed", 0.02, "Half-duration of the rise-return move's turns", "s",
-        check=_positive("blend")),
+        check=positive("blend")),
     Var("t_start", Real, "parameter", "fixed", 0.0, "Start time of the trajectory", "s",
         check=finite("t_start")),
 )

@@ -172,6 +172,27 @@ def finite(name: str) -> Callable[[float], None]:
     return check
 
 
+def nonnegative(name: str) -> Callable[[float], None]:
+    """A check that ``value`` is a finite number >= 0."""
+    return _bounded(name, strict=False)
+
+
+def positive(name: str) -> Callable[[float], None]:
+    """A check that ``value`` is a finite number > 0."""
+    return _bounded(name, strict=True)
+
+
+def _bounded(name: str, strict: bool) -> Callable[[float], None]:
+    is_finite = finite(name)
+
+    def check(value: float) -> None:
+        is_finite(value)
+        if value < 0.0 or (strict and value == 0.0):
+            raise ValueError(f"{name} = {value!r} is out of range (must be {'> 0' if strict else '>= 0'})")
+
+    return check
+
+
 class ModelSlave(Fmi2Slave):
     """Base of our slaves. Subclasses define ``VARIABLES``, ``DEFAULT_EXPERIMENT``, ``STATE_KEYS``
     (internal attributes saved with the FMU state) and implement ``_initialize`` (validate the

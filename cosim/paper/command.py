@@ -1,0 +1,36 @@
+"""Command line: the ``ballscrew paper`` subcommand (registered by :mod:`cosim.cli`)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from model.params import PRESETS, preset as get_preset
+
+from ..argtypes import positive
+from .report import _claim_numbers
+from .runs import DIST, reproduce, total_steps
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--preset", action="append", choices=list(PRESETS), default=None,
+                        help="preset to reproduce (repeatable; default: table1 and dual-mode)")
+    parser.add_argument("--out", type=Path, default=Path("results/paper"), help="output folder (default results/paper)")
+    parser.add_argument("--step", type=positive, default=1e-4, help="communication step [s] (default 1e-4)")
+    parser.add_argument("--plant", type=Path, default=DIST / "BallScrewPlant.fmu")
+    parser.add_argument("--controller-fmu", type=Path, default=DIST / "BallScrewController.fmu")
+
+
+def command(args) -> int:
+    from ..progress import progress_bar
+
+    from ..cli import load_fmu  # refuses missing, corrupted or stale FMUs (not built from the current sources)
+
+    presets = list(dict.fromkeys(args.preset or ["table1", "dual-mode"]))
+    for name in presets:
+        get_preset(name)
+    with load_fmu(args.plant, "plant") as plant, load_fmu(args.controller_fmu, "controller") as controller:
+        with progress_bar(total_steps(presets, args.step), "paper") as advance:
+            paper = reproduce(presets, args.out, args.step, advance, plant=plant, controller=controller)
+    for c in paper.claims():
+        print(f"{c.preset}: claim {c.number} {'holds' if c.holds else 'does not hold'}: {_claim_numbers(c)}")
+    print(f"report: {paper.report} ({paper.seconds:.0f} s)")
+    return 0
