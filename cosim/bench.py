@@ -164,33 +164,38 @@ def _sweep_throughput(fmus: dict[str, Path], workers: int, samples: int) -> floa
 
 
 def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
-    """Measure every figure, write ``bench.md`` and ``bench.json`` into ``out_dir``, return the data."""
-    figures: list[Figure] = []
+    """Measure every figure, write ``bench.md`` and ``bench.json`` into ``out_dir``, return the data.
+
+    The in-process cases are measured in rounds (each case once per round), so that a slow spell of
+    the machine affects the floor and the project alike rather than one of them."""
     with tempfile.TemporaryDirectory(prefix="bench_") as tmp:
         tmp = Path(tmp)
         passthrough = FmuFile(build_fmu(PASSTHROUGH, tmp))
         plant_path, controller_path = (build_fmu(FMUS[n], tmp) for n in ("plant", "controller"))
         plant, controller = FmuFile(plant_path), FmuFile(controller_path)
-        figures.append(_figure("floor: trivial pair, direct ctypes loop",
-                               _time(lambda: _direct_floor(passthrough, steps), steps, repeats), steps))
-        for algorithm in ("gauss-seidel", "jacobi"):
-            figures.append(_figure(f"floor: trivial pair, project master ({algorithm})",
-                                   _time(lambda: _master_floor(passthrough, steps, algorithm), steps, repeats), steps))
         n = round(DEFAULT.stop_time / DEFAULT.step)
+        cases = [("floor: trivial pair, direct ctypes loop", lambda: _direct_floor(passthrough, steps), steps, "")]
         for algorithm in ("gauss-seidel", "jacobi"):
-            figures.append(_figure(f"project: plant + controller, default scenario, connections only ({algorithm})",
-                                   _time(lambda: _connections_only(plant, controller, algorithm), n, repeats), n,
-                                   "no output recorded but the two connected ones"))
+            cases.append((f"floor: trivial pair, project master ({algorithm})",
+                          lambda a=algorithm: _master_floor(passthrough, steps, a), steps, ""))
+        for algorithm in ("gauss-seidel", "jacobi"):
+            cases.append((f"project: plant + controller, default scenario, connections only ({algorithm})",
+                          lambda a=algorithm: _connections_only(plant, controller, a), n,
+                          "no output recorded but the two connected ones"))
         for label, scenario in (("default scenario", DEFAULT), ("many switches", SWITCHING)):
-            n = round(scenario.stop_time / scenario.step)
             for algorithm in ("gauss-seidel", "jacobi"):
                 sc = Scenario(**{**asdict(scenario), "algorithm": algorithm})
                 rows, _ = run_scenario(sc, plant, controller)
-                note = f"{metrics(rows).switches} stick/slip switches"
-                figures.append(_figure(f"project: plant + controller, {label}, 13 outputs recorded ({algorithm})",
-                                       _time(lambda: run_scenario(sc, plant, controller), n, repeats), n, note))
-            figures.append(_figure(f"physics alone (model/ classes, no FMI), {label}",
-                                   _time(lambda: run_direct(scenario), n, repeats), n))
+                cases.append((f"project: plant + controller, {label}, 13 outputs recorded ({algorithm})",
+                              lambda sc=sc: run_scenario(sc, plant, controller), n,
+                              f"{metrics(rows).switches} stick/slip switches"))
+            cases.append((f"physics alone (model/ classes, no FMI), {label}",
+                          lambda sc=scenario: run_direct(sc), n, ""))
+        times: dict[str, list[float]] = {name: [] for name, _, _, _ in cases}
+        for _ in range(repeats):
+            for name, fn, count, _ in cases:
+                times[name] += _time(fn, count, 1)
+        figures = [_figure(name, times[name], count, note) for name, _, count, note in cases]
         n = round(DEFAULT.stop_time / DEFAULT.step)
         cosim = _libcosim(plant_path, controller_path, DEFAULT, n, repeats)
         if isinstance(cosim, str):

@@ -59,7 +59,6 @@ def _cmd_plant(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from .fmu import FmuFile
     from .plots import plot_run
     from .progress import progress_bar
     from .scenario import Scenario, metrics, run_scenario, write_csv

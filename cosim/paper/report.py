@@ -229,7 +229,7 @@ def _preset_section(p: PresetResult, paper: PaperResult) -> list[str]:
     add("| nRMS | " + " | ".join("diverged" if m.diverged else _pct(m.nrms) for _, m in p.retune) + " |")
     add("| overshoot | " + " | ".join("-" if m.diverged else _pct(m.overshoot) for _, m in p.retune) + " |")
     add("")
-    add(f"### Adaptation-rate sweep (PI+AFF, nominal plant)\n")
+    add("### Adaptation-rate sweep (PI+AFF, nominal plant)\n")
     add(f"![sweep](sweep_{p.preset}.png)\n")
     add("| rate | " + " | ".join(_f(r) for r in RATES) + " |")
     add("| --- |" + " --- |" * len(RATES))
