@@ -215,8 +215,7 @@ class ModelSlave(Fmi2Slave):
         self._getters: dict[tuple, Callable] = {}
         self._input_setters: dict[tuple, Callable[[list], None]] = {}
         self._input_names = tuple(v.name for v in self.VARIABLES if v.causality == "input")
-        fetch = operator.attrgetter(*self._input_names) if self._input_names else (lambda obj: ())
-        self._inputs = fetch if len(self._input_names) != 1 else (lambda obj: (fetch(obj),))
+        self._nonfinite: set[str] = set()  # inputs whose value is NaN or infinite (kept up to date on set)
         for var in self.VARIABLES:
             if self._stored(var):
                 setattr(self, var.name, var.start)
@@ -247,6 +246,8 @@ class ModelSlave(Fmi2Slave):
             self._pending[var.name] = value  # validated and applied at the next do_step
             return
         setattr(self, var.name, value)
+        if var.causality == "input":
+            self._check_inputs()
 
     # -- value access: every entry point of the binary is guarded ------------------------------------
     # A host asks for the same value references at every step, so each list of references is checked
@@ -277,7 +278,7 @@ class ModelSlave(Fmi2Slave):
         if put is None:
             self._compile_get(vrs, kind)  # the same checks of the references
             variables = [self.vars[vr] for vr in vrs]
-            if not all(v.causality == Fmi2Causality.input for v in variables):
+            if kind is not Real or not all(v.causality == Fmi2Causality.input for v in variables):
                 for var, value in zip(variables, values):
                     var.setter(value)
                 return
@@ -285,16 +286,33 @@ class ModelSlave(Fmi2Slave):
         put(values)
 
     def _compile_put(self, vrs, names: list[str], kind) -> Callable[[list], None]:
-        """Inputs only: one dict update (the binary passes Python floats for Reals, ints for Integers)."""
-        attributes = self.__dict__
-        if kind is Real and len(names) == 1:
+        """Inputs only (all Real): store the values (the binary passes Python floats) and keep the set of
+        non-finite inputs up to date (``x - x == 0`` exactly for finite ``x``), which ``do_step`` checks."""
+        attributes, nonfinite = self.__dict__, self._nonfinite
+        if len(names) == 1:
             name = names[0]
-            put = lambda values: attributes.__setitem__(name, values[0])  # noqa: E731
+
+            def put(values) -> None:
+                value = attributes[name] = values[0]
+                if value - value == 0.0:
+                    nonfinite.discard(name)
+                else:
+                    nonfinite.add(name)
         else:
-            convert = {Real: float, Integer: int, Boolean: bool}[kind]
-            put = lambda values: attributes.update(zip(names, map(convert, values)))  # noqa: E731
+            def put(values) -> None:
+                for name, value in zip(names, values):
+                    value = attributes[name] = float(value)
+                    if value - value == 0.0:
+                        nonfinite.discard(name)
+                    else:
+                        nonfinite.add(name)
         self._input_setters[(kind, tuple(vrs))] = put
         return put
+
+    def _check_inputs(self) -> None:
+        """Recompute the set of non-finite inputs (after a state is restored)."""
+        self._nonfinite.clear()
+        self._nonfinite.update(n for n in self._input_names if not math.isfinite(getattr(self, n)))
 
     def get_real(self, vrs):
         try:
@@ -405,9 +423,9 @@ class ModelSlave(Fmi2Slave):
             if not (step_size > 0.0 and math.isfinite(step_size)):
                 return self._refuse(f"step size = {step_size!r} at t = {current_time!r} refused "
                                     "(must be a finite number > 0)")
-            if not all(map(math.isfinite, self._inputs(self))):
-                name, value = next((n, getattr(self, n)) for n in self._input_names
-                                   if not math.isfinite(getattr(self, n)))
+            if self._nonfinite:
+                name = min(self._nonfinite)
+                value = getattr(self, name)
                 return self._refuse(f"input {name} = {value!r} is not finite (must be a finite number) at "
                                     f"t = {current_time!r}: step refused")
             if self._pending and not self._apply_pending():
@@ -465,6 +483,7 @@ class ModelSlave(Fmi2Slave):
             setattr(self, name, value)
         self.phase, self.time = state["_phase"], float(state["_time"])
         self._pending = {k: _convert(self._by_name[k], v) for k, v in state["_pending"].items()}
+        self._check_inputs()
         self._restored()
 
     @staticmethod
