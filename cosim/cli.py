@@ -63,12 +63,12 @@ def _cmd_run(args) -> int:
     from .progress import progress_bar
     from .scenario import Scenario, metrics, run_scenario, write_csv
 
-    scenario = Scenario(preset=args.preset, controller=args.controller, amplitude=args.amplitude_nm * 1e-9,
-                        profile=args.profile, time_scale=args.time_scale, stop_time=args.stop_time,
-                        step=args.step, algorithm=args.algorithm, plant_scale=_scales(args.scale),
-                        overrides=_overrides(args.set))
-    params = scenario.plant_params()
     with load_fmu(args.plant, "plant") as plant, load_fmu(args.controller_fmu, "controller") as controller:
+        scenario = Scenario(preset=args.preset, controller=args.controller, amplitude=args.amplitude_nm * 1e-9,
+                            profile=args.profile, time_scale=args.time_scale, stop_time=args.stop_time,
+                            step=args.step, algorithm=args.algorithm, plant_scale=_scales(args.scale),
+                            overrides=_overrides(args.set, {"plant": plant, "controller": controller}))
+        params = scenario.plant_params()
         steps = round(scenario.stop_time / scenario.step)
         with progress_bar(steps, "co-simulation") as advance:
             rows, result = run_scenario(scenario, plant, controller, advance)
@@ -107,13 +107,22 @@ def load_fmu(path: Path, which: str):
     return FmuFile(path, expected_guid=expected_guid(FMUS[which]))
 
 
-def _overrides(items: list[str]) -> dict[str, float]:
-    """``NAME=VALUE`` pairs; ``NAME`` is ``plant.X`` or ``controller.X`` (checked against the FMUs)."""
+def _overrides(items: list[str], fmus: dict) -> dict[str, float | bool]:
+    """``NAME=VALUE`` pairs by ``plant.X`` or ``controller.X``, or by a bare ``X`` that names a parameter
+    or input of exactly one of the two FMUs (``Kc`` is ``controller.Kc``; ``lead`` must be qualified)."""
     out = {}
     for item in items:
         name, sep, text = item.partition("=")
-        if not sep or "." not in name:
-            raise UsageError(f"--set {item!r}: expected INSTANCE.NAME=VALUE with INSTANCE plant or controller")
+        if not sep or not name:
+            raise UsageError(f"--set {item!r}: expected NAME=VALUE, e.g. controller.Kc=1800")
+        if "." not in name:
+            owners = [f"{instance}.{name}" for instance, fmu in fmus.items()
+                      if name in fmu.variables and fmu.variables[name].causality in ("parameter", "input")]
+            if len(owners) > 1:
+                raise UsageError(f"--set {item!r}: {name!r} is ambiguous ({' or '.join(owners)})")
+            if not owners:
+                raise UsageError(f"--set {item!r}: no parameter {name!r} in the plant or the controller FMU")
+            name = owners[0]
         try:
             out[name] = float(text) if text.lower() not in ("true", "false") else text.lower() == "true"
         except ValueError:
@@ -222,8 +231,8 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--step", type=positive, default=1e-4, help="communication step [s] (default 1e-4)")
     run.add_argument("--stop-time", type=positive, default=4.0, help="[s] (default 4)")
     run.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel")
-    run.add_argument("--set", action="append", default=[], metavar="INSTANCE.NAME=VALUE",
-                     help="set an FMU parameter, e.g. controller.Kc=1800 (repeatable)")
+    run.add_argument("--set", action="append", default=[], metavar="[INSTANCE.]NAME=VALUE",
+                     help="set an FMU parameter, e.g. controller.Kc=1800 or Kc=1800 (repeatable)")
     run.add_argument("--scale", action="append", default=[], metavar="NAME=FACTOR",
                      help="scale a plant parameter relative to the preset, e.g. Kr=0.7 (repeatable)")
     run.add_argument("--plant", type=Path, default=DIST / "BallScrewPlant.fmu")

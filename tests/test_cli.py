@@ -36,7 +36,9 @@ def test_run_every_controller_and_preset(fmu_dir, tmp_path, preset, controller):
 
 @pytest.mark.parametrize("args,needle", [
     (["run", "--set", "controller.nope=1"], "BallScrewController has no variable 'nope'"),
-    (["run", "--set", "Kc=1"], "expected INSTANCE.NAME=VALUE"),
+    (["run", "--set", "lead=1e-3"], "'lead' is ambiguous (plant.lead or controller.lead)"),
+    (["run", "--set", "Kx=1"], "no parameter 'Kx' in the plant or the controller FMU"),
+    (["run", "--set", "Kc"], "expected NAME=VALUE"),
     (["run", "--set", "controller.Kc=abc"], "'abc' is not a number"),
     (["run", "--step", "-1"], "argument --step: '-1' must be a finite number > 0"),
     (["run", "--controller", "lqr"], "argument --controller: invalid choice: 'lqr'"),
@@ -47,6 +49,12 @@ def test_bad_input_one_line_exit_2(fmu_dir, tmp_path, args, needle):
     run = ballscrew(*args, "--stop-time", "0.01", "--out", str(tmp_path / "x.csv"), *_fmus(fmu_dir))
     assert run.returncode == 2
     assert len(run.stderr.strip().splitlines()) == 1 and needle in run.stderr, run.stderr
+
+
+def test_bare_parameter_names_resolve_to_their_fmu(fmu_dir, tmp_path):
+    run = ballscrew("run", "--controller", "ff", "--set", "Kc=1800", "--set", "plant.theta0=7e-5",
+                    "--stop-time", "0.05", "--out", str(tmp_path / "x.csv"), *_fmus(fmu_dir))
+    assert run.returncode == 0, run.stderr
 
 
 def test_missing_fmu_one_line_exit_2(tmp_path):
