@@ -20,9 +20,7 @@ Run with ``-s`` to see the tables; the values are also recorded with ``record_pr
 """
 from __future__ import annotations
 
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,9 +30,7 @@ from cosim.fmu import FmuFile
 from cosim.scenario import Scenario, run_scenario
 from model.control import FFCoefficients, model_coefficients
 from model.params import preset
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from reference_closed_loop import simulate_closed_loop  # noqa: E402
+from tests.reference_closed_loop import simulate_closed_loop
 
 DESIGN = preset("dual-mode")
 H_LIST = (1e-3, 3e-4, 1e-4, 3e-5)

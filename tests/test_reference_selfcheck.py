@@ -1,31 +1,25 @@
 """Self-check of the independent hybrid reference integrator (tests/reference_hybrid.py).
 
-Compares it with the independently computed responses in /work/shared/reference/plant_cases.npz
+Compares it with the independently computed responses in ../shared/reference/plant_cases.npz
 and checks its energy balance.  To keep the runtime small (Radau at rtol 1e-11 needs ~100 steps
 per hold interval because of the stiff stick mode), only the first 1.5 s of each case is
 simulated; that prefix still contains 4 (E) and 6 (F) stick/slip switches.
 """
 
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+from tests.reference_hybrid import breakaway_torque, simulate
+from tests.shared_data import plant_cases
 
-from reference_hybrid import breakaway_torque, simulate  # noqa: E402
-
-DATA = Path("/work/shared/reference/plant_cases.npz")
 PARAM_NAMES = ("J", "B", "Br", "Kr", "theta0", "A", "lead")
 PREFIX_SECONDS = 1.5
 
 
 @pytest.fixture(scope="module")
 def cases():
-    if not DATA.exists():
-        pytest.skip(f"reference data {DATA} not available")
-    with np.load(DATA) as data:
+    with np.load(plant_cases()) as data:
         return {key: data[key] for key in data.files}
 
 

@@ -4,7 +4,7 @@
    profiles held over each communication step ``h`` (``torque[k] = profile(k*h)``), both presets and
    ``h`` = 1e-5, 1e-3, 1e-2 s. The reference runs at ``rtol = 1e-10`` and ``atol_scale = 1e-11``
    (the loosest settings allowed; they keep the file within its time budget).
-2. The shared data ``/work/shared/reference/plant_cases.npz`` (cases E and F).
+2. The shared data ``../shared/reference/plant_cases.npz`` (cases E and F).
 3. Step-size robustness: the exact solution for a held torque does not depend on how the hold
    interval is cut into steps.
 
@@ -22,17 +22,14 @@ for the torque of the following step (``Plant.settle``), which is how the refere
 stick/slip flag and the friction torque.
 """
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from model.params import PRESETS, PlantParams
 from model.plant import Mode, Plant, PlantState
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from reference_hybrid import simulate  # noqa: E402
+from tests.reference_hybrid import simulate
+from tests.shared_data import plant_cases
 
 THETA_TOL = 1e-6  # x max |theta_ref|
 P_TOL = 1e-6  # x theta0
@@ -46,7 +43,6 @@ REFERENCE_ATOL_SCALE = 1e-11
 #: h -> (number of steps, torque period [s]): 3 periods per run, 300-1500 steps.
 HORIZONS = {1e-5: (1500, 5e-3), 1e-3: (600, 0.2), 1e-2: (300, 1.0)}
 
-SHARED_DATA = Path("/work/shared/reference/plant_cases.npz")
 
 
 def _dynamic_breakaway(P: PlantParams, period: float) -> float:
@@ -111,9 +107,7 @@ def test_matches_radau_reference(preset, profile, h):
 
 @pytest.fixture(scope="module")
 def shared_cases():
-    if not SHARED_DATA.exists():
-        pytest.skip(f"shared reference data {SHARED_DATA} not available")
-    with np.load(SHARED_DATA) as data:
+    with np.load(plant_cases()) as data:
         return {key: data[key] for key in data.files}
 
 

@@ -27,8 +27,6 @@ Radau reference (``tests/reference_hybrid.py``, default tolerances) to ``1e-6 * 
 The explicit ``@example`` cases are failures these properties found (each is commented).
 """
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -37,9 +35,7 @@ from hypothesis import strategies as st
 
 from model.params import PRESETS, PlantParams
 from model.plant import Mode, Plant, PlantState
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from reference_hybrid import simulate  # noqa: E402
+from tests.reference_hybrid import simulate
 
 ENERGY_TOL = 1e-9  # x max(work scale, stored-energy scale)
 SPLIT_TOL = 1e-9
