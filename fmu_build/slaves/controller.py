@@ -31,13 +31,10 @@ def _model_check(name: str):
 
 
 VARIABLES = (
-    Var("theta", Real, "input", "continuous", 0.0, "Measured screw angle", "rad", check=finite("theta")),
-    Var("theta_ref_in", Real, "input", "continuous", 0.0, "External reference angle (external_reference)",
-        "rad", check=finite("theta_ref_in")),
-    Var("dtheta_ref_in", Real, "input", "continuous", 0.0, "External reference velocity", "rad/s",
-        check=finite("dtheta_ref_in")),
-    Var("ddtheta_ref_in", Real, "input", "continuous", 0.0, "External reference acceleration", "rad/s2",
-        check=finite("ddtheta_ref_in")),
+    Var("theta", Real, "input", "continuous", 0.0, "Measured screw angle", "rad"),
+    Var("theta_ref_in", Real, "input", "continuous", 0.0, "External reference angle (external_reference)", "rad"),
+    Var("dtheta_ref_in", Real, "input", "continuous", 0.0, "External reference velocity", "rad/s"),
+    Var("ddtheta_ref_in", Real, "input", "continuous", 0.0, "External reference acceleration", "rad/s2"),
     Var("torque", Real, "output", "continuous", 0.0, "Motor torque u of Eq. 6", "N.m",
         depends_on=("theta", *_REF_INPUTS)),
     Var("theta_ref", Real, "output", "continuous", 0.0, "Desired screw angle theta_d", "rad",

@@ -135,9 +135,11 @@ def _entry(method):
 
 @dataclass(frozen=True)
 class Var:
-    """One FMI variable, stored as the slave attribute of the same name.
+    """One FMI variable, stored as the slave attribute of the same name (or, for an output, computed
+    by a property of that name).
 
-    ``check(value)`` raises ``ValueError`` naming the variable, the value and the limit.
+    ``check(value)`` of a parameter raises ``ValueError`` naming the variable, the value and the limit.
+    Inputs are Real and must be finite: the framework refuses a step while one is not.
     """
 
     name: str

@@ -17,8 +17,7 @@ def _param(name: str, unit: str, variability: str, description: str) -> Var:
 
 
 VARIABLES = (
-    Var("torque", Real, "input", "continuous", 0.0, "Motor torque u, held over the step", "N.m",
-        check=finite("torque")),
+    Var("torque", Real, "input", "continuous", 0.0, "Motor torque u, held over the step", "N.m"),
     Var("theta", Real, "output", "continuous", 0.0, "Screw angle", "rad"),
     Var("omega", Real, "output", "continuous", 0.0, "Screw angular velocity", "rad/s"),
     Var("x", Real, "output", "continuous", 0.0, "Nut displacement lead*theta", "m"),
