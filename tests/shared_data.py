@@ -1,18 +1,21 @@
 """Where the independently computed reference responses are: ``shared/reference/plant_cases.npz``
-beside the repository (as laid out for development and CI), or under ``$BALLSCREW_SHARED``."""
+under ``$BALLSCREW_SHARED``, else beside the repository (as laid out for development and CI), else in
+this workplace's ``/work/shared``."""
 from __future__ import annotations
 
 import os
 from pathlib import Path
 
-SHARED = Path(os.environ.get("BALLSCREW_SHARED", Path(__file__).resolve().parents[2] / "shared"))
-PLANT_CASES = SHARED / "reference" / "plant_cases.npz"
+CANDIDATES = [Path(p) for p in (os.environ.get("BALLSCREW_SHARED"),) if p] + [
+    Path(__file__).resolve().parents[2] / "shared", Path("/work/shared")]
 
 
 def plant_cases() -> Path:
     """The path of ``plant_cases.npz``; a missing file is an error (not a skip): the checks against the
     independent data must run."""
-    if not PLANT_CASES.is_file():
-        raise FileNotFoundError(f"{PLANT_CASES} not found: the shared reference data must sit in ../shared "
-                                "beside the repository (or set BALLSCREW_SHARED)")
-    return PLANT_CASES
+    for shared in CANDIDATES:
+        path = shared / "reference" / "plant_cases.npz"
+        if path.is_file():
+            return path
+    raise FileNotFoundError(f"plant_cases.npz not found in {', '.join(str(c / 'reference') for c in CANDIDATES)}: "
+                            "put the shared reference data in ../shared beside the repository or set BALLSCREW_SHARED")

@@ -186,3 +186,29 @@ def test_bad_input_and_tunable_discarded(controller_file):
     assert s.getReal([inst.vr("Kc")]) == [125.0]
     s.terminate()
     inst.free()
+
+
+def test_outputs_in_initialization_mode_follow_the_parameters(controller_file, plant_file):
+    """A host reading outputs before exitInitializationMode (libcosim does) sees the initial values
+    of the parameters set so far, the same as right after initialization."""
+    ctrl = controller_file.instantiate("init_outputs")
+    s = ctrl.slave
+    s.setupExperiment(startTime=0.5)
+    s.enterInitializationMode()
+    s.setInteger([ctrl.vr("mode")], [1])
+    s.setReal([ctrl.vr("amplitude"), ctrl.vr("theta")], [400e-9, 1e-5])
+    outs = [ctrl.vr(n) for n in ("torque", "theta_ref", "x_ref", "error", "w0")]
+    during = s.getReal(outs)
+    s.exitInitializationMode()
+    assert during == s.getReal(outs) and during[1] > 0.0  # the reference at t = 0.5 s of the 400 nm move
+    plant = plant_file.instantiate("init_outputs_plant")
+    p = plant.slave
+    p.setupExperiment(startTime=0.0)
+    p.enterInitializationMode()
+    p.setReal([plant.vr("theta_start"), plant.vr("omega_start")], [2e-6, 1e-4])
+    during = p.getReal([plant.vr("theta"), plant.vr("omega"), plant.vr("x")])
+    p.exitInitializationMode()
+    assert during == p.getReal([plant.vr("theta"), plant.vr("omega"), plant.vr("x")]) == [2e-6, 1e-4, 2e-9]
+    for inst in (ctrl, plant):
+        inst.slave.terminate()
+        inst.free()

@@ -157,13 +157,15 @@ def test_libcosim_exchanges_the_outputs_after_initialization_before_the_first_st
     """Step-by-step start with the sine reference, whose torque at t = 0 is not zero: the torque the
     plant applies over step k (its observed input after step k) is the master's controller torque at
     t_(k-1); for k = 1 that is u(0) computed after fmi2ExitInitializationMode. This is the master's
-    Jacobi order at the start, so no change of cosim/master.py is needed to match libcosim."""
+    Jacobi order at the start, so no change of cosim/master.py is needed to match libcosim. Before the
+    first step the plant's input already holds u(0): libcosim transfers outputs in initialization mode,
+    and the controller's outputs there follow the parameters set so far."""
     scenario = _scenario(stop=START_STEPS * STEP, profile="sine")
     data = interop.libcosim_fmus(artifacts, scenario, START_STEPS)
     ref = reference("sine-start", scenario)
     u0 = ref["torque"][0]
     assert abs(u0) > 0.03  # nonzero, so a missing or early exchange would show
-    assert data["plant_torque"][0] == 0.0  # the input's start value, before any step
+    assert data["plant_torque"][0] == pytest.approx(u0, rel=1e-15)  # transferred in initialization mode
     assert data["plant_torque"][1] == pytest.approx(u0, rel=1e-15)
     assert relative_deviation(data["plant_torque"][1:], ref["torque"][:-1]) <= 1e-14
     assert data["x"][1] == pytest.approx(ref["x"][1], rel=1e-14) and ref["x"][1] > 0.0

@@ -250,6 +250,17 @@ class ModelSlave(Fmi2Slave):
         setattr(self, var.name, value)
         if var.causality == "input":
             self._check_inputs()
+        else:
+            self._preview()
+
+    def _preview(self) -> None:
+        """Before initialization ends, let the outputs follow the parameters set so far, so that a host
+        reading them in initialization mode sees the initial values (when the parameters are valid;
+        invalid ones are refused at exitInitializationMode)."""
+        try:
+            self._initialize()
+        except ValueError:
+            pass
 
     # -- value access: every entry point of the binary is guarded ------------------------------------
     # A host asks for the same value references at every step, so each list of references is checked
@@ -402,6 +413,7 @@ class ModelSlave(Fmi2Slave):
     @_entry
     def setup_experiment(self, start_time: float, stop_time=None, tolerance=None) -> None:
         self.time = float(start_time)
+        self._preview()
 
     @_entry
     def enter_initialization_mode(self) -> None:
