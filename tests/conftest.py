@@ -14,17 +14,16 @@ def fmu_dir(tmp_path_factory):
     return out
 
 
+def _shared_file(path):
+    """One extraction shared by every instance of the session."""
+    fmu = FmuFile(path)
+    yield fmu
+    fmu.close()
+
+
 @pytest.fixture(scope="session")
 def plant_fmu(fmu_dir):
     return fmu_dir / "BallScrewPlant.fmu"
-
-
-@pytest.fixture(scope="session")
-def plant_file(plant_fmu):
-    """One extraction shared by every plant instance of the session."""
-    fmu = FmuFile(plant_fmu)
-    yield fmu
-    fmu.close()
 
 
 @pytest.fixture(scope="session")
@@ -33,8 +32,10 @@ def controller_fmu(fmu_dir):
 
 
 @pytest.fixture(scope="session")
+def plant_file(plant_fmu):
+    yield from _shared_file(plant_fmu)
+
+
+@pytest.fixture(scope="session")
 def controller_file(controller_fmu):
-    """One extraction shared by every controller instance of the session."""
-    fmu = FmuFile(controller_fmu)
-    yield fmu
-    fmu.close()
+    yield from _shared_file(controller_fmu)

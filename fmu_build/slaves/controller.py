@@ -141,9 +141,6 @@ class BallScrewControllerSlave(ModelSlave):
 
     # -- hooks of the framework ------------------------------------------------------------------------
     def _initialize(self) -> None:
-        for var in self.VARIABLES:
-            if var.causality == "parameter" and var.check is not None:
-                var.check(getattr(self, var.name))
         self._build()
 
     def _build(self) -> None:

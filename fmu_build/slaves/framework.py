@@ -197,8 +197,8 @@ def _bounded(name: str, strict: bool) -> Callable[[float], None]:
 
 class ModelSlave(Fmi2Slave):
     """Base of our slaves. Subclasses define ``VARIABLES``, ``DEFAULT_EXPERIMENT``, ``STATE_KEYS``
-    (internal attributes saved with the FMU state) and implement ``_initialize`` (validate the
-    parameters and compute the initial outputs), ``_validate_tunables`` and ``_step``."""
+    (internal attributes saved with the FMU state) and implement ``_initialize`` (build the model
+    from parameters that :meth:`_start` has checked), ``_validate_tunables`` and ``_step``."""
 
     VARIABLES: tuple[Var, ...] = ()
     DEFAULT_EXPERIMENT = DefaultExperiment(start_time=0.0, stop_time=1.0, step_size=1e-4)
@@ -258,9 +258,16 @@ class ModelSlave(Fmi2Slave):
         reading them in initialization mode sees the initial values (when the parameters are valid;
         invalid ones are refused at exitInitializationMode)."""
         try:
-            self._initialize()
+            self._start()
         except ValueError:
             pass
+
+    def _start(self) -> None:
+        """Check every parameter (``ValueError`` naming the first bad one), then initialize."""
+        for var in self.VARIABLES:
+            if var.causality == "parameter" and var.check is not None:
+                var.check(getattr(self, var.name))
+        self._initialize()
 
     # -- value access: every entry point of the binary is guarded ------------------------------------
     # A host asks for the same value references at every step, so each list of references is checked
@@ -421,7 +428,7 @@ class ModelSlave(Fmi2Slave):
 
     @_entry
     def exit_initialization_mode(self) -> None:
-        self._initialize()  # raises ValueError naming the bad parameter: fmi2Fatal
+        self._start()  # raises ValueError naming the bad parameter: fmi2Fatal
         self.phase = "stepping"
 
     @_entry

@@ -67,9 +67,6 @@ class BallScrewPlantSlave(ModelSlave):
         return PlantParams(**{**values, **overrides})
 
     def _initialize(self) -> None:
-        for var in self.VARIABLES:
-            if var.causality == "parameter" and var.check is not None:
-                var.check(getattr(self, var.name))
         self.plant = Plant(self._params())
         self.state = self.plant.settle(PlantState(self.theta_start, self.omega_start, 0.0, Mode.STICK), self.torque)
 
