@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv fmu run test paper interop bench clean
+.PHONY: venv fmu run test explore paper interop bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -37,3 +37,8 @@ bench: fmu
 
 clean:
 	rm -rf dist build results
+
+# Property tests with random draws and 50x the examples (not in CI): prints any new counterexample,
+# to be pinned as an @example. See tests/properties.py.
+explore: $(STAMP)
+	HYPOTHESIS_PROFILE=explore $(BIN)/python -m pytest -q tests/test_stepper_invariants.py tests/test_controller_properties.py

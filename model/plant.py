@@ -162,6 +162,10 @@ class Plant:
             p1 = x1
             if t_event is not None:  # the event is |p| = theta0: clamp rounding onto the boundary
                 p1 = math.copysign(theta0, x1)
+                if v1 * p1 < 0.0:
+                    # an inward velocity at an outward crossing is the rounding of the velocity zero
+                    # the crossing starts from (see _first_event): the state there is at rest
+                    v1 = 0.0
             elif abs(x1) >= theta0:
                 # No crossing was found, so p ended on the boundary within rounding (a state that started
                 # there and moved inward or stayed): clamp, and drop a rounding-level outward velocity.
@@ -192,21 +196,36 @@ class Plant:
         edges = [0.0, *zeros, h]
         touch = 4.0 * math.ulp(theta0)
         for i, (ta, tb) in enumerate(zip(edges, edges[1:])):
-            pa, pb = self._position(lin, x0, v0, f, ta), self._position(lin, x0, v0, f, tb)
             for bound in (theta0, -theta0):  # p monotone on [ta, tb]: a crossing brackets
-                if (pa - bound) * (pb - bound) <= 0.0 and pa != bound and (pb - pa) * bound > 0.0:
-                    if i < len(zeros) and abs(pb) - theta0 <= touch:
+                def beyond(t: float, bound: float = bound) -> float:
+                    return self._beyond(lin, x0, v0, f, bound, t)
+                da, db = beyond(ta), beyond(tb)
+                if da < 0.0 <= db:
+                    if i < len(zeros) and db <= touch:
                         # p turns at tb, on the boundary within rounding: it touches the limit with
                         # zero velocity and stays in stick (a tangency, not a breakaway)
                         continue
-                    return _bracketed_root(lambda t: self._position(lin, x0, v0, f, t) - bound,
-                                           lambda t: self._velocity(lin, x0, v0, f, t), ta, tb)
+                    return _bracketed_root(beyond, lambda t, bound=bound: math.copysign(
+                        self._velocity(lin, x0, v0, f, t), bound), ta, tb)
+                if 0.0 <= da <= touch < db and f * math.copysign(1.0, bound) > self.params.breakaway_torque:
+                    # p is on the boundary at a turn (a tangency above, or the step's start with an
+                    # inward velocity whose reversal is below the time resolution) and the torque
+                    # exceeds breakaway: it breaks away there. Clamping it instead (the rounding case
+                    # of _advance_to_event) would drop the torque's effect for the whole step.
+                    return ta
         return None
 
     @staticmethod
-    def _position(lin: LinearMode, x0: float, v0: float, f: float, t: float) -> float:
+    def _beyond(lin: LinearMode, x0: float, v0: float, f: float, bound: float, t: float) -> float:
+        """How far ``p(t)`` is past ``bound`` (> 0 outside), in coordinates centred on the bound.
+
+        ``p(t) - bound = xx*(x0 - bound) + xv*v0 + xf*(f - k*bound)`` (the bound is the equilibrium
+        of the force ``k*bound``), which keeps full relative precision for a start on or near the
+        bound: a turn there with a tiny inward velocity is an excursion far below ``ulp(theta0)``.
+        """
         r = lin.response(t)
-        return r.xx * x0 + r.xv * v0 + r.xf * f
+        d = r.xx * (x0 - bound) + r.xv * v0 + r.xf * (f - lin.k * bound)
+        return d if bound > 0.0 else -d
 
     @staticmethod
     def _velocity(lin: LinearMode, x0: float, v0: float, f: float, t: float) -> float:

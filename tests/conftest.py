@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import pytest
 
+import tests.properties  # noqa: F401  (loads the hypothesis profile before the test modules)
+
 from cosim.fmu import FmuFile
 from fmu_build.build import build_all
 

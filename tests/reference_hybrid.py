@@ -142,7 +142,7 @@ def _mode_system(mode, u, J, B, Br, K, Kr, theta0):
     return rhs, jac, [(stop, STICK)]
 
 
-def simulate(params, torque, h, rtol=1e-11, atol_scale=1e-13, theta_start=0.0, omega_start=0.0):
+def simulate(params, torque, h, rtol=1e-11, atol_scale=1e-13, theta_start=0.0, omega_start=0.0, p_start=0.0):
     """Simulate the hybrid plant for a zero-order-hold torque sequence.
 
     Parameters
@@ -161,9 +161,10 @@ def simulate(params, torque, h, rtol=1e-11, atol_scale=1e-13, theta_start=0.0, o
         ``theta0`` for theta and p [rad], ``1e3/s * theta0`` for omega [rad/s] (one theta0 per
         millisecond), ``K*theta0**2`` for the two energies [J].  All scales follow ``theta0``,
         which can be as small as 1e-7 rad, so the tolerances stay meaningful for p ~ theta0.
-    theta_start, omega_start : float
-        Initial angle [rad] and velocity [rad/s]; the start is at ``p = 0`` in stick (subject to
-        the boundary mode decision, which cannot switch at ``p = 0``).
+    theta_start, omega_start, p_start : float
+        Initial angle [rad], velocity [rad/s] and reset-integrator state [rad], ``|p_start| <=
+        theta0``; the start is in stick, subject to the boundary mode decision when ``|p_start| =
+        theta0``.
 
     Returns
     -------
@@ -196,7 +197,7 @@ def simulate(params, torque, h, rtol=1e-11, atol_scale=1e-13, theta_start=0.0, o
            ("time", "theta", "omega", "p", "friction_torque", "sticking", "dissipated", "work")}
     out["switches"] = np.zeros(n + 1, dtype=int)
 
-    y = np.array([theta_start, omega_start, 0.0, 0.0, 0.0])
+    y = np.array([theta_start, omega_start, p_start, 0.0, 0.0])
     mode = STICK
     switches = 0
 
@@ -231,6 +232,11 @@ def simulate(params, torque, h, rtol=1e-11, atol_scale=1e-13, theta_start=0.0, o
             mode = events[fired][1]
             if mode == STICK:
                 y[_OMEGA] = 0.0
+            else:
+                # p crosses +/-theta0 outward here, so p' = omega is outward or zero (Eq. 1); an
+                # inward value is the integrator's rounding of a turn on the boundary (a start there
+                # with a tiny inward velocity), and keeping it would chatter between the modes.
+                y[_OMEGA] = mode * max(mode * y[_OMEGA], 0.0)
             _enter_mode(mode, y, theta0)
             mode, extra = _settle_mode(mode, y, u, K, Kr, theta0)
             interval_switches += 1 + extra

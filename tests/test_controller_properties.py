@@ -4,17 +4,18 @@ from __future__ import annotations
 
 import math
 
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from model.control import Controller, ControllerMode, ControllerParams, Reference
 from tests.fmi_helpers import initialized
+from tests.properties import examples
 
 gains = st.tuples(*[st.floats(0.0, 1e6) for _ in range(4)])
 angles = st.lists(st.floats(-1e-3, 1e-3), min_size=1, max_size=40)
 
 
-@settings(deadline=None, max_examples=200)
+@examples(200)
 @given(mode=st.sampled_from(list(ControllerMode)), Kc=st.floats(0.0, 1e4), tau=st.floats(1e-4, 10.0),
        gamma=gains, thetas=angles, h=st.floats(1e-6, 1e-2))
 def test_outputs_finite(mode, Kc, tau, gamma, thetas, h):
@@ -28,7 +29,7 @@ def test_outputs_finite(mode, Kc, tau, gamma, thetas, h):
         assert law.state.psi == ((0.0,) * 4 if mode == ControllerMode.PI else (168.0, 14.6, 2.5e-4, 0.0))
 
 
-@settings(deadline=None, max_examples=25)
+@examples(25)
 @given(mode=st.sampled_from([0, 1, 2]), Kc=st.floats(0.0, 1e4), gamma=gains, thetas=angles)
 def test_fmu_state_serializes_round_trip(controller_file, mode, Kc, gamma, thetas):
     values = {"Kc": Kc, **{f"gamma{i}": g for i, g in enumerate(gamma)}, "amplitude": 400e-9}

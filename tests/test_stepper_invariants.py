@@ -30,23 +30,25 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import example, given, settings
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from model.params import PRESETS, PlantParams
 from model.plant import Mode, Plant, PlantState
+from tests.properties import examples
 from tests.reference_hybrid import simulate
 
 ENERGY_TOL = 1e-9  # x max(work scale, stored-energy scale)
 SPLIT_TOL = 1e-9
 DISSIPATION_TOL = 1e-6  # x max |work| of the reference
 
-HYPOTHESIS = settings(deadline=None, max_examples=500, database=None)
+HYPOTHESIS = examples(500)
 
 DUAL = PRESETS["dual-mode"]
 #: Found by these tests; kept as explicit examples (see the comments at their use).
 UNDAMPED = PlantParams(J=0.01, B=0.0, Br=0.0, Kr=75.0, theta0=1e-3, A=0.5)
 AT_BREAKAWAY = PlantParams(J=1e-3, B=1.0, Br=0.0, Kr=1.0, theta0=1e-4, A=0.125)
+UNDAMPED_SOFT = PlantParams(J=0.01, B=0.0, Br=0.0, Kr=1.0, theta0=1e-3, A=0.0)
 
 
 def _log_uniform(lo: float, hi: float):
@@ -166,6 +168,10 @@ def split_scenarios(draw):
           AT_BREAKAWAY.breakaway_torque, 0.03924189758484536, 2))
 # Undamped stick mode released at p = theta0: p = theta0*cos(w*t) touches -theta0 at t = 29.6 ms.
 @example((UNDAMPED, PlantState(0.0, 0.0, UNDAMPED.theta0, Mode.STICK), [], 1e-2, 0.0, 0.03, 2))
+# Stick at p = -theta0 with a tiny inward velocity under twice the breakaway torque: the breakaway
+# was suppressed for the whole step (issue 15, the flaky failure of this test); it breaks away at once.
+@example((UNDAMPED_SOFT, PlantState(0.0, 1e-20, -UNDAMPED_SOFT.theta0, Mode.STICK), [], 1e-2,
+          -2.0 * UNDAMPED_SOFT.breakaway_torque, 1e-2, 2))
 def test_one_step_equals_n_substeps(scenario):
     """The exact solution for a held torque does not depend on how the step is subdivided."""
     P, initial, prefix, h_prefix, u, h, n = scenario
