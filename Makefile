@@ -16,7 +16,7 @@ venv: $(STAMP)
 
 # dist/BallScrewPlant.fmu, dist/BallScrewController.fmu and dist/BallScrewSystem.ssp
 fmu: $(STAMP)
-	$(BIN)/python -m fmu_build --out dist
+	$(BIN)/python -m ballscrew_cosim.fmu_build --out dist
 
 # The default scenario: PI+AFF tracking 400 nm, dual-mode preset.
 run: fmu
@@ -30,7 +30,7 @@ paper: fmu
 	$(BIN)/ballscrew paper --out results/paper
 
 interop: fmu
-	$(BIN)/python -m cosim.interop --dist dist
+	$(BIN)/python -m ballscrew_cosim.cosim.interop --dist dist
 
 bench: fmu
 	$(BIN)/ballscrew bench --out results

@@ -27,7 +27,7 @@ from pathlib import Path
 
 from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
-from fmu_build.build import FMUS, PASSTHROUGH, build_fmu
+from ..fmu_build.build import FMUS, PASSTHROUGH, build_fmu
 
 from .direct import run_direct
 from .fmu import FmuFile

@@ -1,4 +1,4 @@
-"""The ``ballscrew`` command line (also ``python -m cosim``).
+"""The ``ballscrew`` command line (also ``python -m ballscrew_cosim.cosim``).
 
 Errors in what the user asked for end in one line on stderr and exit status 2.
 """
@@ -8,7 +8,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from model.params import PRESETS, preset
+from ..model.params import PRESETS, preset
 
 from .argtypes import count, nonzero, positive
 from .fmu import FmuError
@@ -22,7 +22,7 @@ class UsageError(Exception):
 
 
 def _cmd_build(args) -> int:
-    from fmu_build.build import build_all
+    from ..fmu_build.build import build_all
 
     for path in build_all(args.out):
         print(path)
@@ -30,7 +30,7 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_ssp(args) -> int:
-    from fmu_build.ssp import build_ssp, validate_ssp
+    from ..fmu_build.ssp import build_ssp, validate_ssp
 
     plant, controller = (args.out / f"{name}.fmu" for name in ("BallScrewPlant", "BallScrewController"))
     for path, which in ((plant, "plant"), (controller, "controller")):
@@ -100,7 +100,7 @@ _LABELS = {"pi": "PI", "ff": "PI+FF", "aff": "PI+AFF"}
 def load_fmu(path: Path, which: str):
     """The FMU file ``which`` (plant or controller), refused if it is missing, corrupted or not the
     build of the current sources (a stale ``dist/``)."""
-    from fmu_build.build import FMUS, expected_guid
+    from ..fmu_build.build import FMUS, expected_guid
 
     from .fmu import FmuFile
 
@@ -132,7 +132,7 @@ def _overrides(items: list[str], fmus: dict) -> dict[str, float | bool]:
 
 def _scales(items: list[str]) -> dict[str, float]:
     """``NAME=FACTOR`` pairs scaling plant parameters relative to the preset (e.g. ``Kr=0.7``)."""
-    from model.params import PARAMETER_NAMES
+    from ..model.params import PARAMETER_NAMES
 
     out = {}
     for item in items:
@@ -219,7 +219,7 @@ def parser() -> argparse.ArgumentParser:
     plant.add_argument("--step", type=positive, default=1e-4, help="communication step [s] (default 1e-4)")
     plant.set_defaults(func=_cmd_plant)
 
-    from model.trajectories import PROFILES
+    from ..model.trajectories import PROFILES
 
     run = sub.add_parser("run", help="closed-loop co-simulation of the plant and controller FMUs")
     run.add_argument("--preset", choices=list(PRESETS), default="dual-mode")

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from model.control import Controller, ControllerMode, ControllerParams, FFCoefficients, Reference, model_coefficients
-from model.plant import Mode, Plant, PlantState
-from model.trajectories import make_profile
+from ..model.control import Controller, ControllerMode, ControllerParams, FFCoefficients, Reference, model_coefficients
+from ..model.plant import Mode, Plant, PlantState
+from ..model.trajectories import make_profile
 
 from .master import Algorithm
 from .scenario import CONTROLLERS, Scenario

@@ -1,6 +1,6 @@
 """Interoperability checks: the FMUs and the SSP run by importers other than the project's master.
 
-``python -m cosim.interop`` (``make interop``) builds the FMUs and ``BallScrewSystem.ssp`` into a
+``python -m ballscrew_cosim.cosim.interop`` (``make interop``) builds the FMUs and ``BallScrewSystem.ssp`` into a
 temporary folder (or takes them from ``--dist DIR``), runs every check below and prints one line per
 check: importer, what was run, maximum deviation from the reference, tolerance, result. Results are
 ``pass``, ``FAIL``, ``skip`` (a tool is missing) or ``known``: a difference that comes from the
@@ -33,7 +33,7 @@ importer's own loop and whose cause the check verifies (see fmpy.ssp); only ``FA
 
 pythonfmu FMUs share one interpreter per process, and libcosim and fmpy's simulators extract and
 load their own copies: every third-party importer therefore runs in a subprocess of its own
-(``python -m cosim.interop --worker NAME SPEC OUT``), so that a crash is a failed check and cannot
+(``python -m ballscrew_cosim.cosim.interop --worker NAME SPEC OUT``), so that a crash is a failed check and cannot
 disturb the FMU instances of the calling process. The master references run in the calling process.
 """
 from __future__ import annotations
@@ -92,8 +92,8 @@ class Check:
 
 def build_artifacts(out_dir: Path) -> Artifacts:
     """Build both FMUs and the SSP into ``out_dir``."""
-    from fmu_build.build import build_all
-    from fmu_build.ssp import build_ssp
+    from ..fmu_build.build import build_all
+    from ..fmu_build.ssp import build_ssp
 
     plant, controller = build_all(Path(out_dir))
     return Artifacts(plant, controller, build_ssp(Path(out_dir), plant, controller))
@@ -115,7 +115,7 @@ def master_run(plant_file, controller_file, scenario) -> dict[str, np.ndarray]:
 def plant_reference(params, torques: np.ndarray, steps: np.ndarray) -> dict[str, np.ndarray]:
     """``model.plant.Plant`` from rest, torque ``torques[k]`` held over step ``k`` of size ``steps[k]``:
     theta, x and sticking at the start and after every step."""
-    from model.plant import Mode, Plant, PlantState
+    from ..model.plant import Mode, Plant, PlantState
 
     plant = Plant(params)
     state = plant.settle(PlantState(), float(torques[0]) if len(torques) else 0.0)  # as the FMU initializes
@@ -162,7 +162,7 @@ def run_worker(name: str, spec: dict, timeout: float = WORKER_TIMEOUT) -> dict[s
         spec_path, out_path = Path(tmp) / "spec.json", Path(tmp) / "out.npz"
         spec_path.write_text(json.dumps(spec))
         try:
-            run = subprocess.run([sys.executable, "-m", "cosim.interop", "--worker", name, str(spec_path),
+            run = subprocess.run([sys.executable, "-m", "ballscrew_cosim.cosim.interop", "--worker", name, str(spec_path),
                                   str(out_path)], capture_output=True, text=True, timeout=timeout,
                                  cwd=str(ROOT))
         except subprocess.TimeoutExpired:
@@ -457,7 +457,7 @@ def first_divergence(data: dict, reference: dict, rows: np.ndarray, tolerance: f
 
 def run_checks(artifacts: Artifacts, stop_time: float = 4.0) -> list[Check]:
     """Every check of the module docstring; the master references run in this process."""
-    from model.params import PRESETS
+    from ..model.params import PRESETS
 
     from .fmu import FmuFile
     from .scenario import Scenario
@@ -607,7 +607,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["--worker"]:
         return _worker_main(*argv[1:4])
-    parser = argparse.ArgumentParser(prog="python -m cosim.interop", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m ballscrew_cosim.cosim.interop", description=__doc__.splitlines()[0])
     parser.add_argument("--dist", type=Path, help="take BallScrewPlant.fmu, BallScrewController.fmu (and "
                         "BallScrewSystem.ssp, else it is built) from DIR instead of building into a temp dir")
     parser.add_argument("--stop-time", type=float, default=4.0, help="closed-loop runs [s] (default 4, "
@@ -618,11 +618,11 @@ def main(argv: list[str] | None = None) -> int:
             plant, controller = args.dist / "BallScrewPlant.fmu", args.dist / "BallScrewController.fmu"
             for fmu in (plant, controller):
                 if not fmu.is_file():
-                    print(f"{fmu} does not exist (python -m fmu_build --out {args.dist})", file=sys.stderr)
+                    print(f"{fmu} does not exist (python -m ballscrew_cosim.fmu_build --out {args.dist})", file=sys.stderr)
                     return 2
             ssp = args.dist / "BallScrewSystem.ssp"
             if not ssp.is_file():
-                from fmu_build.ssp import build_ssp
+                from ..fmu_build.ssp import build_ssp
                 ssp = build_ssp(Path(tmp), plant, controller)
             artifacts = Artifacts(plant, controller, ssp)
         else:

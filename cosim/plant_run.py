@@ -5,7 +5,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from model.params import PlantParams
+from ..model.params import PlantParams
 
 from .fmu import FmuFile
 

@@ -13,9 +13,9 @@ from typing import Callable
 
 import numpy as np
 
-from model.control import ControllerMode
-from model.params import PlantParams, preset
-from model.trajectories import PROFILE_INDEX
+from ..model.control import ControllerMode
+from ..model.params import PlantParams, preset
+from ..model.trajectories import PROFILE_INDEX
 
 from .fmu import FmuError, FmuFile
 from .master import Algorithm, Component, Master, Result

@@ -21,7 +21,7 @@ from typing import Callable
 
 import numpy as np
 
-from model.params import PARAMETER_NAMES
+from ..model.params import PARAMETER_NAMES
 
 from .fmu import FmuFile
 from .master import Component, CosimError, Master

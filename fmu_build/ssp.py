@@ -37,7 +37,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.dom import minidom
 
-ROOT = Path(__file__).resolve().parent.parent
 SCHEMAS = Path(__file__).resolve().parent / "schemas" / "ssp"
 
 SSP_NAME = "BallScrewSystem.ssp"
@@ -94,7 +93,7 @@ def read_interface(fmu: Path) -> FmuInterface:
 
 def preset_parameters(preset: str) -> dict[str, dict[str, float | int | bool]]:
     """``Scenario(preset=preset).start_values()`` (the default scenario: PI+AFF, 400 nm) per component."""
-    from cosim.scenario import Scenario  # the project's own definition of the run's start values
+    from ..cosim.scenario import Scenario  # the project's own definition of the run's start values
 
     grouped: dict[str, dict[str, float | int | bool]] = {name: {} for name, _ in COMPONENTS}
     for path, value in Scenario(preset=preset).start_values().items():
@@ -205,7 +204,7 @@ def system_structure_xml(preset: str, interfaces: dict[str, FmuInterface], fmu_n
 
 
 def _connections() -> list[tuple[str, str]]:
-    from cosim.scenario import CONNECTIONS
+    from ..cosim.scenario import CONNECTIONS
 
     return list(CONNECTIONS)
 
@@ -228,7 +227,7 @@ def _serialize(root: ET.Element) -> bytes:
 
 def build_ssp(out_dir: Path, plant_fmu: Path, controller_fmu: Path) -> Path:
     """Write ``out_dir/BallScrewSystem.ssp`` with both FMUs, one SSD per preset and its SSV files."""
-    from model.params import PRESETS
+    from ..model.params import PRESETS
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -295,8 +294,8 @@ def validate_ssp(path: Path) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m fmu_build.ssp", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=ROOT / "dist", help="output folder (default: dist/)")
+    parser = argparse.ArgumentParser(prog="python -m ballscrew_cosim.fmu_build.ssp", description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("dist"), help="output folder (default: ./dist)")
     parser.add_argument("--plant", type=Path, help="plant FMU (default: OUT/BallScrewPlant.fmu)")
     parser.add_argument("--controller", type=Path, help="controller FMU (default: OUT/BallScrewController.fmu)")
     args = parser.parse_args(argv)
@@ -304,7 +303,7 @@ def main(argv: list[str] | None = None) -> int:
     controller = args.controller or args.out / "BallScrewController.fmu"
     for fmu in (plant, controller):
         if not fmu.is_file():
-            print(f"{fmu} does not exist (build the FMUs first: python -m fmu_build --out {args.out})",
+            print(f"{fmu} does not exist (build the FMUs first: python -m ballscrew_cosim.fmu_build --out {args.out})",
                   file=sys.stderr)
             return 2
     path = build_ssp(args.out, plant, controller)

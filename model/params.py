@@ -7,24 +7,19 @@ limit ``p0`` of Eq. 1), ``A`` [1] stiction gradient, ``lead`` [m/rad] nut travel
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields, replace
 
-# (name, strictly positive?) -- the limits of Section "System model": J, theta0, lead > 0; the rest >= 0.
-_LIMITS = {"J": True, "B": False, "Br": False, "Kr": False, "theta0": True, "A": False, "lead": True}
+from . import checks
+
+# The limits of Section "System model": J, theta0, lead > 0; the rest >= 0.
+_STRICTLY_POSITIVE = frozenset({"J", "theta0", "lead"})
 
 
-def check_value(name: str, value: float) -> None:
-    """Raise ``ValueError`` naming ``name``, ``value`` and the limit if ``value`` is not allowed."""
-    strict = _LIMITS[name]
-    if not isinstance(value, (int, float)) or isinstance(value, bool):
-        raise ValueError(f"{name} = {value!r} is not a number")
-    if not math.isfinite(value):
-        raise ValueError(f"{name} = {value!r} is not finite (must be a finite number {'> 0' if strict else '>= 0'})")
-    if strict and value <= 0.0:
-        raise ValueError(f"{name} = {value!r} is out of range (must be > 0)")
-    if not strict and value < 0.0:
-        raise ValueError(f"{name} = {value!r} is out of range (must be >= 0)")
+def check_value(name: str, value: float) -> float:
+    """The plant parameter ``name`` checked against its limit (``ValueError`` naming value and limit)."""
+    if name not in PARAMETER_NAMES:
+        raise ValueError(f"{name!r} is not a plant parameter (known: {', '.join(PARAMETER_NAMES)})")
+    return (checks.positive if name in _STRICTLY_POSITIVE else checks.nonnegative)(name, value)
 
 
 @dataclass(frozen=True, slots=True)

@@ -5,8 +5,8 @@ import pytest
 
 import tests.properties  # noqa: F401  (loads the hypothesis profile before the test modules)
 
-from cosim.fmu import FmuFile
-from fmu_build.build import build_all
+from ballscrew_cosim.cosim.fmu import FmuFile
+from ballscrew_cosim.fmu_build.build import build_all
 
 
 @pytest.fixture(scope="session")

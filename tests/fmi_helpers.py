@@ -4,7 +4,7 @@ from __future__ import annotations
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from cosim.fmu import Instance
+from ballscrew_cosim.cosim.fmu import Instance
 
 
 def initialized(fmu_file, name: str, **params) -> Instance:

@@ -6,11 +6,11 @@ import sys
 
 import pytest
 
-from cosim.scenario import COLUMNS, read_csv
+from ballscrew_cosim.cosim.scenario import COLUMNS, read_csv
 
 
 def ballscrew(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "ballscrew_cosim.cosim", *args], capture_output=True, text=True,
                           timeout=300, cwd=cwd)
 
 

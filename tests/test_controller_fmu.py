@@ -9,10 +9,10 @@ import zipfile
 import pytest
 from fmpy.validation import validate_fmu
 
-from model.control import (Controller, ControllerMode, ControllerParams, FFCoefficients, Reference,
+from ballscrew_cosim.model.control import (Controller, ControllerMode, ControllerParams, FFCoefficients, Reference,
                            model_coefficients)
-from model.params import PRESETS
-from model.trajectories import RiseAndReturn
+from ballscrew_cosim.model.params import PRESETS
+from ballscrew_cosim.model.trajectories import RiseAndReturn
 from tests.fmi_helpers import initialized, refused
 
 DUAL = PRESETS["dual-mode"]

@@ -7,7 +7,7 @@ import math
 from hypothesis import given
 from hypothesis import strategies as st
 
-from model.control import Controller, ControllerMode, ControllerParams, Reference
+from ballscrew_cosim.model.control import Controller, ControllerMode, ControllerParams, Reference
 from tests.fmi_helpers import initialized
 from tests.properties import examples
 

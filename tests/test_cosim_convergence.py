@@ -25,11 +25,11 @@ import time
 import numpy as np
 import pytest
 
-from cosim.direct import run_direct
-from cosim.fmu import FmuFile
-from cosim.scenario import Scenario, run_scenario
-from model.control import FFCoefficients, model_coefficients
-from model.params import preset
+from ballscrew_cosim.cosim.direct import run_direct
+from ballscrew_cosim.cosim.fmu import FmuFile
+from ballscrew_cosim.cosim.scenario import Scenario, run_scenario
+from ballscrew_cosim.model.control import FFCoefficients, model_coefficients
+from ballscrew_cosim.model.params import preset
 from tests.reference_closed_loop import simulate_closed_loop
 
 DESIGN = preset("dual-mode")

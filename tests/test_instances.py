@@ -8,8 +8,8 @@ import textwrap
 
 import pytest
 
-from model.params import PRESETS
-from model.plant import Plant, PlantState
+from ballscrew_cosim.model.params import PRESETS
+from ballscrew_cosim.model.plant import Plant, PlantState
 from tests.fmi_helpers import initialized
 
 DUAL = PRESETS["dual-mode"]
@@ -44,7 +44,7 @@ def _subprocess(script: str, timeout: float = 300):
 def test_1000_instantiate_step_free_cycles_keep_memory_flat(plant_fmu):
     run = _subprocess(f"""
         import gc
-        from cosim.fmu import FmuFile
+        from ballscrew_cosim.cosim.fmu import FmuFile
         from tests.fmi_helpers import initialized
 
         def rss_kb():

@@ -19,13 +19,13 @@ import numpy as np
 import pytest
 import xmlschema
 
-from cosim import interop
-from cosim.interop import (CLOSED_LOOP_TOLERANCE, PLANT_STEP, PLANT_TOLERANCE, STEP, STEP_NS, Artifacts,
+from ballscrew_cosim.cosim import interop
+from ballscrew_cosim.cosim.interop import (CLOSED_LOOP_TOLERANCE, PLANT_STEP, PLANT_TOLERANCE, STEP, STEP_NS, Artifacts,
                            closed_loop_deviation, master_run, plant_reference, relative_deviation,
                            sine_torques)
-from cosim.scenario import CONNECTIONS, Scenario
-from fmu_build.ssp import NS, SCHEMAS, build_ssp, ssd_name, ssv_path, validate_ssp
-from model.params import PRESETS
+from ballscrew_cosim.cosim.scenario import CONNECTIONS, Scenario
+from ballscrew_cosim.fmu_build.ssp import NS, SCHEMAS, build_ssp, ssd_name, ssv_path, validate_ssp
+from ballscrew_cosim.model.params import PRESETS
 
 STOP = 4.0  # closed loop with libcosim: the whole default experiment (rise, turn, return, rest)
 SHORT = 1.0  # the other closed-loop runs
@@ -293,7 +293,7 @@ def test_c_host_environment_comes_from_sysconfig():
 # -- python -m cosim.interop ----------------------------------------------------------------------------
 
 def test_interop_command_prints_the_table_and_passes(fmu_dir):
-    run = subprocess.run([sys.executable, "-m", "cosim.interop", "--dist", str(fmu_dir), "--stop-time", "0.1"],
+    run = subprocess.run([sys.executable, "-m", "ballscrew_cosim.cosim.interop", "--dist", str(fmu_dir), "--stop-time", "0.1"],
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stdout + run.stderr[-3000:]
     lines = run.stdout.splitlines()

@@ -27,8 +27,8 @@ import random
 import mpmath as mp
 import pytest
 
-from model.linear import LinearMode, Response
-from model.params import PRESETS
+from ballscrew_cosim.model.linear import LinearMode, Response
+from ballscrew_cosim.model.params import PRESETS
 
 REL_TOL = 1e-11
 UNDERFLOW_REF = 1e-280

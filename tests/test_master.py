@@ -4,9 +4,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.fmu import FmuError
-from cosim.master import Component, CosimError, Master
-from cosim.scenario import CONNECTIONS, RECORD, Scenario, read_csv, run_scenario, write_csv
+from ballscrew_cosim.cosim.fmu import FmuError
+from ballscrew_cosim.cosim.master import Component, CosimError, Master
+from ballscrew_cosim.cosim.scenario import CONNECTIONS, RECORD, Scenario, read_csv, run_scenario, write_csv
 
 
 @pytest.fixture()

@@ -20,8 +20,8 @@ import math
 import numpy as np
 import pytest
 
-from cosim import paper
-from cosim.scenario import COLUMNS
+from ballscrew_cosim.cosim import paper
+from ballscrew_cosim.cosim.scenario import COLUMNS
 
 STEP = 5e-4
 #: Claims that the 1e-4 s report finds reproduced, per preset.

@@ -13,8 +13,8 @@ import zipfile
 import pytest
 from fmpy.validation import validate_fmu
 
-from model.params import PRESETS, PlantParams
-from model.plant import Mode, Plant, PlantState
+from ballscrew_cosim.model.params import PRESETS, PlantParams
+from ballscrew_cosim.model.plant import Mode, Plant, PlantState
 from tests.fmi_helpers import initialized, refused
 
 OUTPUTS = ("theta", "omega", "x", "friction_torque", "p")
@@ -202,7 +202,7 @@ def test_many_refusals_do_not_crash_the_host(plant_fmu):
     so that a crash is a failure, not a dead test session."""
     script = textwrap.dedent(f"""
         import math
-        from cosim.fmu import FmuFile
+        from ballscrew_cosim.cosim.fmu import FmuFile
         from tests.fmi_helpers import initialized
         from fmpy.fmi1 import FMICallException
         f = FmuFile({str(plant_fmu)!r})
@@ -260,7 +260,7 @@ def test_runs_with_only_fmpy_on_an_isolated_path(plant_fmu, tmp_path):
     script = textwrap.dedent(f"""
         import sys
         sys.path = [p for p in sys.path if "site-packages" not in p] + [{str(site)!r}]
-        for banned in ("model", "fmu_build", "cosim", "tests"):
+        for banned in ("ballscrew_cosim", "model", "fmu_build", "cosim", "tests"):
             try:
                 __import__(banned)
             except ImportError:
@@ -281,7 +281,7 @@ def test_runs_with_only_fmpy_on_an_isolated_path(plant_fmu, tmp_path):
             fmu.setReal([vr["torque"]], [1e-6])
             fmu.doStep(k * 1e-3, 1e-3)
         print(repr(fmu.getReal([vr["theta"]])[0]), bool(fmu.getBoolean([vr["sticking"]])[0]))
-        loaded = sorted(m for m in sys.modules if m.split(".")[0] in ("model", "fmu_build", "cosim"))
+        loaded = sorted(m for m in sys.modules if m.split(".")[0] in ("ballscrew_cosim", "model", "fmu_build", "cosim"))
         print("project modules:", loaded)
         fmu.terminate()
         fmu.freeInstance()
@@ -304,7 +304,7 @@ def test_repeated_instantiation_and_separate_extractions_exit_cleanly(plant_fmu)
     separate extractions held live, in a subprocess whose exit status (at exit included) must be 0."""
     script = textwrap.dedent(f"""
         import gc
-        from cosim.fmu import FmuFile
+        from ballscrew_cosim.cosim.fmu import FmuFile
         from tests.fmi_helpers import initialized
         shared = FmuFile({str(plant_fmu)!r})
         for k in range(200):

@@ -7,8 +7,8 @@ import math
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from model.params import PRESETS, PlantParams
-from model.plant import Plant, PlantState
+from ballscrew_cosim.model.params import PRESETS, PlantParams
+from ballscrew_cosim.model.plant import Plant, PlantState
 from tests.fmi_helpers import initialized, refused
 
 PLANT_LIMITS = {"J": "> 0", "theta0": "> 0", "lead": "> 0", "B": ">= 0", "Br": ">= 0", "Kr": ">= 0", "A": ">= 0"}

@@ -5,8 +5,8 @@ import random
 
 import numpy as np
 
-from cosim.master import Component, Master
-from cosim.scenario import CONNECTIONS, RECORD, Scenario
+from ballscrew_cosim.cosim.master import Component, Master
+from ballscrew_cosim.cosim.scenario import CONNECTIONS, RECORD, Scenario
 
 
 def _master(plant_file, controller_file, algorithm="gauss-seidel"):

@@ -26,8 +26,8 @@ import math
 import numpy as np
 import pytest
 
-from model.params import PRESETS, PlantParams
-from model.plant import Mode, Plant, PlantState
+from ballscrew_cosim.model.params import PRESETS, PlantParams
+from ballscrew_cosim.model.plant import Mode, Plant, PlantState
 from tests.reference_hybrid import simulate
 from tests.shared_data import plant_cases
 

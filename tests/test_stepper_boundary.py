@@ -20,8 +20,8 @@ import math
 import numpy as np
 import pytest
 
-from model.params import PRESETS, PlantParams
-from model.plant import Mode, Plant, PlantState
+from ballscrew_cosim.model.params import PRESETS, PlantParams
+from ballscrew_cosim.model.plant import Mode, Plant, PlantState
 from tests.reference_hybrid import simulate
 
 THETA_TOL = 1e-9

@@ -33,8 +33,8 @@ import pytest
 from hypothesis import example, given
 from hypothesis import strategies as st
 
-from model.params import PRESETS, PlantParams
-from model.plant import Mode, Plant, PlantState
+from ballscrew_cosim.model.params import PRESETS, PlantParams
+from ballscrew_cosim.model.plant import Mode, Plant, PlantState
 from tests.properties import examples
 from tests.reference_hybrid import simulate
 

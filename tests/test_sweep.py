@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from cosim.scenario import Scenario, metrics, run_scenario
-from cosim.sweep import Range, local_cluster, read_rows, run_sweep, samples, write_rows
+from ballscrew_cosim.cosim.scenario import Scenario, metrics, run_scenario
+from ballscrew_cosim.cosim.sweep import Range, local_cluster, read_rows, run_sweep, samples, write_rows
 
 RANGES = [Range("Kr", 0.7, 1.3), Range("theta0", 0.7, 1.3), Range("Br", 0.7, 1.3)]
 BASE = Scenario(stop_time=0.3, step=2e-4)

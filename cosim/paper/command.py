@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from model.params import PRESETS, preset as get_preset
+from ...model.params import PRESETS, preset as get_preset
 
 from ..argtypes import positive
 from .report import _claim_numbers

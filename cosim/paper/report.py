@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import math
 
-from model.control import FFCoefficients, model_coefficients
-from model.params import preset as get_preset
+from ...model.control import FFCoefficients, model_coefficients
+from ...model.params import preset as get_preset
 
 from .criteria import (AMPLITUDES, CLAIM_TEXT, CRITERIA, CSV_SPACING, DIVERGENCE_FACTOR, EQUAL_FLOOR, KC_PAPER, NM,
                        OVERSHOOT_MIN, POOR, POOR_FACTOR, RATE_RULE, RATES, RATIO_CONSISTENT, RATIO_DIFFERENT,

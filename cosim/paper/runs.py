@@ -8,7 +8,7 @@ from typing import Callable
 
 import numpy as np
 
-from model.params import preset as get_preset
+from ...model.params import preset as get_preset
 
 from ..fmu import FmuFile
 from ..scenario import Scenario, adaptation_gains, run_scenario, write_csv

@@ -9,10 +9,10 @@ from pythonfmu import Boolean, Integer, Real
 from pythonfmu.default_experiment import DefaultExperiment
 
 from .framework import ModelSlave, Var, finite, nonnegative, one_of, positive
-from .model.control import (Controller, ControllerMode, ControllerParams, ControllerState, FFCoefficients,
+from ...model.control import (Controller, ControllerMode, ControllerParams, ControllerState, FFCoefficients,
                             Reference, model_coefficients)
-from .model.params import PlantParams, check_value
-from .model.trajectories import PROFILES, make_profile
+from ...model.params import PlantParams, check_value
+from ...model.trajectories import PROFILES, make_profile
 
 _TABLE1 = PlantParams()
 _MODEL_NAMES = ("J", "B", "Br", "Kr", "A")

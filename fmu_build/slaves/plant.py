@@ -5,8 +5,8 @@ from pythonfmu import Boolean, Real
 from pythonfmu.default_experiment import DefaultExperiment
 
 from .framework import ModelSlave, Var, finite
-from .model.params import PARAMETER_NAMES, PlantParams, check_value
-from .model.plant import Mode, Plant, PlantState
+from ...model.params import PARAMETER_NAMES, PlantParams, check_value
+from ...model.plant import Mode, Plant, PlantState
 
 _DEFAULTS = PlantParams()  # Table 1 as printed
 

@@ -1,0 +1,65 @@
+"""Value checks shared by every layer (parameters, FMU variables, serialized states, the master, the
+SSP writer and the command line): one place for the rule and for the wording of its error.
+
+Each check returns the value (as a float where it is a number) or raises ``ValueError`` with one line
+naming the variable, the value and the limit, e.g. ``theta0 = -1.0 is out of range (must be > 0)``.
+Standard library only (bundled into the FMUs).
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+
+def number(name: str, value: object) -> float:
+    """A real number (``int`` or ``float``, not ``bool``), returned as ``float``; may be non-finite."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{name} = {value!r} is not a number")
+    try:
+        return float(value)
+    except OverflowError:  # an int beyond the float range
+        raise ValueError(f"{name} = {value!r} is out of range (must be a finite number)") from None
+
+
+def finite(name: str, value: object) -> float:
+    """A finite real number."""
+    x = number(name, value)
+    if not math.isfinite(x):
+        raise ValueError(f"{name} = {value!r} is not finite (must be a finite number)")
+    return x
+
+
+def nonnegative(name: str, value: object) -> float:
+    """A finite real number ``>= 0``."""
+    return _bounded(name, value, strict=False)
+
+
+def positive(name: str, value: object) -> float:
+    """A finite real number ``> 0``."""
+    return _bounded(name, value, strict=True)
+
+
+def _bounded(name: str, value: object, strict: bool) -> float:
+    limit = "> 0" if strict else ">= 0"
+    x = number(name, value)
+    if not math.isfinite(x):
+        raise ValueError(f"{name} = {value!r} is not finite (must be a finite number {limit})")
+    if x < 0.0 or (strict and x == 0.0):
+        raise ValueError(f"{name} = {value!r} is out of range (must be {limit})")
+    return x
+
+
+def at_most(name: str, value: object, limit: float, unit: str = "") -> float:
+    """A finite real number ``<= limit`` (a bound of the model's validity, named in the error)."""
+    x = finite(name, value)
+    if x > limit:
+        raise ValueError(f"{name} = {value!r} is out of range (must be <= {limit:g}{' ' + unit if unit else ''})")
+    return x
+
+
+def one_of(name: str, value: object, allowed: Mapping[int, str]) -> int:
+    """An integer code among ``allowed`` (code: meaning)."""
+    if isinstance(value, bool) or not isinstance(value, int) or value not in allowed:
+        choices = ", ".join(f"{k} {v}" for k, v in allowed.items())
+        raise ValueError(f"{name} = {value!r} is out of range (must be one of: {choices})")
+    return value
