@@ -22,17 +22,18 @@ import sys
 import tempfile
 import textwrap
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
 from ..fmu_build.build import FMUS, PASSTHROUGH, build_fmu
+from ..model.system import COMPONENTS, CONNECTIONS, CONTROLLER, PLANT
 
 from .direct import run_direct
 from .fmu import FmuFile
 from .master import Component, Master
-from .scenario import CONNECTIONS, Scenario, metrics, run_scenario
+from .scenario import Scenario, closed_loop, metrics, run_scenario
 
 DEFAULT = Scenario(stop_time=2.0)  # PI+AFF, 400 nm, dual-mode, step 1e-4
 SWITCHING = Scenario(controller="ff", stop_time=2.0)  # PI+FF at 400 nm: a stick/slip switch every ~25 ms
@@ -95,8 +96,7 @@ def _master_floor(fmu: FmuFile, steps: int, algorithm: str) -> None:
 
 
 def _connections_only(plant: FmuFile, controller: FmuFile, algorithm: str) -> None:
-    master = Master([Component("plant", plant), Component("controller", controller)], CONNECTIONS,
-                    DEFAULT.step, algorithm, DEFAULT.start_values())
+    master = closed_loop(replace(DEFAULT, algorithm=algorithm), plant, controller, record=())
     session = master.start(DEFAULT.stop_time)
     session.advance(session.total_steps)
     session.close()
@@ -106,12 +106,11 @@ _LIBCOSIM = '''
 import json, sys, time
 from libcosimpy.CosimExecution import CosimExecution
 from libcosimpy.CosimSlave import CosimLocalSlave
-plant_fmu, controller_fmu, values, steps, step_ns, repeats = json.loads(sys.argv[1])
+fmus, connections, values, steps, step_ns, repeats = json.loads(sys.argv[1])
 out = []
 for _ in range(repeats):
     ex = CosimExecution.from_step_size(step_size=step_ns)
-    idx = {name: ex.add_local_slave(CosimLocalSlave(fmu_path=path, instance_name=name))
-           for name, path in (("plant", plant_fmu), ("controller", controller_fmu))}
+    idx = {name: ex.add_local_slave(CosimLocalSlave(fmu_path=path, instance_name=name)) for name, path in fmus}
     refs = {name: {v.name.decode(): (v.reference, v.type) for v in ex.slave_variables(i)} for name, i in idx.items()}
     for path, value in values.items():
         name, var = path.split(".", 1)
@@ -122,8 +121,9 @@ for _ in range(repeats):
             ex.integer_initial_value(idx[name], ref, value)
         else:
             ex.real_initial_value(idx[name], ref, float(value))
-    ex.connect_real_variables(idx["controller"], refs["controller"]["torque"][0], idx["plant"], refs["plant"]["torque"][0])
-    ex.connect_real_variables(idx["plant"], refs["plant"]["theta"][0], idx["controller"], refs["controller"]["theta"][0])
+    for source, target in connections:
+        (si, sv), (ti, tv) = source.split(".", 1), target.split(".", 1)
+        ex.connect_real_variables(idx[si], refs[si][sv][0], idx[ti], refs[ti][tv][0])
     t0 = time.perf_counter()
     ex.simulate_until(steps * step_ns)
     out.append((time.perf_counter() - t0) / steps * 1e6)
@@ -133,9 +133,11 @@ print(json.dumps(out))
 
 
 def _libcosim(plant: Path, controller: Path, scenario: Scenario, steps: int, repeats: int) -> list[float] | str:
-    """Per-step times of libcosim on the pair, or the reason it could not run."""
-    values = scenario.start_values()
-    args = json.dumps([str(plant), str(controller), values, steps, round(scenario.step * 1e9), repeats])
+    """Per-step times of libcosim on the pair (the closed loop of the system description), or the reason
+    it could not run."""
+    fmus = {PLANT: str(plant), CONTROLLER: str(controller)}
+    args = json.dumps([[(name, fmus[name]) for name in COMPONENTS], CONNECTIONS, scenario.start_values(), steps,
+                       round(scenario.step * 1e9), repeats])
     run = subprocess.run([sys.executable, "-c", textwrap.dedent(_LIBCOSIM), args], capture_output=True,
                          text=True, timeout=600)
     if run.returncode != 0:
@@ -184,7 +186,7 @@ def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
                           "no output recorded but the two connected ones"))
         for label, scenario in (("default scenario", DEFAULT), ("many switches", SWITCHING)):
             for algorithm in ("gauss-seidel", "jacobi"):
-                sc = Scenario(**{**asdict(scenario), "algorithm": algorithm})
+                sc = replace(scenario, algorithm=algorithm)
                 rows, _ = run_scenario(sc, plant, controller)
                 cases.append((f"project: plant + controller, {label}, 13 outputs recorded ({algorithm})",
                               lambda sc=sc: run_scenario(sc, plant, controller), n,

@@ -6,11 +6,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 from ..model.params import PRESETS, preset
+from ..model.system import CONTROLLERS
 
 from .argtypes import count, nonzero, positive
+from .artifacts import load_fmu
 from .fmu import FmuError
 from .master import CosimError
 
@@ -19,6 +22,20 @@ DIST = Path("dist")
 
 class UsageError(Exception):
     """A bad option value: reported as one line, exit status 2."""
+
+
+@contextmanager
+def _refused(what: str = ""):
+    """Turn the ``ValueError`` of a check applied to the user's values (a scenario, a range, a file
+    read) into a :class:`UsageError`; only code that validates user input runs inside it, so that a
+    ``ValueError`` anywhere else stays an internal error with its traceback (exit status 1)."""
+    try:
+        yield
+    except (ValueError, KeyError) as exc:
+        message = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
+        raise UsageError(f"{what}{message}") from None
+    except OSError as exc:
+        raise UsageError(f"{what}{exc.filename or ''}: {exc.strerror or exc}") from None
 
 
 def _cmd_build(args) -> int:
@@ -64,11 +81,12 @@ def _cmd_run(args) -> int:
     from .scenario import Scenario, metrics, run_scenario, write_csv
 
     with load_fmu(args.plant, "plant") as plant, load_fmu(args.controller_fmu, "controller") as controller:
-        scenario = Scenario(preset=args.preset, controller=args.controller, amplitude=args.amplitude_nm * 1e-9,
-                            profile=args.profile, time_scale=args.time_scale, stop_time=args.stop_time,
-                            step=args.step, algorithm=args.algorithm, plant_scale=_scales(args.scale),
-                            overrides=_overrides(args.set, {"plant": plant, "controller": controller}))
-        params = scenario.plant_params()
+        with _refused():
+            scenario = Scenario(preset=args.preset, controller=args.controller, amplitude=args.amplitude_nm * 1e-9,
+                                profile=args.profile, time_scale=args.time_scale, stop_time=args.stop_time,
+                                step=args.step, algorithm=args.algorithm, plant_scale=_scales(args.scale),
+                                overrides=_overrides(args.set, {"plant": plant, "controller": controller}))
+            params = scenario.plant_params()
         steps = round(scenario.stop_time / scenario.step)
         with progress_bar(steps, "co-simulation") as advance:
             rows, result = run_scenario(scenario, plant, controller, advance)
@@ -95,16 +113,6 @@ def _cmd_run(args) -> int:
 
 
 _LABELS = {"pi": "PI", "ff": "PI+FF", "aff": "PI+AFF"}
-
-
-def load_fmu(path: Path, which: str):
-    """The FMU file ``which`` (plant or controller), refused if it is missing, corrupted or not the
-    build of the current sources (a stale ``dist/``)."""
-    from ..fmu_build.build import FMUS, expected_guid
-
-    from .fmu import FmuFile
-
-    return FmuFile(path, expected_guid=expected_guid(FMUS[which]))
 
 
 def _overrides(items: list[str], fmus: dict) -> dict[str, float | bool]:
@@ -154,14 +162,21 @@ def _cmd_sweep(args) -> int:
     if args.out.suffix not in (".csv", ".parquet"):
         raise UsageError(f"--out {str(args.out)!r}: the extension must be .csv or .parquet")
     if args.plot_only:
-        plot_rows(read_rows(args.out), args.plot or args.out.with_suffix(".png"))
+        with _refused("--plot-only: "):
+            rows = read_rows(args.out)
+        plot_rows(rows, args.plot or args.out.with_suffix(".png"))
         return 0
-    ranges = [Range.parse(v) for v in args.vary]
+    with _refused():
+        ranges = [Range.parse(v) for v in args.vary]
     if not ranges:
         raise UsageError("give at least one --vary NAME=LOW:HIGH")
     controllers = args.controller.split(",")
-    base = Scenario(preset=args.preset, amplitude=args.amplitude_nm * 1e-9, stop_time=args.stop_time,
-                    step=args.step)
+    unknown = [c for c in controllers if c not in CONTROLLERS]
+    if unknown:
+        raise UsageError(f"--controller {args.controller!r}: {unknown[0]!r} is unknown (known: {', '.join(CONTROLLERS)})")
+    with _refused():
+        base = Scenario(preset=args.preset, amplitude=args.amplitude_nm * 1e-9, stop_time=args.stop_time,
+                        step=args.step)
     fmus = {"plant": args.plant, "controller": args.controller_fmu}
     for which, path in fmus.items():
         load_fmu(path, which).close()  # refuse missing, corrupted or stale FMUs before starting workers
@@ -280,7 +295,6 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         return args.func(args)
-    except (UsageError, FmuError, CosimError, KeyError, ValueError) as exc:
-        message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
-        print(f"ballscrew: error: {message}", file=sys.stderr)
+    except (UsageError, FmuError, CosimError) as exc:  # the user's input was refused; anything else is a bug
+        print(f"ballscrew: error: {exc}", file=sys.stderr)
         return 2

@@ -5,26 +5,24 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.control import Controller, ControllerMode, ControllerParams, FFCoefficients, Reference, model_coefficients
+from ..model.control import Reference
 from ..model.plant import Mode, Plant, PlantState
 from ..model.trajectories import make_profile
 
 from .master import Algorithm
-from .scenario import CONTROLLERS, Scenario
+from .scenario import Scenario
 
 
 def run_direct(scenario: Scenario) -> np.ndarray:
     """Columns ``time, x_ref, x, torque, sticking, w0..w3`` at every communication point.
 
-    The controller has the scenario's defaults (Kc = 125 N.m/rad, tau = 0.05, v_c = 1, Eq. 14 micro
-    coefficients as initial w); scenarios with ``overrides`` are refused."""
+    The controller is the one the scenario's start values give the controller FMU
+    (:meth:`~..model.system.LoopSetup.make_controller`: the ``ControllerParams`` defaults, the mode,
+    the adaptation gains, Eq. 14 coefficients as initial w); scenarios with ``overrides`` are refused."""
     if scenario.overrides:
         raise ValueError(f"run_direct takes no overrides (got {sorted(scenario.overrides)})")
     design, params = scenario.design(), scenario.plant_params()
-    mode = CONTROLLERS[scenario.controller]
-    gamma = scenario.gains() if mode == ControllerMode.PI_AFF else (0.0,) * 4
-    controller = Controller(ControllerParams(mode, 125.0, 0.05, gamma, 1.0),
-                            model_coefficients(design, FFCoefficients.MICRO))
+    controller = scenario.make_controller()
     profile = make_profile(scenario.profile, scenario.amplitude, scenario.time_scale)
     plant, state = Plant(params), PlantState()
     lead, h = design.lead, scenario.step

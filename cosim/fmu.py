@@ -3,6 +3,12 @@
 All instances of one :class:`FmuFile` share one extraction (and so one copy of the binary and the
 bundled Python code): loading the same FMU from separate extractions in one process is what corrupts
 pythonfmu's heap at exit, and it costs time for nothing.
+
+The extraction (a ``bscosim_fmu_*`` folder in the temporary folder) is removed by :meth:`FmuFile.close`,
+or else when the :class:`FmuFile` is garbage-collected or the process exits (``weakref.finalize``):
+without that, every run, test and sweep worker left about 0.8 MB per extraction behind. Removing it
+while an instance is still live is harmless on Linux (the loaded binary stays mapped, the bundled
+Python code is already imported).
 """
 from __future__ import annotations
 
@@ -10,6 +16,7 @@ import ast
 import itertools
 import re
 import shutil
+import tempfile
 import weakref
 from ctypes import byref
 from dataclasses import dataclass, field
@@ -54,7 +61,13 @@ class FmuFile:
             raise FmuError(f"{self.path}: GUID {self.guid} differs from {expected_guid}, the GUID of the "
                            f"{self.model_identifier} built from these sources (stale FMU? run `ballscrew build`)")
         self.variables: dict[str, ScalarVariable] = {v.name: v for v in self.model_description.modelVariables}
-        self.unzip_dir = Path(extract(str(self.path)))
+        self.unzip_dir = Path(tempfile.mkdtemp(prefix="bscosim_fmu_"))
+        self._remove_extraction = weakref.finalize(self, shutil.rmtree, self.unzip_dir, ignore_errors=True)
+        try:
+            extract(str(self.path), unzipdir=str(self.unzip_dir))
+        except BaseException:
+            self.close()
+            raise
 
     def variable(self, name: str) -> ScalarVariable:
         try:
@@ -67,8 +80,8 @@ class FmuFile:
         return Instance(self, instance_name, logging_on)
 
     def close(self) -> None:
-        """Remove the extraction; call after every instance is freed."""
-        shutil.rmtree(self.unzip_dir, ignore_errors=True)
+        """Remove the extraction (once; later calls do nothing); call after every instance is freed."""
+        self._remove_extraction()
 
     def __enter__(self) -> "FmuFile":
         return self

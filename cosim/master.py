@@ -34,6 +34,8 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Boolean, fmi2Real, fmi2ValueReference
 
+from ..model import checks
+
 from .fmu import FmuError, FmuFile, Instance
 
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
@@ -436,24 +438,12 @@ def _ok(port: _Port, call: str, status: int) -> None:
 
 
 def _as(vtype: str, instance: str, variable: str, value):
-    """``value`` as the FMI type of the variable; ``FmuError`` naming it if it cannot be."""
+    """``value`` as the FMI type of the variable (the checks of ``model.checks``); ``FmuError`` naming
+    the variable and the value if it cannot be."""
+    check = {"Real": checks.number, "Integer": checks.integer, "Boolean": checks.boolean}.get(vtype)
+    if check is None:
+        raise FmuError(f"{instance}.{variable}: a {vtype} variable cannot be set (only Real, Integer, Boolean)")
     try:
-        if vtype == "Real":
-            if isinstance(value, bool):
-                raise TypeError
-            return float(value)
-        if vtype == "Integer":
-            if isinstance(value, bool) or (isinstance(value, float) and not value.is_integer()):
-                raise ValueError
-            return int(value)
-        if isinstance(value, str):
-            if value.lower() in ("true", "1"):
-                return True
-            if value.lower() in ("false", "0"):
-                return False
-            raise ValueError
-        if value not in (0, 1, True, False):
-            raise ValueError
-        return bool(value)
-    except (TypeError, ValueError):
-        raise FmuError(f"{instance}.{variable} = {value!r} is not a valid {vtype}") from None
+        return check(f"{instance}.{variable}", value)
+    except ValueError as exc:
+        raise FmuError(str(exc)) from None

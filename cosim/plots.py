@@ -1,4 +1,5 @@
-"""Figures drawn like the paper's: nut displacement in nm against time, and the tracking error."""
+"""Figures drawn like the paper's: nut displacement in nm against time, and the tracking error (labels
+and display scales from the signal table of :mod:`..model.system`)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -9,23 +10,24 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (the backend is chosen first)
 import numpy as np  # noqa: E402
 
-NM = 1e9
+from ..model.system import SIGNAL  # noqa: E402
 
 
 def plot_run(rows: np.ndarray, path: Path, title: str) -> None:
     """Reference and response [nm] above, tracking error ``x_ref - x`` [nm] below, stick shaded."""
     fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(8, 6), height_ratios=(2, 1))
-    t = rows["time"]
-    top.plot(t, rows["x_ref"] * NM, "k--", lw=1.2, label="desired path")
-    top.plot(t, rows["x"] * NM, "C0", lw=1.2, label="nut displacement")
+    time, x_ref, x, error = (SIGNAL[name] for name in ("time", "x_ref", "x", "error"))
+    t = rows[time.name]
+    top.plot(t, rows[x_ref.name] * x_ref.scale, "k--", lw=1.2, label=x_ref.label)
+    top.plot(t, rows[x.name] * x.scale, "C0", lw=1.2, label=x.label)
     _shade_slip(top, t, rows["sticking"])
-    top.set_ylabel("nut displacement [nm]")
+    top.set_ylabel(x.axis_label)
     top.legend(loc="upper right")
     top.set_title(title)
-    bottom.plot(t, rows["error"] * NM, "C3", lw=1.0)
+    bottom.plot(t, rows[error.name] * error.scale, "C3", lw=1.0)
     bottom.axhline(0.0, color="0.6", lw=0.6)
-    bottom.set_ylabel("tracking error [nm]")
-    bottom.set_xlabel("time [s]")
+    bottom.set_ylabel(error.axis_label)
+    bottom.set_xlabel(time.axis_label)
     for ax in (top, bottom):
         ax.grid(True, alpha=0.3)
     fig.tight_layout()

@@ -1,123 +1,63 @@
-"""The closed loop of the paper: plant FMU and controller FMU, run by the master.
+"""One closed-loop run of the paper: the plant FMU and the controller FMU, assembled and run by the
+master (:func:`closed_loop`, the one place that does it), and its recorded outputs as a table.
 
-Connections: ``controller.torque -> plant.torque`` and ``plant.theta -> controller.theta``. The
-preset sets the plant; the controller's design model (Eq. 14) is the preset as well, unless the plant
-is degraded with ``plant_scale`` (the poor-model runs keep the controller at the design values).
+The loop (components, connections, start values, recorded signals) is the system description
+:mod:`..model.system`; a :class:`Scenario` adds the experiment: stop time, communication step,
+algorithm and start values overridden by name.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterable
 
 import numpy as np
 
-from ..model.control import ControllerMode
-from ..model.params import PlantParams, preset
-from ..model.trajectories import PROFILE_INDEX
+from ..model.system import COLUMNS, COMPONENTS, CONNECTIONS, CONTROLLER, PLANT, RECORD, SIGNALS, LoopSetup
 
-from .fmu import FmuError, FmuFile
+from .fmu import FmuFile
 from .master import Algorithm, Component, Master, Result
-
-CONTROLLERS = {"pi": ControllerMode.PI, "ff": ControllerMode.PI_FF, "aff": ControllerMode.PI_AFF}
-CONNECTIONS = [("controller.torque", "plant.torque"), ("plant.theta", "controller.theta")]
-RECORD = ["controller.x_ref", "plant.x", "controller.error", "controller.torque", "plant.theta",
-          "plant.friction_torque", "plant.p", "controller.w0", "controller.w1", "controller.w2",
-          "controller.w3", "plant.sticking"]
-#: CSV columns: name, unit, source
-COLUMNS = [("time", "s"), ("x_ref", "m"), ("x", "m"), ("error", "m"), ("torque", "N.m"), ("sticking", "1"),
-           ("w0", "N.m/rad"), ("w1", "N.m.s/rad"), ("w2", "N.m.s2/rad"), ("w3", "N.m"), ("theta", "rad"),
-           ("theta_error", "rad"), ("friction_torque", "N.m"), ("p", "rad")]
-
-
-def adaptation_gains(model: PlantParams, amplitude: float, rate: float = 1.0) -> tuple[float, float, float, float]:
-    """Default diagonal Gamma of Eq. 10 for a trajectory of ``amplitude`` [m].
-
-    Rule: each ``w_i`` may move by its own design value per second (``rate`` [1/s]) when the error is
-    1 % of the amplitude and ``phi_i`` is at its typical size for the move (``theta_d`` of the
-    amplitude, ``theta_d'`` of amplitude per second, ``theta_d''`` of amplitude per second squared,
-    ``v_c = 1``; ``w3`` moves by the breakaway torque). See the gain sweep in the paper report for the
-    range in which the loop stays stable.
-    """
-    theta_amp = abs(amplitude) / model.lead
-    e_ref = 0.01 * theta_amp
-    scales = (model.K, model.B + model.Br, model.J, model.breakaway_torque)
-    phis = (theta_amp, theta_amp, theta_amp, 1.0)
-    return tuple(rate * w / (phi * e_ref) for w, phi in zip(scales, phis))
-
-
-#: Default multiplier of :func:`adaptation_gains` per preset, chosen by the rule of the paper report
-#: (``ballscrew paper``): the rate of its sweep with the smallest worst-case error among the rates at
-#: least a decade below the smallest one at which the loop diverges (dual-mode diverges from 3.16 at
-#: 400 nm, table1 from 31.6).
-ADAPTATION_RATES = {"table1": 1.0, "dual-mode": 10 ** -0.5}
 
 
 @dataclass(frozen=True)
-class Scenario:
-    """One closed-loop run. Amplitude in metres; ``overrides`` by ``instance.variable`` name."""
+class Scenario(LoopSetup):
+    """One closed-loop run: the loop of :class:`LoopSetup` (amplitude in metres), ``stop_time`` and
+    ``step`` [s], the master's ``algorithm``, and ``overrides`` of start values by ``instance.variable``."""
 
-    preset: str = "dual-mode"
-    controller: str = "aff"
-    amplitude: float = 400e-9
-    profile: str = "rise-return"
-    time_scale: float = 1.0
     stop_time: float = 4.0
     step: float = 1e-4
     algorithm: str = "gauss-seidel"
-    plant_scale: dict[str, float] = field(default_factory=dict)
     overrides: dict[str, float] = field(default_factory=dict)
-    adaptation_rate: float | None = None  # None: ADAPTATION_RATES of the preset
-
-    def design(self) -> PlantParams:
-        return preset(self.preset)
-
-    def plant_params(self) -> PlantParams:
-        return self.design().scaled(**self.plant_scale)
-
-    def gains(self) -> tuple[float, float, float, float]:
-        """Diagonal Gamma of the PI+AFF controller for this preset and amplitude."""
-        rate = ADAPTATION_RATES[self.preset] if self.adaptation_rate is None else self.adaptation_rate
-        return adaptation_gains(self.design(), self.amplitude, rate)
 
     def start_values(self) -> dict[str, float | int | bool]:
-        if self.controller not in CONTROLLERS:
-            raise FmuError(f"controller {self.controller!r} is unknown (known: {', '.join(CONTROLLERS)})")
-        if self.profile not in PROFILE_INDEX:
-            raise FmuError(f"profile {self.profile!r} is unknown (known: {', '.join(PROFILE_INDEX)})")
-        design, plant = self.design(), self.plant_params()
-        values: dict[str, float | int | bool] = {f"plant.{k}": v for k, v in plant.as_dict().items()}
-        values.update({f"controller.{k}_model": getattr(design, k) for k in ("J", "B", "Br", "Kr", "A")})
-        values.update({"controller.lead": design.lead, "controller.mode": int(CONTROLLERS[self.controller]),
-                       "controller.trajectory": PROFILE_INDEX[self.profile],
-                       "controller.amplitude": self.amplitude, "controller.time_scale": self.time_scale})
-        if self.controller == "aff":
-            values.update({f"controller.gamma{i}": g for i, g in enumerate(self.gains())})
+        values = super().start_values()
         values.update(self.overrides)
         return values
+
+
+def closed_loop(scenario: Scenario, plant_fmu: FmuFile, controller_fmu: FmuFile,
+                record: Iterable[str] = RECORD) -> Master:
+    """The master of ``scenario``'s closed loop: the FMUs as the components of the system description,
+    its connections, the scenario's step, algorithm and start values; recording ``record``."""
+    fmus = {PLANT: plant_fmu, CONTROLLER: controller_fmu}
+    return Master([Component(name, fmus[name]) for name in COMPONENTS], CONNECTIONS, scenario.step,
+                  Algorithm(scenario.algorithm), scenario.start_values(), record)
 
 
 def run_scenario(scenario: Scenario, plant_fmu: FmuFile, controller_fmu: FmuFile,
                  progress: Callable[[int], None] | None = None) -> tuple[np.ndarray, Result]:
     """Run ``scenario``; return the table of :data:`COLUMNS` (a structured array) and the raw result."""
-    master = Master([Component("plant", plant_fmu), Component("controller", controller_fmu)], CONNECTIONS,
-                    scenario.step, Algorithm(scenario.algorithm), scenario.start_values(), RECORD)
-    result = master.run(scenario.stop_time, progress=progress)
-    return table(result.data, scenario.design().lead), result
+    result = closed_loop(scenario, plant_fmu, controller_fmu).run(scenario.stop_time, progress=progress)
+    return table(result.data), result
 
 
-def table(data: np.ndarray, lead: float) -> np.ndarray:
-    """The recorded FMU outputs as the CSV table: nut error ``x_ref - x`` [m] among them."""
-    out = np.zeros(len(data), dtype=[(name, "f8") for name, _ in COLUMNS])
-    out["time"] = data["time"]
-    out["x_ref"], out["x"] = data["controller.x_ref"], data["plant.x"]
-    out["error"] = data["controller.x_ref"] - data["plant.x"]
-    out["torque"], out["sticking"] = data["controller.torque"], data["plant.sticking"]
-    for i in range(4):
-        out[f"w{i}"] = data[f"controller.w{i}"]
-    out["theta"], out["theta_error"] = data["plant.theta"], data["controller.error"]
-    out["friction_torque"], out["p"] = data["plant.friction_torque"], data["plant.p"]
+def table(data: np.ndarray) -> np.ndarray:
+    """The recorded outputs as the columns of the signal table (the nut error ``x_ref - x`` [m] among
+    them), a structured array of float64."""
+    out = np.zeros(len(data), dtype=[(s.name, "f8") for s in SIGNALS])
+    for s in SIGNALS:
+        out[s.name] = data[s.source] - data[s.minus] if s.minus else data[s.source]
     return out
 
 
@@ -143,8 +83,7 @@ def write_csv(rows: np.ndarray, path: Path, note: str | None = None) -> None:
     as a comment line."""
     path.parent.mkdir(parents=True, exist_ok=True)
     header = ",".join(f"{name} [{unit}]" for name, unit in COLUMNS)
-    fmt = ["%.17g"] * len(COLUMNS)
-    fmt[[n for n, _ in COLUMNS].index("sticking")] = "%d"
+    fmt = ["%d" if s.integer else "%.17g" for s in SIGNALS]
     with open(path, "w") as f:
         f.write(header + "\n")
         np.savetxt(f, rows.view((np.float64, len(COLUMNS))) if len(rows) else np.empty((0, len(COLUMNS))),

@@ -4,28 +4,37 @@ Samples scale plant parameters relative to the preset (``Kr=0.7:1.3``: uniform b
 times the preset value), Monte-Carlo from a seeded generator or on a grid; the controller keeps the
 design values (as in the paper's poor-model runs). They run on a ``LocalCluster`` of worker processes
 (one per core, one thread each: every pythonfmu call holds the GIL) or on an existing cluster by
-address. The FMU files travel to the workers once (scattered bytes); each worker writes and loads them
-once and reuses one pair of instances, resetting it (``fmi2Reset``) between samples. A failed sample
-is a row with its error, not a failed sweep. Rows are ordered by sample index, so the file is the same,
-byte for byte, whatever the number of workers.
+address. The FMU files travel to the workers once (scattered bytes); each worker loads them once and
+reuses one pair of instances, resetting it (``fmi2Reset``) between samples. A failed sample is a row
+with its error, not a failed sweep. Rows are ordered by sample index, so the file is the same, byte
+for byte, whatever the number of workers.
+
+Workers leave nothing in the temporary folder (each used to leave a ``bscosim_worker_*`` folder and
+two extractions, 3 MB): the archives exist only while they are extracted, the extractions are
+removed when the worker closes (:class:`ReleaseWorkerFmus`) or else when its process exits
+(:class:`~.fmu.FmuFile`'s finalizer), and a local cluster's scratch folder goes with the cluster.
 """
 from __future__ import annotations
 
 import hashlib
 import itertools
 import math
+import shutil
 import tempfile
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
+from distributed.diagnostics.plugin import WorkerPlugin
 
 from ..model.params import PARAMETER_NAMES
+from ..model.system import COMPONENTS, CONTROLLER, PLANT, SIGNAL
 
 from .fmu import FmuFile
-from .master import Component, CosimError, Master
-from .scenario import CONNECTIONS, RECORD, Scenario, metrics, table
+from .master import CosimError
+from .scenario import Scenario, closed_loop, metrics, table
 
 
 @dataclass(frozen=True)
@@ -69,35 +78,50 @@ _WORKER_CACHE: dict[str, object] = {}
 
 
 def _worker_fmus(blobs: dict[str, bytes]) -> dict[str, FmuFile]:
-    """This worker's FMU files, written and loaded once per content."""
+    """This worker's FMU files, loaded once per content. The archives exist on disk only while
+    :class:`FmuFile` reads and extracts them."""
     key = hashlib.sha256(b"".join(blobs[k] for k in sorted(blobs))).hexdigest()
     if key not in _WORKER_CACHE:
-        folder = Path(tempfile.mkdtemp(prefix="bscosim_worker_"))
         files = {}
-        for name, data in blobs.items():
-            path = folder / f"{name}.fmu"
-            path.write_bytes(data)
-            files[name] = FmuFile(path)
+        with tempfile.TemporaryDirectory(prefix="bscosim_worker_") as folder:
+            for name, data in blobs.items():
+                path = Path(folder) / f"{name}.fmu"
+                path.write_bytes(data)
+                files[name] = FmuFile(path)
         _WORKER_CACHE[key] = (files, {})
     return _WORKER_CACHE[key]
+
+
+class ReleaseWorkerFmus(WorkerPlugin):
+    """At the close of each worker: free its reused instances and remove its extractions.
+    ``idempotent``: registering it again (every sweep on the same client) keeps the workers' caches."""
+
+    name = "ballscrew-cosim-release-fmus"
+    idempotent = True
+
+    def teardown(self, worker) -> None:
+        while _WORKER_CACHE:
+            _, (files, instances) = _WORKER_CACHE.popitem()
+            for instance in instances.values():
+                instance.free()
+            for fmu in files.values():
+                fmu.close()
 
 
 def run_sample(blobs: dict[str, bytes], scenario: Scenario, index: int) -> dict:
     """One sample: a full co-simulation on this worker's reused instances; never raises."""
     files, instances = _worker_fmus(blobs)
-    components = [Component("plant", files["plant"]), Component("controller", files["controller"])]
     if not instances:
-        instances.update({c.name: c.fmu.instantiate(c.name) for c in components})
+        instances.update({name: files[name].instantiate(name) for name in COMPONENTS})
     row: dict = {"sample": index, "error": ""}
     try:
-        master = Master(components, CONNECTIONS, scenario.step, scenario.algorithm, scenario.start_values(), RECORD)
-        session = master.start(scenario.stop_time, reuse=instances)
+        session = closed_loop(scenario, files[PLANT], files[CONTROLLER]).start(scenario.stop_time, reuse=instances)
         try:
             session.advance(session.total_steps)
         finally:
             session.close()
         result = session.result()
-        rows = table(result.data, scenario.design().lead)
+        rows = table(result.data)
         m = metrics(rows)
         row.update(rms_error=m.rms_error, max_error=m.max_error, stick_fraction=m.stick_fraction,
                    switches=m.switches, **{f"w{i}": float(rows[f"w{i}"][-1]) for i in range(4)})
@@ -115,8 +139,12 @@ def local_cluster(workers: int | None = None):
 
     from distributed import LocalCluster
 
-    return LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                        dashboard_address=":0")
+    scratch = tempfile.mkdtemp(prefix="bscosim_dask_")  # for the dask-scratch-space of the scheduler and workers
+    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                           dashboard_address=":0", local_directory=scratch,
+                           scheduler_kwargs={"local_directory": scratch})
+    weakref.finalize(cluster, shutil.rmtree, scratch, ignore_errors=True)
+    return cluster
 
 
 def run_sweep(base: Scenario, controllers: list[str], ranges: list[Range], n: int, seed: int,
@@ -142,6 +170,7 @@ def run_sweep(base: Scenario, controllers: list[str], ranges: list[Range], n: in
     own_client = client is None
     client = client or Client(scheduler or cluster)
     try:
+        client.register_plugin(ReleaseWorkerFmus())
         shared = client.scatter([blobs], broadcast=True, hash=False)[0]  # one future for the whole dict
         futures = {client.submit(run_sample, shared, sc, i, pure=False): (c, i, scale) for c, i, scale, sc in jobs}
         done: dict[tuple[str, int], dict] = {}
@@ -223,19 +252,20 @@ def plot_rows(rows: list[dict], path: Path) -> None:
     """Distribution of the RMS tracking error [nm] per controller (failed samples counted in the title)."""
     from .plots import plt
 
+    error = SIGNAL["error"]
     by_controller: dict[str, list[float]] = {}
     failed = 0
     for r in rows:
         if r["error"] or not math.isfinite(r["rms_error"]):
             failed += 1
             continue
-        by_controller.setdefault(r["controller"], []).append(r["rms_error"] * 1e9)
+        by_controller.setdefault(r["controller"], []).append(r["rms_error"] * error.scale)
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for name, values in by_controller.items():
         ax.hist(values, bins=30, alpha=0.6, label=f"{name} (n = {len(values)})")
-    ax.set_xlabel("RMS tracking error [nm]")
+    ax.set_xlabel(f"RMS {error.axis_label}")
     ax.set_ylabel("samples")
-    ax.set_title(f"Sweep: RMS tracking error per controller ({failed} failed samples)")
+    ax.set_title(f"Sweep: RMS {error.label} per controller ({failed} failed samples)")
     ax.legend()
     ax.grid(True, alpha=0.3)
     fig.tight_layout()

@@ -7,11 +7,12 @@ Contents of the archive::
     resources/BallScrewPlant.fmu             component "plant"
     resources/BallScrewController.fmu        component "controller"
     resources/parameters/<preset>/plant.ssv       one ParameterSet (SSV) per preset and component:
-    resources/parameters/<preset>/controller.ssv  exactly ``Scenario(preset=...).start_values()``
+    resources/parameters/<preset>/controller.ssv  exactly ``LoopSetup(preset=...).start_values()``
 
-The system connects ``controller.torque -> plant.torque`` and ``plant.theta -> controller.theta`` (the
-master's ``CONNECTIONS``); every input and output of both FMUs is a connector, with its type and unit
-(the units and their base-unit exponents are taken from the FMUs' ``UnitDefinitions``).
+The system (components, connections, start values) is the system description ``model/system.py``: it
+connects ``controller.torque -> plant.torque`` and ``plant.theta -> controller.theta``; every input and
+output of both FMUs is a connector, with its type and unit (the units and their base-unit exponents are
+taken from the FMUs' ``UnitDefinitions``).
 ``DefaultExperiment`` is ``startTime = 0``, ``stopTime = 4``, with an OSP annotation giving libcosim the
 communication step 1e-4 s (libcosim reads ``osp:FixedStepAlgorithm baseStepSize``; other tools ignore it).
 
@@ -37,13 +38,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.dom import minidom
 
+from ..model import checks
+from ..model.system import COMPONENTS as INSTANCES, CONNECTIONS, CONTROLLER, PLANT, LoopSetup
+
 SCHEMAS = Path(__file__).resolve().parent / "schemas" / "ssp"
 
 SSP_NAME = "BallScrewSystem.ssp"
 SYSTEM_NAME = "BallScrewSystem"
 DEFAULT_PRESET = "dual-mode"
 START_TIME, STOP_TIME, STEP = 0.0, 4.0, 1e-4
-COMPONENTS = (("plant", "BallScrewPlant"), ("controller", "BallScrewController"))
+MODEL_NAMES = {PLANT: "BallScrewPlant", CONTROLLER: "BallScrewController"}
+#: The system's components (instance name, model name of its FMU), in the description's order.
+COMPONENTS = tuple((name, MODEL_NAMES[name]) for name in INSTANCES)
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -92,25 +98,23 @@ def read_interface(fmu: Path) -> FmuInterface:
 
 
 def preset_parameters(preset: str) -> dict[str, dict[str, float | int | bool]]:
-    """``Scenario(preset=preset).start_values()`` (the default scenario: PI+AFF, 400 nm) per component."""
-    from ..cosim.scenario import Scenario  # the project's own definition of the run's start values
-
+    """``LoopSetup(preset=preset).start_values()`` (the default loop: PI+AFF, 400 nm) per component."""
     grouped: dict[str, dict[str, float | int | bool]] = {name: {} for name, _ in COMPONENTS}
-    for path, value in Scenario(preset=preset).start_values().items():
+    for path, value in LoopSetup(preset=preset).start_values().items():
         instance, _, variable = path.partition(".")
         grouped[instance][variable] = value
     return grouped
 
 
-def _format(vtype: str, value) -> str:
+def _format(vtype: str, name: str, value) -> str:
+    """``value`` of the variable ``name`` as the text of an SSV value of type ``vtype``
+    (``ValueError`` naming the variable and the value if it is not of that type)."""
     if vtype == "Real":
-        return repr(float(value))
+        return repr(checks.number(name, value))
     if vtype == "Integer":
-        if isinstance(value, float) and not value.is_integer():
-            raise ValueError(f"{value!r} is not an Integer")
-        return str(int(value))
+        return str(checks.integer(name, value))
     if vtype == "Boolean":
-        return "true" if value else "false"
+        return "true" if checks.boolean(name, value) else "false"
     return str(value)
 
 
@@ -127,7 +131,7 @@ def parameter_set_xml(preset: str, component: str, values: dict, interface: FmuI
     """One SSV file: the ``values`` of ``component`` under the FMU's variable names, typed and with units."""
     root = ET.Element(_q("ssv", "ParameterSet"), version="1.0", name=preset,
                       description=f"{component} ({interface.model_name}): preset {preset}, default scenario "
-                                  "(PI+AFF, 400 nm rise-return) as cosim.scenario.Scenario.start_values() gives it")
+                                  "(PI+AFF, 400 nm rise-return) as model.system.LoopSetup.start_values() gives it")
     used = sorted({interface.variables[n].unit for n in values if interface.variables[n].unit})
     parameters = ET.Element(_q("ssv", "Parameters"))
     for name, value in values.items():
@@ -137,7 +141,7 @@ def parameter_set_xml(preset: str, component: str, values: dict, interface: FmuI
         if var.causality not in ("parameter", "input"):
             raise ValueError(f"{interface.model_name}.{name} cannot be parameterized (causality {var.causality})")
         parameter = ET.SubElement(parameters, _q("ssv", "Parameter"), name=name)
-        attributes = {"value": _format(var.type, value)}
+        attributes = {"value": _format(var.type, f"{interface.model_name}.{name}", value)}
         if var.type == "Real" and var.unit:
             attributes["unit"] = var.unit
         ET.SubElement(parameter, _q("ssv", var.type), attributes)
@@ -164,7 +168,7 @@ def system_structure_xml(preset: str, interfaces: dict[str, FmuInterface], fmu_n
                                   + (f"; variants: {others}" if others else ""),
                       generationTool=f"ballscrew-cosim fmu_build.ssp {_version()}")
     system = ET.SubElement(root, _q("ssd", "System"), name=SYSTEM_NAME,
-                           description="controller.torque -> plant.torque, plant.theta -> controller.theta")
+                           description=", ".join(f"{src} -> {dst}" for src, dst in CONNECTIONS))
     elements = ET.SubElement(system, _q("ssd", "Elements"))
     used_units: set[str] = set()
     for name, _ in COMPONENTS:
@@ -186,7 +190,7 @@ def system_structure_xml(preset: str, interfaces: dict[str, FmuInterface], fmu_n
         ET.SubElement(bindings, _q("ssd", "ParameterBinding"), type="application/x-ssp-parameter-set",
                       source=ssv_path(preset, name))
     connections = ET.SubElement(system, _q("ssd", "Connections"))
-    for (src, dst) in _connections():
+    for (src, dst) in CONNECTIONS:
         (se, sc), (de, dc) = src.split("."), dst.split(".")
         ET.SubElement(connections, _q("ssd", "Connection"), startElement=se, startConnector=sc,
                       endElement=de, endConnector=dc)
@@ -201,12 +205,6 @@ def system_structure_xml(preset: str, interfaces: dict[str, FmuInterface], fmu_n
     algorithm = ET.SubElement(annotation, _q("osp", "Algorithm"))
     ET.SubElement(algorithm, _q("osp", "FixedStepAlgorithm"), baseStepSize=repr(STEP))
     return _serialize(root)
-
-
-def _connections() -> list[tuple[str, str]]:
-    from ..cosim.scenario import CONNECTIONS
-
-    return list(CONNECTIONS)
 
 
 def _version() -> str:

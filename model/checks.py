@@ -63,3 +63,24 @@ def one_of(name: str, value: object, allowed: Mapping[int, str]) -> int:
         choices = ", ".join(f"{k} {v}" for k, v in allowed.items())
         raise ValueError(f"{name} = {value!r} is out of range (must be one of: {choices})")
     return value
+
+
+def integer(name: str, value: object) -> int:
+    """An integer: an ``int`` (not ``bool``) or a float with an integral value, returned as ``int``."""
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ValueError(f"{name} = {value!r} is not an integer")
+    return value
+
+
+def boolean(name: str, value: object) -> bool:
+    """A Boolean: ``True``/``False``, the numbers 1/0, or the text ``true``/``false``/``1``/``0`` (any
+    case, as a command line or a parameter file gives it)."""
+    if isinstance(value, str):
+        text = value.lower()
+        if text in ("true", "1", "false", "0"):
+            return text in ("true", "1")
+    elif value in (0, 1):  # True == 1 and False == 0
+        return bool(value)
+    raise ValueError(f"{name} = {value!r} is not a Boolean (must be true/false or 1/0)")

@@ -28,11 +28,11 @@ limits the co-simulation to first order in ``h`` either way (see the convergence
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import NamedTuple
 
+from . import checks
 from .params import PlantParams
 
 
@@ -73,15 +73,11 @@ class ControllerParams:
     v_c: float = 1.0  # constant of the disturbance compensator [1]
 
     def __post_init__(self) -> None:
-        for name in ("Kc", "v_c"):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value < 0.0:
-                raise ValueError(f"{name} = {value!r} is out of range (must be a finite number >= 0)")
-        if not (math.isfinite(self.tau) and self.tau > 0.0):
-            raise ValueError(f"tau = {self.tau!r} is out of range (must be a finite number > 0)")
+        checks.nonnegative("Kc", self.Kc)
+        checks.nonnegative("v_c", self.v_c)
+        checks.positive("tau", self.tau)
         for i, g in enumerate(self.gamma):
-            if not math.isfinite(g) or g < 0.0:
-                raise ValueError(f"gamma{i} = {g!r} is out of range (must be a finite number >= 0)")
+            checks.nonnegative(f"gamma{i}", g)
         object.__setattr__(self, "mode", ControllerMode(self.mode))
 
 
@@ -102,8 +98,7 @@ class Controller:
 
     def __post_init__(self) -> None:
         for i, w in enumerate(self.psi0):
-            if not math.isfinite(w):
-                raise ValueError(f"w{i} start = {w!r} is not finite (must be a finite number)")
+            checks.finite(f"w{i} start", w)
         if self.params.mode == ControllerMode.PI:
             self.psi0 = (0.0, 0.0, 0.0, 0.0)
         self.state = ControllerState(0.0, tuple(self.psi0))

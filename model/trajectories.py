@@ -19,15 +19,7 @@ import math
 from bisect import bisect_right
 from dataclasses import dataclass
 
-
-def _positive(name: str, value: float) -> None:
-    if not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f"{name} = {value!r} is out of range (must be a finite number > 0)")
-
-
-def _finite(name: str, value: float) -> None:
-    if not math.isfinite(value):
-        raise ValueError(f"{name} = {value!r} is not finite (must be a finite number)")
+from . import checks
 
 
 class PiecewiseAcceleration:
@@ -65,10 +57,10 @@ class RiseAndReturn:
     t_start: float = 0.0  # [s]
 
     def __post_init__(self) -> None:
-        _finite("amplitude", self.amplitude)
-        _positive("rise_time", self.rise_time)
-        _positive("blend", self.blend)
-        _finite("t_start", self.t_start)
+        checks.finite("amplitude", self.amplitude)
+        checks.positive("rise_time", self.rise_time)
+        checks.positive("blend", self.blend)
+        checks.finite("t_start", self.t_start)
         if not self.blend < 0.5 * self.rise_time:
             raise ValueError(f"blend = {self.blend!r} is out of range (must be < rise_time/2 = "
                              f"{0.5 * self.rise_time!r})")
@@ -96,9 +88,9 @@ class Quintic:
     t_start: float = 0.0
 
     def __post_init__(self) -> None:
-        _finite("amplitude", self.amplitude)
-        _positive("move_time", self.move_time)
-        _finite("t_start", self.t_start)
+        checks.finite("amplitude", self.amplitude)
+        checks.positive("move_time", self.move_time)
+        checks.finite("t_start", self.t_start)
 
     @property
     def duration(self) -> float:
@@ -123,9 +115,9 @@ class Sine:
     t_start: float = 0.0
 
     def __post_init__(self) -> None:
-        _finite("amplitude", self.amplitude)
-        _positive("frequency", self.frequency)
-        _finite("t_start", self.t_start)
+        checks.finite("amplitude", self.amplitude)
+        checks.positive("frequency", self.frequency)
+        checks.finite("t_start", self.t_start)
 
     @property
     def duration(self) -> float:

@@ -1,5 +1,15 @@
-"""Shared fixtures: the FMUs are built once per test session from the working tree."""
+"""Shared fixtures: the FMUs are built once per test session from the working tree.
+
+The session leaves nothing in the temporary folder: unless ``--basetemp`` is given (a folder then
+kept for inspection), pytest's base temporary folder (``tmp_path``, ``tmp_path_factory``) is a fresh
+``ballscrew_pytest_*`` folder removed at the end of the session. pytest's default instead keeps the
+folders of the last three sessions under ``pytest-of-<user>``, about 20 MB each.
+"""
 from __future__ import annotations
+
+import os
+import shutil
+import tempfile
 
 import pytest
 
@@ -7,6 +17,24 @@ import tests.properties  # noqa: F401  (loads the hypothesis profile before the 
 
 from ballscrew_cosim.cosim.fmu import FmuFile
 from ballscrew_cosim.fmu_build.build import build_all
+
+
+@pytest.hookimpl(tryfirst=True)  # before pytest's own pytest_configure reads --basetemp
+def pytest_configure(config):
+    if config.option.basetemp is None:
+        config.option.basetemp = tempfile.mkdtemp(prefix="ballscrew_pytest_")
+        config.add_cleanup(lambda: shutil.rmtree(config.option.basetemp, ignore_errors=True))
+
+
+@pytest.fixture
+def child_env(tmp_path):
+    """The environment for a child process whose ``TMPDIR`` is a fresh, empty folder, removed after
+    the test whether it passed or not: what the child leaves there (fmpy.extract's folders, which a
+    child holding live instances until its exit cannot remove) does not pile up over the session."""
+    folder = tmp_path / "child_tmp"
+    folder.mkdir()
+    yield {**os.environ, "TMPDIR": str(folder)}
+    shutil.rmtree(folder, ignore_errors=True)
 
 
 @pytest.fixture(scope="session")

@@ -1,6 +1,10 @@
 """Small helpers for driving an FMU instance through fmpy in tests."""
 from __future__ import annotations
 
+import ast
+import sys
+import zipfile
+
 import pytest
 from fmpy.fmi1 import FMICallException
 
@@ -25,3 +29,32 @@ def refused(call, *args, status: str) -> FMICallException:
         call(*args)
     assert f"({status})" in str(info.value), str(info.value)
     return info.value
+
+
+def bundled_modules(fmu_path) -> dict[str, bytes]:
+    """The Python files an FMU bundles under its own package, by path inside that package
+    (``model/plant.py``, ``fmu_build/slaves/plant.py``...), with the entry module as ``<entry>``."""
+    with zipfile.ZipFile(fmu_path) as z:
+        out = {}
+        for name in z.namelist():
+            if name.startswith("resources/bscosim_") and name.endswith(".py"):
+                inner = name.split("/", 2)[2] if name.count("/") >= 2 else "<entry>"
+                out[inner] = z.read(name)
+        return out
+
+
+def assert_imports_only_stdlib_and_own_package(fmu_path) -> None:
+    """Every bundled module (AST) imports only the standard library, pythonfmu and the FMU's package."""
+    modules = bundled_modules(fmu_path)
+    assert modules
+    for name, source in modules.items():
+        for node in ast.walk(ast.parse(source)):
+            if isinstance(node, ast.Import):
+                roots = [a.name.split(".")[0] for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                roots = [node.module.split(".")[0]]
+            else:
+                continue
+            for root in roots:
+                assert root in sys.stdlib_module_names or root == "pythonfmu" or root.startswith("bscosim_"), (
+                    f"{name} imports {root}")

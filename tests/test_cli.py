@@ -73,7 +73,8 @@ def test_failed_run_writes_partial_csv_and_exits_1(fmu_dir, tmp_path):
 def test_build_command(tmp_path):
     run = ballscrew("build", "--out", str(tmp_path))
     assert run.returncode == 0, run.stderr
-    assert {p.name for p in tmp_path.iterdir()} == {"BallScrewPlant.fmu", "BallScrewController.fmu", "BallScrewSystem.ssp"}
+    assert {p.name for p in tmp_path.iterdir()} == {"BallScrewPlant.fmu", "BallScrewController.fmu", "BallScrewSystem.ssp",
+                                                  "manifest.json"}
 
 
 def _rewrite(src, dest, edit):
@@ -96,9 +97,40 @@ def test_corrupted_fmu_one_line_exit_2(fmu_dir, tmp_path):
 
 def test_fmu_with_another_guid_one_line_exit_2(fmu_dir, tmp_path):
     other = tmp_path / "other.fmu"
+    (tmp_path / "manifest.json").write_bytes((fmu_dir / "manifest.json").read_bytes())  # the build's record
     _rewrite(fmu_dir / "BallScrewPlant.fmu", other,
              lambda name, data: data.replace(b'guid="', b'guid="0', 1) if name == "modelDescription.xml" else data)
     run = ballscrew("run", "--plant", str(other), "--out", str(tmp_path / "x.csv"),
                     "--controller-fmu", str(fmu_dir / "BallScrewController.fmu"))
     assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1
     assert "differs from" in run.stderr and "stale FMU? run `ballscrew build`" in run.stderr
+
+
+def test_internal_error_keeps_its_traceback_and_exits_1(fmu_dir, tmp_path):
+    """A ``ValueError`` that is not a refusal of the user's input is a bug: traceback, exit status 1
+    (the command line used to turn every ValueError and KeyError into a one-line usage error)."""
+    script = (
+        "import sys\n"
+        "from ballscrew_cosim.cosim import cli, scenario\n"
+        "def broken(*args, **kwargs):\n"
+        "    raise ValueError('internal bug')\n"
+        "scenario.run_scenario = broken\n"
+        "sys.exit(cli.main(sys.argv[1:]))\n")
+    run = subprocess.run([sys.executable, "-c", script, "run", "--stop-time", "0.01", "--out",
+                          str(tmp_path / "x.csv"), *_fmus(fmu_dir)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 1
+    assert "Traceback" in run.stderr and "ValueError: internal bug" in run.stderr, run.stderr
+
+
+def test_sweep_bad_range_and_missing_plot_file_one_line_exit_2(fmu_dir, tmp_path):
+    run = ballscrew("sweep", "--vary", "Kr=2:1", "--out", str(tmp_path / "s.csv"), *_fmus(fmu_dir))
+    assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1
+    assert "--vary 'Kr=2:1': the factors must be finite with 0 < LOW <= HIGH" in run.stderr, run.stderr
+    run = ballscrew("sweep", "--vary", "Kr=0.9:1.1", "--controller", "pi,lqr", "--out", str(tmp_path / "s.csv"),
+                    *_fmus(fmu_dir))
+    assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1
+    assert "'lqr' is unknown (known: pi, ff, aff)" in run.stderr, run.stderr
+    missing = tmp_path / "none.csv"
+    run = ballscrew("sweep", "--plot-only", "--out", str(missing))
+    assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1
+    assert str(missing) in run.stderr and "No such file" in run.stderr, run.stderr

@@ -28,7 +28,7 @@ import pytest
 from ballscrew_cosim.cosim.direct import run_direct
 from ballscrew_cosim.cosim.fmu import FmuFile
 from ballscrew_cosim.cosim.scenario import Scenario, run_scenario
-from ballscrew_cosim.model.control import FFCoefficients, model_coefficients
+from ballscrew_cosim.model.control import ControllerParams, FFCoefficients, model_coefficients
 from ballscrew_cosim.model.params import preset
 from tests.reference_closed_loop import simulate_closed_loop
 
@@ -36,7 +36,8 @@ DESIGN = preset("dual-mode")
 H_LIST = (1e-3, 3e-4, 1e-4, 3e-5)
 STOP = 2.5
 RISE, BLEND = 1.0, 0.02
-KC, TAU, V_C = 125.0, 0.05, 1.0  # the controller settings of cosim.scenario / cosim.direct
+_GAINS = ControllerParams()  # the controller's gains in every scenario (PI+AFF: with the gains() below)
+KC, TAU, V_C = _GAINS.Kc, _GAINS.tau, _GAINS.v_c
 SMALL, LARGE = 25e-9, 400e-9
 DEGRADED = {"Kr": 0.7, "Br": 1.3, "J": 1.2}  # plant_scale of the off-design adaptation case
 

@@ -36,9 +36,9 @@ def test_200_instances_stay_independent(plant_file):
         inst.free()
 
 
-def _subprocess(script: str, timeout: float = 300):
+def _subprocess(script: str, timeout: float = 300, env: dict | None = None):
     return subprocess.run([sys.executable, "-c", textwrap.dedent(script)], capture_output=True, text=True,
-                          timeout=timeout)
+                          timeout=timeout, env=env)
 
 
 def test_1000_instantiate_step_free_cycles_keep_memory_flat(plant_fmu):
@@ -100,13 +100,14 @@ def test_a_million_steps_keep_the_stick_slip_logic(plant_file):
 
 
 @pytest.mark.parametrize("repeat", range(24))
-def test_separate_extractions_then_live_instances_exit_cleanly(plant_fmu, repeat):
+def test_separate_extractions_then_live_instances_exit_cleanly(plant_fmu, repeat, child_env):
     """What repeated fmpy.simulate_fmu calls do: 40 instances each from its own extraction, created
     and freed, then 40 live ones. With stock pythonfmu 0.7 this aborted at interpreter exit in about
     half of the runs; with findClass's reference drop balanced, still in about 1 run in 10 on a loaded
     machine (4 of 36, measured), from the double release of the binary's static PyState at exit, which
-    the bundled atexit hook now prevents (0 of 36; see fmu_build/slaves/framework.py). 24 runs, each
-    in its own process; any abnormal exit, at exit time included, fails."""
+    the bundled atexit hook now prevents (0 of 36; see fmu_build/slaves/pythonfmu_fixes.py). 24 runs, each
+    in its own process; any abnormal exit, at exit time included, fails. The 80 extractions of each
+    run (fmpy.extract's, never removed by the child) go to ``child_env``'s folder, removed after it."""
     run = _subprocess(f"""
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave
@@ -127,5 +128,5 @@ def test_separate_extractions_then_live_instances_exit_cleanly(plant_fmu, repeat
             fmu.freeInstance()
         live = [make(f"live{{k}}") for k in range(40)]
         print("ok")
-    """)
+    """, env=child_env)
     assert run.returncode == 0 and run.stdout.strip() == "ok", (run.returncode, run.stderr[-2000:])

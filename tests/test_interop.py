@@ -1,7 +1,7 @@
 """Interoperability: the FMUs and BallScrewSystem.ssp in other importers (libcosim, fmpy's own
 simulators, a C host), against the project's master and ``model.plant.Plant``.
 
-Every third-party importer runs in a subprocess (``cosim.interop.run_worker``): pythonfmu FMUs share
+Every third-party importer runs in a subprocess (``cosim.interop.worker.run_worker``): pythonfmu FMUs share
 one interpreter per process and those importers load their own copies, so a crash there fails its
 test without taking the session down or touching the fmpy instances of this process.
 """
@@ -12,6 +12,7 @@ import shutil
 import subprocess
 import sys
 import sysconfig
+import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
 
@@ -19,24 +20,28 @@ import numpy as np
 import pytest
 import xmlschema
 
-from ballscrew_cosim.cosim import interop
-from ballscrew_cosim.cosim.interop import (CLOSED_LOOP_TOLERANCE, PLANT_STEP, PLANT_TOLERANCE, STEP, STEP_NS, Artifacts,
-                           closed_loop_deviation, master_run, plant_reference, relative_deviation,
-                           sine_torques)
-from ballscrew_cosim.cosim.scenario import CONNECTIONS, Scenario
+from ballscrew_cosim.cosim.interop import InteropError, c_host, fmpy_simulators, libcosim
+from ballscrew_cosim.cosim.interop.artifacts import Artifacts
+from ballscrew_cosim.cosim.interop.checks import CLOSED_LOOP_TOLERANCE, PLANT_TOLERANCE, START_STEPS
+from ballscrew_cosim.cosim.interop.reference import (PLANT_STEP, STEP, STEP_NS, closed_loop_deviation,
+                                                     first_divergence, master_run, plant_reference,
+                                                     relative_deviation, sine_torques)
+from ballscrew_cosim.cosim.interop.worker import run_worker
+from ballscrew_cosim.cosim.scenario import Scenario
 from ballscrew_cosim.fmu_build.ssp import NS, SCHEMAS, build_ssp, ssd_name, ssv_path, validate_ssp
 from ballscrew_cosim.model.params import PRESETS
+from ballscrew_cosim.model.system import CONNECTIONS
 
 STOP = 4.0  # closed loop with libcosim: the whole default experiment (rise, turn, return, rest)
 SHORT = 1.0  # the other closed-loop runs
-START_STEPS = 100  # step-by-step start-order checks: the first 10 ms
 DUAL = PRESETS["dual-mode"]
 Q = {p: f"{{{uri}}}" for p, uri in NS.items()}
 
 
 @pytest.fixture(scope="module")
-def artifacts(fmu_dir, plant_fmu, controller_fmu, tmp_path_factory):
-    return Artifacts(plant_fmu, controller_fmu, build_ssp(tmp_path_factory.mktemp("ssp"), plant_fmu, controller_fmu))
+def artifacts(fmu_dir, plant_fmu, controller_fmu):
+    with tempfile.TemporaryDirectory(prefix="interop_ssp_") as tmp:
+        yield Artifacts(plant_fmu, controller_fmu, build_ssp(tmp, plant_fmu, controller_fmu))
 
 
 @pytest.fixture(scope="module")
@@ -140,12 +145,39 @@ def test_ssp_build_is_reproducible(artifacts, tmp_path):
     assert again.read_bytes() == artifacts.ssp.read_bytes()
 
 
+# -- the workers -----------------------------------------------------------------------------------------
+
+@pytest.fixture
+def fresh_tmpdir(tmp_path, monkeypatch):
+    """An empty folder as this process's and its subprocesses' temporary folder."""
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    return tmp_path
+
+
+def test_a_failing_worker_raises_with_its_stderr_and_leaves_nothing_behind(artifacts, fresh_tmpdir):
+    """The worker extracts the archive, then libcosim refuses the missing variant."""
+    spec = {"ssp": str(artifacts.ssp), "ssd": "missing.ssd", "steps": 1, "step_ns": STEP_NS}
+    with pytest.raises(InteropError, match=r"worker \S+:ssp_worker exited with status 1:\n"):
+        run_worker(libcosim.ssp_worker, spec)
+    assert os.listdir(fresh_tmpdir) == []
+
+
+def test_a_worker_out_of_time_is_stopped_and_leaves_nothing_behind(artifacts, fresh_tmpdir):
+    """Killed after it extracted the archive (40 s simulated; 4 s take about 3 s): it cannot clean
+    up, and what it extracted goes with the worker's folder, which holds its TMPDIR."""
+    spec = {"ssp": str(artifacts.ssp), "ssd": "table1.ssd", "steps": round(10 * STOP / STEP), "step_ns": STEP_NS}
+    with pytest.raises(InteropError, match=r"ssp_worker: no result within 2 s"):
+        run_worker(libcosim.ssp_worker, spec, timeout=2.0)
+    assert os.listdir(fresh_tmpdir) == []
+
+
 # -- libcosim -------------------------------------------------------------------------------------------
 
 def test_libcosim_runs_the_fmus_like_the_master_jacobi_at_every_step(artifacts, reference):
     scenario = _scenario()
     steps = round(STOP / STEP)
-    data = interop.libcosim_fmus(artifacts, scenario, steps)
+    data = libcosim.run_fmus(artifacts, scenario, steps)
     ref = reference("dual-mode", scenario)
     assert np.array_equal(data["time_ns"], np.arange(steps + 1) * STEP_NS)
     dev = _assert_closed_loop(data, ref)
@@ -161,7 +193,7 @@ def test_libcosim_exchanges_the_outputs_after_initialization_before_the_first_st
     first step the plant's input already holds u(0): libcosim transfers outputs in initialization mode,
     and the controller's outputs there follow the parameters set so far."""
     scenario = _scenario(stop=START_STEPS * STEP, profile="sine")
-    data = interop.libcosim_fmus(artifacts, scenario, START_STEPS)
+    data = libcosim.run_fmus(artifacts, scenario, START_STEPS)
     ref = reference("sine-start", scenario)
     u0 = ref["torque"][0]
     assert abs(u0) > 0.03  # nonzero, so a missing or early exchange would show
@@ -177,7 +209,7 @@ def test_libcosim_runs_the_ssp_with_its_default_preset_and_step(artifacts, refer
     """from_ssp_file on the archive: SystemStructure.ssd (dual-mode, applied from the SSVs by
     libcosim) and the step size from the SSD's OSP annotation (no step given)."""
     scenario = _scenario()
-    data = interop.libcosim_ssp(artifacts.ssp, round(STOP / STEP))
+    data = libcosim.run_ssp(artifacts.ssp, round(STOP / STEP))
     _assert_closed_loop(data, reference("dual-mode", scenario))
 
 
@@ -186,7 +218,7 @@ def test_libcosim_runs_the_table1_variant_of_the_ssp(artifacts, reference):
     per component, its first ParameterBinding. The table1 preset is the variant table1.ssd, which
     libcosim loads from the extracted archive by its path."""
     scenario = _scenario(stop=SHORT, preset="table1")
-    data = interop.libcosim_ssp(artifacts.ssp, round(SHORT / STEP), ssd="table1.ssd", step_ns=STEP_NS)
+    data = libcosim.run_ssp(artifacts.ssp, round(SHORT / STEP), ssd="table1.ssd", step_ns=STEP_NS)
     ref = reference("table1", scenario)
     _assert_closed_loop(data, ref)
     assert relative_deviation(ref["x"], reference("dual-mode", _scenario())["x"][: len(ref["x"])]) > 1e-3
@@ -199,7 +231,7 @@ def test_fmpy_simulate_fmu_steps_the_plant_like_the_model(artifacts):
     model.plant.Plant stepped with the same torques and the step sizes fmpy passes (t_(k+1) - t_k)."""
     n = round(2.0 / PLANT_STEP)
     torques = sine_torques(DUAL, n, PLANT_STEP)
-    data = interop.fmpy_simulate_fmu(artifacts.plant, DUAL, torques, PLANT_STEP)
+    data = fmpy_simulators.run_plant(artifacts.plant, DUAL, torques, PLANT_STEP)
     t = np.arange(n + 1) * PLANT_STEP
     assert np.array_equal(data["time"], t)
     np.testing.assert_array_equal(data["torque"][1:], torques)  # sampled after each step: the held value
@@ -215,7 +247,7 @@ def test_fmpy_ssp_matches_the_master_with_a_smooth_reference(artifacts, referenc
     ParameterBindings (read_ssd parses them); they go in as its parameter_set, here with the quintic
     reference. Its row i is stamped t_i but holds the values after step i+1."""
     steps = round(SHORT / STEP)
-    data = interop.fmpy_ssp(artifacts.ssp, SHORT, STEP, overrides={"controller.trajectory": 1})
+    data = fmpy_simulators.run_ssp(artifacts.ssp, SHORT, STEP, overrides={"controller.trajectory": 1})
     data = {k: v[:steps] for k, v in data.items()}
     _assert_closed_loop(data, reference("quintic", _scenario(stop=SHORT, profile="quintic")),
                         rows=np.arange(1, steps + 1))
@@ -228,10 +260,10 @@ def test_fmpy_ssp_with_the_default_reference_differs_only_through_its_accumulate
     controller samples the acceleration before the jump for one step (1e-4 of the torque amplitude).
     A property of fmpy's loop, not of the FMUs or the SSP (libcosim and the master use k*h)."""
     steps = round(0.1 / STEP)
-    data = {k: v[:steps] for k, v in interop.fmpy_ssp(artifacts.ssp, 0.1, STEP).items()}
+    data = {k: v[:steps] for k, v in fmpy_simulators.run_ssp(artifacts.ssp, 0.1, STEP).items()}
     ref = reference("dual-mode", _scenario())
     rows = np.arange(1, steps + 1)
-    first = interop.first_divergence(data, ref, rows, CLOSED_LOOP_TOLERANCE)
+    first = first_divergence(data, ref, rows, CLOSED_LOOP_TOLERANCE)
     assert first is not None and rows[first] == 200  # the torque computed at the end of step 200
     end_of_step = data["time"][first] + STEP  # fmpy's t_199 + h
     assert end_of_step < 0.02 and 199 * STEP + STEP == 0.02
@@ -243,7 +275,7 @@ def test_fmpy_ssp_starts_its_connectors_at_zero(artifacts, reference):
     """simulate_ssp reads no output before its first step: every connector starts at 0.0, so with a
     nonzero torque at t = 0 (sine reference) the plant's first step runs with torque 0 (x(t1) = 0),
     where the master and libcosim apply u(0). With the SSD's rise-return u(0) = 0, so it does not show."""
-    data = interop.fmpy_ssp(artifacts.ssp, START_STEPS * STEP, STEP, overrides={"controller.trajectory": 2})
+    data = fmpy_simulators.run_ssp(artifacts.ssp, START_STEPS * STEP, STEP, overrides={"controller.trajectory": 2})
     ref = reference("sine-start", _scenario(stop=START_STEPS * STEP, profile="sine"))
     assert ref["torque"][0] != 0.0 and ref["x"][1] > 0.0
     assert data["x"][0] == 0.0  # after step 1
@@ -254,16 +286,19 @@ def test_fmpy_ssp_starts_its_connectors_at_zero(artifacts, reference):
 # -- a C host -------------------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def c_host_exe(tmp_path_factory):
+def c_host_exe():
+    """The compiled host, in a temporary folder removed after the module. No skip without a compiler:
+    CI has one, and a skip would hide a broken set-up."""
     if shutil.which("cc") is None:
-        pytest.skip("no C compiler (cc) on PATH")
-    return interop.compile_c_host(tmp_path_factory.mktemp("c_host"))
+        pytest.fail(f"no C compiler: `cc` is not on PATH; the C-host tests compile {c_host.SOURCE} with it")
+    with c_host.compiled_host() as exe:
+        yield exe
 
 
-def test_c_host_runs_the_plant_fmu_like_the_model_and_exits_cleanly(artifacts, c_host_exe, tmp_path):
+def test_c_host_runs_the_plant_fmu_like_the_model_and_exits_cleanly(artifacts, c_host_exe):
     n = round(2.0 / PLANT_STEP)
     torques = sine_torques(DUAL, n, PLANT_STEP)
-    data = interop.c_host(c_host_exe, artifacts.plant, DUAL.as_dict(), torques, PLANT_STEP, tmp_path)
+    data = c_host.run_plant(c_host_exe, artifacts.plant, DUAL.as_dict(), torques, PLANT_STEP)
     assert data["returncode"] == 0, data["stderr"][-3000:]
     assert data["header"] == "time,theta,x,sticking"
     assert "--set" in data["command"] and f"{160.0!r}" in " ".join(data["command"])
@@ -275,26 +310,41 @@ def test_c_host_runs_the_plant_fmu_like_the_model_and_exits_cleanly(artifacts, c
     assert 0.1 < np.mean(ref["sticking"]) < 0.9
 
 
-def test_c_host_logger_prints_the_fmus_message_and_the_host_stops_cleanly(artifacts, c_host_exe, tmp_path):
+def test_c_host_logger_prints_the_fmus_message_and_the_host_stops_cleanly(artifacts, c_host_exe):
     bad = DUAL.as_dict() | {"theta0": -1.0}
-    data = interop.c_host(c_host_exe, artifacts.plant, bad, np.zeros(3), PLANT_STEP, tmp_path)
+    data = c_host.run_plant(c_host_exe, artifacts.plant, bad, np.zeros(3), PLANT_STEP)
     assert data["returncode"] == 1, (data["returncode"], data["stderr"][-2000:])  # not a signal
     assert "theta0 = -1.0 is out of range (must be > 0)" in data["stderr"]
     assert "fmi2ExitInitializationMode failed at t = 0 (status fatal)" in data["stderr"]
 
 
 def test_c_host_environment_comes_from_sysconfig():
-    env = interop.python_host_environment()
+    env = c_host.python_host_environment()
     assert env["LD_PRELOAD"] == os.path.join(sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("LDLIBRARY"))
     assert env["PYTHONHOME"] == sys.base_prefix
     assert env["PYTHONPATH"].split(os.pathsep) == [sysconfig.get_path("stdlib"), sysconfig.get_config_var("DESTSHARED")]
 
 
-# -- python -m cosim.interop ----------------------------------------------------------------------------
+# -- python -m ballscrew_cosim.cosim.interop ----------------------------------------------------------
 
-def test_interop_command_prints_the_table_and_passes(fmu_dir):
-    run = subprocess.run([sys.executable, "-m", "ballscrew_cosim.cosim.interop", "--dist", str(fmu_dir), "--stop-time", "0.1"],
-                         capture_output=True, text=True, timeout=300)
+COMMAND = [sys.executable, "-m", "ballscrew_cosim.cosim.interop"]
+
+
+def _run_with_fresh_tmpdir(*options: str, timeout: float = 300) -> tuple[subprocess.CompletedProcess, list[str]]:
+    """The command with ``TMPDIR`` a fresh folder: the run and what it left in that folder."""
+    with tempfile.TemporaryDirectory(prefix="interop_tmpdir_") as tmp:
+        run = subprocess.run([*COMMAND, *options], capture_output=True, text=True, timeout=timeout,
+                             env=os.environ | {"TMPDIR": tmp})
+        return run, sorted(os.listdir(tmp))
+
+
+@pytest.mark.parametrize("dist", [True, False], ids=["dist", "built-in-a-temporary-folder"])
+def test_interop_command_prints_the_table_and_passes(fmu_dir, dist):
+    """With ``--dist`` the session's FMUs; without, the command builds the FMUs and the SSP into a
+    temporary folder itself. Either way nothing is left in the temporary folder: no build, extraction,
+    compiled host or worker file."""
+    run, left = _run_with_fresh_tmpdir(*(["--dist", str(fmu_dir)] if dist else []), "--stop-time", "0.1",
+                                       timeout=300 if dist else 600)
     assert run.returncode == 0, run.stdout + run.stderr[-3000:]
     lines = run.stdout.splitlines()
     assert lines[0].split()[:3] == ["importer", "what", "was"]
@@ -302,3 +352,11 @@ def test_interop_command_prints_the_table_and_passes(fmu_dir):
                      "fmpy.ssp (start)", "C host"):
         assert any(line.startswith(importer + " ") for line in lines), importer
     assert "FAIL" not in run.stdout
+    assert left == []
+
+
+def test_interop_command_refuses_a_dist_without_the_fmus(tmp_path):
+    run = subprocess.run([*COMMAND, "--dist", str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2, run.stdout + run.stderr[-3000:]
+    assert run.stderr.strip() == (f"python -m ballscrew_cosim.cosim.interop: {tmp_path / 'BallScrewPlant.fmu'} "
+                                  f"does not exist (python -m ballscrew_cosim.fmu_build --out {tmp_path})")

@@ -6,7 +6,8 @@ import pytest
 
 from ballscrew_cosim.cosim.fmu import FmuError
 from ballscrew_cosim.cosim.master import Component, CosimError, Master
-from ballscrew_cosim.cosim.scenario import CONNECTIONS, RECORD, Scenario, read_csv, run_scenario, write_csv
+from ballscrew_cosim.cosim.scenario import (COLUMNS, CONNECTIONS, RECORD, Scenario, read_csv, run_scenario,
+                                            write_csv)
 
 
 @pytest.fixture()
@@ -35,6 +36,9 @@ def test_bad_connections_refused_before_any_simulation(components, connections, 
     ({"step": 1e-3, "start_values": {"plant.Jx": 1.0}}, "no variable 'Jx'"),
     ({"step": 1e-3, "record": ["plant.torque"]}, "'plant.torque' is not an output"),
     ({"step": 1e-3, "record_every": 0}, "record_every = 0 is out of range"),
+    ({"step": 1e-3, "start_values": {"plant.J": "x"}}, "plant.J = 'x' is not a number"),
+    ({"step": 1e-3, "start_values": {"controller.mode": 1.5}}, "controller.mode = 1.5 is not an integer"),
+    ({"step": 1e-3, "start_values": {"controller.w_from_model": 2}}, "controller.w_from_model = 2 is not a Boolean"),
 ])
 def test_bad_options_refused(components, kwargs, needle):
     with pytest.raises(FmuError) as info:
@@ -63,6 +67,22 @@ def test_failure_mid_run_keeps_results_and_names_fmu_call_time(plant_file, contr
     assert lines[-1].startswith("# run stopped: plant: fmi2DoStep failed") and len(lines) == 1 + 3 + 1
     back = read_csv(path)
     assert np.array_equal(back["x"], rows["x"])
+
+
+def test_unknown_controller_or_profile_refused_naming_the_known_ones():
+    with pytest.raises(ValueError, match=r"controller 'lqr' is unknown \(known: pi, ff, aff\)"):
+        Scenario(controller="lqr").start_values()
+    with pytest.raises(ValueError, match=r"profile 'step' is unknown \(known: rise-return, quintic, sine\)"):
+        Scenario(profile="step").start_values()
+
+
+def test_the_run_table_is_the_signal_table(plant_file, controller_file):
+    """The CSV columns, the recorded outputs and the derived nut error all come from one table."""
+    rows, result = run_scenario(Scenario(stop_time=0.05, step=1e-3), plant_file, controller_file)
+    assert rows.dtype.names == tuple(name for name, _ in COLUMNS)
+    assert set(result.data.dtype.names) == {"time", *RECORD}
+    assert np.array_equal(rows["error"], result.data["controller.x_ref"] - result.data["plant.x"])
+    assert np.array_equal(rows["theta_error"], result.data["controller.error"])
 
 
 def test_record_every_subsamples_the_same_run(components):

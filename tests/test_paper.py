@@ -9,7 +9,8 @@ PI normalized RMS errors within 1 %; PI+AFF at 400 nm 4.2 % vs 3.75 %; PI+FF ove
 and PI+FF with Kc = 1800, exceed the sampled loop's slip-mode stability bound Kc < 2B/h = 400 N.m/rad
 at this step and diverge; nothing below depends on them.)
 
-The claims the 1e-4 s report finds reproduced must hold here too (:data:`HOLDS`); for the dual-mode
+Exactly the claims the 1e-4 s report finds reproduced hold here (:data:`HOLDS`), the others do not
+(the judge itself is tested on both sides of every threshold in test_paper_judge.py); for the dual-mode
 preset, where the report finds none of the four reproduced, the numbers that decide them are held
 to their 1e-4 s values instead, so that a regression in the physics or the controllers shows up.
 """
@@ -91,8 +92,8 @@ def test_every_experiment_ran(dual_mode):
 
 def test_dual_mode_claims_and_numbers(dual_mode):
     claims = _claims(dual_mode, "dual-mode")
-    for n in HOLDS["dual-mode"]:
-        assert claims[n].holds, (n, claims[n].numbers)
+    assert sorted(claims) == [1, 2, 3, 4]
+    assert {n for n, c in claims.items() if c.holds} == HOLDS["dual-mode"], {n: c.numbers for n, c in claims.items()}
     for (n, name), (value, rel) in DUAL_MODE_1E4.items():
         assert claims[n].numbers[name] == pytest.approx(value, rel=rel), (n, name)
     (pre,) = dual_mode.presets
@@ -115,8 +116,8 @@ def test_dual_mode_claims_and_numbers(dual_mode):
 
 def test_table1_claims(table1):
     claims = _claims(table1, "table1")
-    for n in HOLDS["table1"]:
-        assert claims[n].holds, (n, claims[n].numbers)
+    assert sorted(claims) == [1, 2, 3, 4]
+    assert {n for n, c in claims.items() if c.holds} == HOLDS["table1"], {n: c.numbers for n, c in claims.items()}
     (pre,) = table1.presets
     assert pre.rate == 1.0
 

@@ -2,7 +2,6 @@
 refusal of bad input (statuses as documented in the README)."""
 from __future__ import annotations
 
-import ast
 import math
 import subprocess
 import sys
@@ -15,7 +14,7 @@ from fmpy.validation import validate_fmu
 
 from ballscrew_cosim.model.params import PRESETS, PlantParams
 from ballscrew_cosim.model.plant import Mode, Plant, PlantState
-from tests.fmi_helpers import initialized, refused
+from tests.fmi_helpers import assert_imports_only_stdlib_and_own_package, bundled_modules, initialized, refused
 
 OUTPUTS = ("theta", "omega", "x", "friction_torque", "p")
 DUAL = PRESETS["dual-mode"]
@@ -225,23 +224,19 @@ def test_many_refusals_do_not_crash_the_host(plant_fmu):
 
 
 def test_bundled_code_imports_only_stdlib_and_its_own_package(plant_fmu):
-    with zipfile.ZipFile(plant_fmu) as z:
-        names = [n for n in z.namelist() if n.startswith("resources/bscosim_") and n.endswith(".py")]
-        assert names
-        for name in names:
-            for node in ast.walk(ast.parse(z.read(name))):
-                if isinstance(node, ast.Import):
-                    roots = [a.name.split(".")[0] for a in node.names]
-                elif isinstance(node, ast.ImportFrom) and node.level == 0:
-                    roots = [node.module.split(".")[0]]
-                else:
-                    continue
-                for root in roots:
-                    assert root in sys.stdlib_module_names or root == "pythonfmu" or root.startswith("bscosim_"), (
-                        f"{name} imports {root}")
+    assert_imports_only_stdlib_and_own_package(plant_fmu)
 
 
-def test_runs_with_only_fmpy_on_an_isolated_path(plant_fmu, tmp_path):
+def test_bundles_only_the_plant_and_what_it_imports(plant_fmu):
+    modules = set(bundled_modules(plant_fmu))
+    assert {"fmu_build/slaves/plant.py", "fmu_build/slaves/pythonfmu_fixes.py", "model/plant.py",
+            "model/linear.py", "model/params.py", "model/checks.py"} <= modules
+    for other in ("fmu_build/slaves/controller.py", "fmu_build/slaves/passthrough.py", "model/control.py",
+                  "model/trajectories.py"):
+        assert other not in modules, f"the plant FMU bundles {other}"
+
+
+def test_runs_with_only_fmpy_on_an_isolated_path(plant_fmu, tmp_path, child_env):
     """Load and step the FMU in a subprocess whose sys.path holds only the standard library and
     fmpy with its own dependencies (no project packages, no site-packages)."""
     import fmpy
@@ -287,7 +282,7 @@ def test_runs_with_only_fmpy_on_an_isolated_path(plant_fmu, tmp_path):
         fmu.freeInstance()
     """)
     run = subprocess.run([sys.executable, "-I", "-S", "-c", script], capture_output=True, text=True,
-                         timeout=120, cwd=tmp_path)
+                         timeout=120, cwd=tmp_path, env=child_env)  # child_env: the extraction is removed
     assert run.returncode == 0, run.stderr[-2000:]
     theta, sticking = run.stdout.splitlines()[0].split()
     plant, state = Plant(PlantParams()), PlantState()

@@ -1,6 +1,6 @@
 """Self-check of the independent hybrid reference integrator (tests/reference_hybrid.py).
 
-Compares it with the independently computed responses in ../shared/reference/plant_cases.npz
+Compares it with the independently computed responses in tests/data/plant_cases.npz
 and checks its energy balance.  To keep the runtime small (Radau at rtol 1e-11 needs ~100 steps
 per hold interval because of the stiff stick mode), only the first 1.5 s of each case is
 simulated; that prefix still contains 4 (E) and 6 (F) stick/slip switches.
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from tests.reference_hybrid import breakaway_torque, simulate
-from tests.shared_data import plant_cases
+from tests.data import plant_cases
 
 PARAM_NAMES = ("J", "B", "Br", "Kr", "theta0", "A", "lead")
 PREFIX_SECONDS = 1.5
@@ -19,8 +19,7 @@ PREFIX_SECONDS = 1.5
 
 @pytest.fixture(scope="module")
 def cases():
-    with np.load(plant_cases()) as data:
-        return {key: data[key] for key in data.files}
+    return plant_cases()
 
 
 @pytest.mark.parametrize("name", ["E_table1_triangle", "F_dualmode_sine"])

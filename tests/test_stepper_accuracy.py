@@ -4,7 +4,7 @@
    profiles held over each communication step ``h`` (``torque[k] = profile(k*h)``), both presets and
    ``h`` = 1e-5, 1e-3, 1e-2 s. The reference runs at ``rtol = 1e-10`` and ``atol_scale = 1e-11``
    (the loosest settings allowed; they keep the file within its time budget).
-2. The shared data ``../shared/reference/plant_cases.npz`` (cases E and F).
+2. The independent data ``tests/data/plant_cases.npz`` (cases E and F; see ``tests/data/README.md``).
 3. Step-size robustness: the exact solution for a held torque does not depend on how the hold
    interval is cut into steps.
 
@@ -29,12 +29,16 @@ import pytest
 from ballscrew_cosim.model.params import PRESETS, PlantParams
 from ballscrew_cosim.model.plant import Mode, Plant, PlantState
 from tests.reference_hybrid import simulate
-from tests.shared_data import plant_cases
+from tests.data import plant_cases
 
-THETA_TOL = 1e-6  # x max |theta_ref|
-P_TOL = 1e-6  # x theta0
-FRICTION_TOL = 1e-6  # x max |friction torque of the reference|
-FLAG_AGREEMENT = 0.99  # fraction of samples with the same stick/slip flag
+# Tolerances: a stated margin of about 20x above the worst case measured over the 18 reference cases
+# (theta 5.0e-11 of max |theta| in table1/stick/1e-5, p 6.6e-13 of theta0, omega 1.5e-11 of
+# max(|omega|, theta0/h), friction 4.7e-9 of max |friction|; flags and switch counts equal everywhere;
+# 2026-12-12). The shared cases: theta 7.5e-13 and 2.9e-12.
+THETA_TOL = 1e-9  # x max |theta_ref|
+P_TOL = 1e-11  # x theta0
+OMEGA_TOL = 3e-10  # x max(max |omega_ref|, theta0/h)
+FRICTION_TOL = 1e-7  # x max |friction torque of the reference|
 SPLIT_TOL = 1e-9  # relative theta difference between step sizes
 
 REFERENCE_RTOL = 1e-10
@@ -83,8 +87,8 @@ def _run_stepper(P: PlantParams, torque, h: float) -> dict[str, np.ndarray]:
 @pytest.mark.parametrize("profile", ["stick", "sine", "triangle"])
 @pytest.mark.parametrize("preset", list(PRESETS))
 def test_matches_radau_reference(preset, profile, h):
-    """``max|theta - theta_ref| <= 1e-6*max|theta_ref|``, ``max|p - p_ref| <= 1e-6*theta0`` and the
-    stick/slip flags agree at >= 99% of the samples; the reference must show no switch for the
+    """theta, p, omega and the friction torque within the tolerances above, the stick/slip flags equal
+    at every sample and the switch counts equal; the reference must show no switch for the
     ``stick`` profile and >= 2 switches for the others (so the comparison covers switching)."""
     P = PRESETS[preset]
     torque = _torque(profile, P, h)
@@ -101,20 +105,25 @@ def test_matches_radau_reference(preset, profile, h):
         f"theta error {theta_err:.3e} rad, max |theta_ref| {np.max(np.abs(ref['theta'])):.3e} rad")
     p_err = np.max(np.abs(got["p"] - ref["p"]))
     assert p_err <= P_TOL * P.theta0, f"p error {p_err:.3e} rad, theta0 {P.theta0:g} rad"
-    agreement = np.mean(got["sticking"] == ref["sticking"])
-    assert agreement >= FLAG_AGREEMENT, f"stick/slip flags agree at only {agreement:.2%} of the samples"
+    omega_scale = max(np.max(np.abs(ref["omega"])), P.theta0 / h)
+    omega_err = np.max(np.abs(got["omega"] - ref["omega"]))
+    assert omega_err <= OMEGA_TOL * omega_scale, f"omega error {omega_err:.3e} rad/s, scale {omega_scale:.3e} rad/s"
+    friction_err = np.max(np.abs(got["friction_torque"] - ref["friction_torque"]))
+    assert friction_err <= FRICTION_TOL * np.max(np.abs(ref["friction_torque"])), f"friction error {friction_err:.3e} N.m"
+    assert np.array_equal(got["sticking"], ref["sticking"]), (
+        f"stick/slip flags differ at {np.flatnonzero(got['sticking'] != ref['sticking'])[:10]}")
+    assert int(np.sum(np.abs(np.diff(got["sticking"])))) == switches, "switch counts differ"
 
 
 @pytest.fixture(scope="module")
 def shared_cases():
-    with np.load(plant_cases()) as data:
-        return {key: data[key] for key in data.files}
+    return plant_cases()
 
 
 @pytest.mark.parametrize("name", ["E_table1_triangle", "F_dualmode_sine"])
 def test_matches_shared_reference(shared_cases, name):
-    """Against the whole shared case: theta within 1e-6 of max|theta|, friction torque within 1e-6
-    of max|friction torque|, stick/slip flags agree at >= 99% of the samples."""
+    """Against the whole shared case: theta within THETA_TOL of max|theta|, friction torque within
+    FRICTION_TOL of max|friction torque|, stick/slip flags equal at every sample."""
     P = PlantParams(*(float(x) for x in shared_cases[f"{name}__params"]))
     h = float(shared_cases[f"{name}__step"])
     got = _run_stepper(P, shared_cases[f"{name}__torque"], h)
@@ -126,8 +135,7 @@ def test_matches_shared_reference(shared_cases, name):
     friction_err = np.max(np.abs(got["friction_torque"] - friction_ref))
     assert friction_err <= FRICTION_TOL * np.max(np.abs(friction_ref)), (
         f"friction torque error {friction_err:.3e} N.m")
-    agreement = np.mean(got["sticking"] == shared_cases[f"{name}__sticking"])
-    assert agreement >= FLAG_AGREEMENT, f"stick/slip flags agree at only {agreement:.2%} of the samples"
+    assert np.array_equal(got["sticking"], shared_cases[f"{name}__sticking"]), "stick/slip flags differ"
 
 
 @pytest.mark.parametrize("preset", list(PRESETS))

@@ -6,7 +6,7 @@ from pathlib import Path
 from ...model.params import PRESETS, preset as get_preset
 
 from ..argtypes import positive
-from .report import _claim_numbers
+from .report import claim_numbers
 from .runs import DIST, reproduce, total_steps
 
 
@@ -22,7 +22,7 @@ def add_arguments(parser) -> None:
 def command(args) -> int:
     from ..progress import progress_bar
 
-    from ..cli import load_fmu  # refuses missing, corrupted or stale FMUs (not built from the current sources)
+    from ..artifacts import load_fmu  # refuses missing, corrupted or stale FMUs (not the build in the manifest)
 
     presets = list(dict.fromkeys(args.preset or ["table1", "dual-mode"]))
     for name in presets:
@@ -31,6 +31,6 @@ def command(args) -> int:
         with progress_bar(total_steps(presets, args.step), "paper") as advance:
             paper = reproduce(presets, args.out, args.step, advance, plant=plant, controller=controller)
     for c in paper.claims():
-        print(f"{c.preset}: claim {c.number} {'holds' if c.holds else 'does not hold'}: {_claim_numbers(c)}")
+        print(f"{c.preset}: claim {c.number} {'holds' if c.holds else 'does not hold'}: {claim_numbers(c)}")
     print(f"report: {paper.report} ({paper.seconds:.0f} s)")
     return 0

@@ -11,13 +11,18 @@ from pathlib import Path
 
 import numpy as np
 
+from ...model.control import ControllerParams
 from ..scenario import Scenario, metrics
 
 NM = 1e9
 AMPLITUDES = (25e-9, 400e-9)  # [m] the paper's two trajectories
 STOP_TIME = 4.0  # [s] the move takes 2 s; 2 s of hold show the settling
 TIME_SCALE = 1.0  # [s] rise time of the rise-and-return move
-KC_PAPER, TAU_PAPER, KC_FF_400 = 125.0, 0.05, 1800.0
+#: The paper's PI gains (Kc [N.m/rad], tau [rad.s/(N.m)]) are the controller's defaults; its PI+FF at
+#: 400 nm has Kc = 1800 N.m/rad.
+_DEFAULTS = ControllerParams()
+KC_PAPER, TAU_PAPER = _DEFAULTS.Kc, _DEFAULTS.tau
+KC_FF_400 = 1800.0
 #: Grid of the PI re-tuning for 400 nm (Figure 5): the Kc with the smallest RMS error wins.
 RETUNE_KC = (125.0, 250.0, 500.0, 1000.0, 1800.0, 4000.0, 8000.0)
 #: Adaptation-rate sweep: half-decades from 0.01 to 1e4 (multiplier of ``adaptation_gains``).

@@ -40,7 +40,7 @@ def render_report(paper: PaperResult) -> str:
         cells = []
         for p in paper.presets:
             c = next(c for c in p.claims if c.number == n)
-            cells.append(("**holds**" if c.holds else "**does not hold**") + ": " + _claim_numbers(c))
+            cells.append(("**holds**" if c.holds else "**does not hold**") + ": " + claim_numbers(c))
         add(f"| {n}. {CLAIM_TEXT[n]} | " + " | ".join(cells) + " |")
     add("")
     add("## Definitions and criteria (fixed before the reproduction was run)\n")
@@ -93,7 +93,8 @@ def _lag(v: float) -> str:
     return "not reached" if math.isnan(v) else f"{v:.3g} s"
 
 
-def _claim_numbers(c: Claim) -> str:
+def claim_numbers(c: Claim) -> str:
+    """The numbers behind claim ``c``'s verdict and the thresholds they are judged by, one line."""
     n = c.numbers
     if c.number == 1:
         return (f"nRMS {_pct(n['nrms_pi_25'])} (25 nm) vs {_pct(n['nrms_pi_400'])} (400 nm), R1 = {_f(n['R1'])} "
@@ -250,7 +251,7 @@ def _preset_section(p: PresetResult, paper: PaperResult) -> list[str]:
     add("### Claims\n")
     for c in p.claims:
         add(f"* **Claim {c.number}** ({c.name}): {'**holds**' if c.holds else '**does not hold**'}. "
-            f"{_claim_numbers(c)}. {_why(c, p)}")
+            f"{claim_numbers(c)}. {_why(c, p)}")
     add("")
     add("### Figures\n")
     for fig in p.figures:

@@ -9,9 +9,10 @@ from typing import Callable
 import numpy as np
 
 from ...model.params import preset as get_preset
+from ...model.system import adaptation_gains
 
 from ..fmu import FmuFile
-from ..scenario import Scenario, adaptation_gains, run_scenario, write_csv
+from ..scenario import Scenario, run_scenario, write_csv
 from .criteria import (AMPLITUDES, CSV_SPACING, KC_FF_400, KC_PAPER, NM, POOR, POOR_FACTOR, RATES, RETUNE_KC,
                        STOP_TIME, TAU_PAPER, TIME_SCALE, PaperResult, PresetResult, Run, SweepPoint, choose_kc,
                        choose_rate, judge_claims, run_metrics)

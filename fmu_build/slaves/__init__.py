@@ -1,8 +1,11 @@
-"""pythonfmu slave classes, one module per FMU, on the shared framework in ``framework.py``.
+"""pythonfmu slave classes, one module per FMU, on a framework split by job: ``pythonfmu_fixes``
+(workarounds of pythonfmu 0.7's binary), ``variables`` (the variable table and its checks),
+``model_description`` (units and ModelStructure) and ``slave`` (life cycle, value access, FMU state).
 
-These modules are not imported from the project: ``fmu_build.build`` copies them, together with the
-``model`` package, into a package whose name is unique to the FMU and the project version (for example
-``bscosim_plant_0_1_0``), so that several of our FMUs, or our FMU next to a host that has this project
-installed, never import each other's copy in the one interpreter that pythonfmu shares per process.
-Inside that package ``from .model...`` and ``from .framework...`` resolve to the bundled copies.
+The modules import in place (``python -c "import ballscrew_cosim.fmu_build.slaves.plant"``), and
+``fmu_build.build`` bundles into each FMU the slave module and what it imports, transitively, under a
+package whose name is unique to the FMU and the project version (for example ``bscosim_plant_0_1_0``)
+with the same layout, so the relative imports resolve alike; several of our FMUs, or our FMU next to a
+host that has this project installed, so never import each other's copy in the one interpreter that
+pythonfmu shares per process.
 """

@@ -8,13 +8,15 @@ from __future__ import annotations
 from pythonfmu import Boolean, Integer, Real
 from pythonfmu.default_experiment import DefaultExperiment
 
-from .framework import ModelSlave, Var, finite, nonnegative, one_of, positive
-from ...model.control import (Controller, ControllerMode, ControllerParams, ControllerState, FFCoefficients,
+from .slave import ModelSlave
+from .variables import Var, finite, nonnegative, one_of, positive
+from ...model.control import (Controller, ControllerParams, ControllerState, FFCoefficients,
                             Reference, model_coefficients)
 from ...model.params import PlantParams, check_value
 from ...model.trajectories import PROFILES, make_profile
 
 _TABLE1 = PlantParams()
+_DEFAULTS = ControllerParams()  # the gains of Eq. 6-10 and the mode
 _MODEL_NAMES = ("J", "B", "Br", "Kr", "A")
 _GAMMA_UNITS = ("N.m/(rad3.s)", "N.m.s/rad3", "N.m.s3/rad3", "N.m/(rad.s)")
 _W_UNITS = ("N.m/rad", "N.m.s/rad", "N.m.s2/rad", "N.m")
@@ -45,15 +47,15 @@ VARIABLES = (
         depends_on=("theta", "theta_ref_in")),
     *(Var(f"w{i}", Real, "output", "continuous", 0.0, f"Feedforward parameter w{i} of Eq. 7", unit)
       for i, unit in enumerate(_W_UNITS)),
-    Var("mode", Integer, "parameter", "fixed", int(ControllerMode.PI_AFF), "0 PI, 1 PI+FF, 2 PI+AFF",
+    Var("mode", Integer, "parameter", "fixed", int(_DEFAULTS.mode), "0 PI, 1 PI+FF, 2 PI+AFF",
         check=one_of("mode", {0: "PI", 1: "PI+FF", 2: "PI+AFF"})),
-    Var("Kc", Real, "parameter", "tunable", 125.0, "Proportional gain of Eq. 6 (>= 0)", "N.m/rad",
+    Var("Kc", Real, "parameter", "tunable", _DEFAULTS.Kc, "Proportional gain of Eq. 6 (>= 0)", "N.m/rad",
         check=nonnegative("Kc")),
-    Var("tau", Real, "parameter", "tunable", 0.05, "Eq. 6 as written: u = Kc*e + (1/tau)*integral(e) (> 0)",
+    Var("tau", Real, "parameter", "tunable", _DEFAULTS.tau, "Eq. 6 as written: u = Kc*e + (1/tau)*integral(e) (> 0)",
         "rad.s/(N.m)", check=positive("tau")),
-    *(Var(f"gamma{i}", Real, "parameter", "tunable", 0.0, f"Adaptation gain of w{i} (Eq. 10, >= 0)", unit,
-          check=nonnegative(f"gamma{i}")) for i, unit in enumerate(_GAMMA_UNITS)),
-    Var("v_c", Real, "parameter", "fixed", 1.0, "Constant of the disturbance compensator (Eq. 7)", "1",
+    *(Var(f"gamma{i}", Real, "parameter", "tunable", _DEFAULTS.gamma[i], f"Adaptation gain of w{i} (Eq. 10, >= 0)",
+          unit, check=nonnegative(f"gamma{i}")) for i, unit in enumerate(_GAMMA_UNITS)),
+    Var("v_c", Real, "parameter", "fixed", _DEFAULTS.v_c, "Constant of the disturbance compensator (Eq. 7)", "1",
         check=nonnegative("v_c")),
     Var("ff_coefficients", Integer, "parameter", "fixed", int(FFCoefficients.MICRO),
         "Eq. 14 coefficients: 0 micro (J, B+Br, Kr*(1+A)), 1 macro (J, B, Kr)",
@@ -185,7 +187,7 @@ class BallScrewControllerSlave(ModelSlave):
 
     def _restored(self) -> None:
         """After a state is restored: rebuild profile, controller and reference around its state."""
-        if self.phase in ("stepping", "terminated"):
+        if self.initialized:
             state = self.controller.state
             self._build()
             self.controller.state = state

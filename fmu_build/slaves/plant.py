@@ -4,7 +4,8 @@ from __future__ import annotations
 from pythonfmu import Boolean, Real
 from pythonfmu.default_experiment import DefaultExperiment
 
-from .framework import ModelSlave, Var, finite
+from .slave import ModelSlave
+from .variables import Var, finite
 from ...model.params import PARAMETER_NAMES, PlantParams, check_value
 from ...model.plant import Mode, Plant, PlantState
 

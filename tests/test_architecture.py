@@ -1,0 +1,183 @@
+"""The architecture as tests: one import namespace, layers that point one way, no import cycle.
+
+Layers, lowest first (README, "Layout"); a module may import its own layer and the layers below:
+
+0. ``model``: physics and control laws, standard library only (bundled into the FMUs);
+1. ``model.system``: the neutral description of the closed loop (signals, wiring, start values);
+2. ``fmu_build`` (the slaves and the build) and the ``cosim`` engine (FMU files, the master, the
+   scenario, the direct loop, ...): siblings that do not import each other, so that running a
+   co-simulation never loads the build machinery;
+3. studies: ``cosim.paper``, ``cosim.sweep``, ``cosim.bench``, ``cosim.interop``;
+4. the command line: ``cosim.cli`` and ``cosim.__main__``.
+
+Every ``import`` statement counts, also those inside functions (a lazy import is still an arrow).
+"""
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = "ballscrew_cosim"
+FOLDERS = ("model", "fmu_build", "cosim")
+STUDIES = ("cosim.paper", "cosim.sweep", "cosim.bench", "cosim.interop")
+CLI = ("cosim.cli", "cosim.__main__")
+
+
+def _modules() -> dict[str, Path]:
+    """``model.plant`` -> its file, for every module of the three folders (``__init__`` as the package)."""
+    out = {}
+    for folder in FOLDERS:
+        for path in (ROOT / folder).rglob("*.py"):
+            parts = list(path.relative_to(ROOT).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts.pop()
+            out[".".join(parts)] = path
+    return out
+
+
+MODULES = _modules()
+
+
+def _imports(name: str, path: Path) -> set[str]:
+    """The project modules ``name`` imports (relative imports resolved; ``from X import y`` counts as
+    an import of ``X.y`` when that is a module, else of ``X``)."""
+    is_package = path.name == "__init__.py"
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = name.split(".") if is_package else name.split(".")[:-1]
+                base = base[:max(len(base) - (node.level - 1), 0)]  # [] is the ballscrew_cosim namespace
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module or ""
+            targets = [f"{module}.{a.name}" if f"{module}.{a.name}".removeprefix(PACKAGE + ".") in MODULES
+                       else module for a in node.names]
+        else:
+            continue
+        for target in targets:
+            target = target.removeprefix(PACKAGE + ".")
+            if target.split(".")[0] in FOLDERS:
+                assert target in MODULES, f"{name} imports {target}, which does not exist"
+                out.add(target)
+    return out
+
+
+GRAPH = {name: _imports(name, path) for name, path in MODULES.items()}
+
+
+def _layer(name: str) -> tuple[int, str]:
+    if name == "model.system":
+        return 1, "system"
+    if name.startswith("model"):
+        return 0, "model"
+    if name.startswith("fmu_build"):
+        return 2, "fmu_build"
+    if any(name == s or name.startswith(s + ".") for s in STUDIES):
+        return 3, "studies"
+    if name in CLI:
+        return 4, "cli"
+    return 2, "engine"
+
+
+def test_no_generic_top_level_imports():
+    """Inside the package every import of the project is relative or under ``ballscrew_cosim``."""
+    bad = []
+    for name, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and not node.level and (node.module or "").split(".")[0] in FOLDERS:
+                bad.append(f"{name}: from {node.module} import ...")
+            if isinstance(node, ast.Import) and any(a.name.split(".")[0] in FOLDERS for a in node.names):
+                bad.append(f"{name}: import {', '.join(a.name for a in node.names)}")
+    assert not bad, bad
+
+
+def test_layers_point_one_way():
+    upward = []
+    for name, targets in GRAPH.items():
+        level, kind = _layer(name)
+        for target in targets:
+            t_level, t_kind = _layer(target)
+            if t_level > level or (t_level == level == 2 and t_kind != kind):
+                upward.append(f"{name} ({kind}) -> {target} ({t_kind})")
+    assert not upward, upward
+
+
+def test_no_import_cycle():
+    state: dict[str, int] = {}  # 1 visiting, 2 done
+    path: list[str] = []
+
+    def visit(node: str) -> list[str] | None:
+        state[node] = 1
+        path.append(node)
+        for target in sorted(GRAPH[node]):
+            if state.get(target) == 1:
+                return path[path.index(target):] + [target]
+            if target not in state:
+                cycle = visit(target)
+                if cycle:
+                    return cycle
+        path.pop()
+        state[node] = 2
+        return None
+
+    for name in sorted(GRAPH):
+        if name not in state:
+            cycle = visit(name)
+            assert cycle is None, " -> ".join(cycle)
+
+
+def test_model_is_standard_library_only():
+    stdlib = sys.stdlib_module_names
+    for name, path in MODULES.items():
+        if not name.startswith("model"):
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                roots = [a.name.split(".")[0] for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and not node.level:
+                roots = [(node.module or "").split(".")[0]]
+            else:
+                continue
+            assert all(r in stdlib or r == "__future__" for r in roots), f"{name} imports {roots}"
+
+
+def test_script_beside_own_model_cosim_and_fmu_build_modules(tmp_path, fmu_dir):
+    """A user's folder with its own ``model.py``, ``cosim.py`` and ``fmu_build.py`` (common names):
+    the package's API and command line still work from there, and the user's modules stay theirs."""
+    for name in ("model", "cosim", "fmu_build"):
+        (tmp_path / f"{name}.py").write_text(f"OWNER = 'user {name}'\n")
+    script = textwrap.dedent(f"""
+        import model, cosim, fmu_build
+        from ballscrew_cosim.cosim.scenario import Scenario, run_scenario
+        from ballscrew_cosim.cosim.fmu import FmuFile
+        with FmuFile({str(fmu_dir / 'BallScrewPlant.fmu')!r}) as plant, \\
+                FmuFile({str(fmu_dir / 'BallScrewController.fmu')!r}) as controller:
+            rows, result = run_scenario(Scenario(amplitude=25e-9, stop_time=0.01, step=1e-3), plant, controller)
+        assert result.completed and len(rows["time"]) == 11, result
+        assert (model.OWNER, cosim.OWNER, fmu_build.OWNER) == ("user model", "user cosim", "user fmu_build")
+        print("ok")
+    """)
+    run = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0 and run.stdout.strip() == "ok", run.stderr[-2000:]
+    cli = subprocess.run([sys.executable, "-m", "ballscrew_cosim.cosim", "run", "--stop-time", "0.01", "--step", "1e-3",
+                          "--plant", str(fmu_dir / "BallScrewPlant.fmu"),
+                          "--controller-fmu", str(fmu_dir / "BallScrewController.fmu"), "--out", "r.csv"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert cli.returncode == 0, cli.stderr[-2000:]
+    assert (tmp_path / "r.csv").is_file()
+
+
+@pytest.mark.parametrize("generic", ["model", "cosim", "fmu_build"])
+def test_no_generic_top_level_package_installed(generic, tmp_path):
+    """Outside the repository, ``import model`` (etc.) finds nothing of this project."""
+    run = subprocess.run([sys.executable, "-c", f"import {generic}"], cwd=tmp_path, capture_output=True, text=True)
+    assert run.returncode != 0 and "ModuleNotFoundError" in run.stderr, run.stdout + run.stderr
