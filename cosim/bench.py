@@ -10,7 +10,9 @@ FMUs share one interpreter per process):
 * project: plant + controller through the master (Gauss-Seidel, Jacobi), the default scenario and one
   with many stick/slip switches, recording every step as ``ballscrew run`` does;
 * libcosim: the same plant + controller pair and step, run by libcosim;
-* physics alone: the same loop on the ``model`` classes (``cosim.direct``), no FMI.
+* physics alone: the same loop on the ``model`` classes (``cosim.direct``), no FMI;
+* worst single step: the slowest ``Plant.advance`` and its peak extra traced memory over the grid of
+  extreme accepted parameters x steps 1e-6..1e6 s of ``cosim.step_cost`` (target: 10 ms, 50 MB).
 """
 from __future__ import annotations
 
@@ -30,10 +32,12 @@ from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 from ..fmu_build.build import FMUS, PASSTHROUGH, build_fmu
 from ..model.system import COMPONENTS, CONNECTIONS, CONTROLLER, PLANT
 
+from .atomic import replacing
 from .direct import run_direct
 from .fmu import FmuFile
 from .master import Component, Master
 from .scenario import Scenario, closed_loop, metrics, run_scenario
+from .step_cost import PARAMETER_SETS, measure_steps
 
 DEFAULT = Scenario(stop_time=2.0)  # PI+AFF, 400 nm, dual-mode, step 1e-4
 SWITCHING = Scenario(controller="ff", stop_time=2.0)  # PI+FF at 400 nm: a stick/slip switch every ~25 ms
@@ -165,6 +169,17 @@ def _sweep_throughput(fmus: dict[str, Path], workers: int, samples: int) -> floa
     return samples / elapsed
 
 
+def _worst_step() -> Figure:
+    """The slowest single step over the extreme grid (each timed as the least of a few runs)."""
+    records = [(name, r) for name, P in PARAMETER_SETS.items() for r in measure_steps(P)]
+    name, worst = max(records, key=lambda nr: nr[1]["s"])
+    times = [r["s"] * 1e6 for _, r in records]
+    peak = max(r["bytes"] for _, r in records)
+    return Figure("physics alone: worst single step, extreme parameters x steps 1e-6..1e6 s", max(times),
+                  min(times), max(times), len(records),
+                  f"{name}, h = {worst['h']:g} s; peak extra memory {peak / 1024:.1f} kB; target < 10 ms, < 50 MB")
+
+
 def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
     """Measure every figure, write ``bench.md`` and ``bench.json`` into ``out_dir``, return the data.
 
@@ -205,6 +220,7 @@ def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
                                   float("nan"), n, cosim))
         else:
             figures.append(_figure("libcosim: plant + controller, default scenario", cosim, n))
+        figures.append(_worst_step())
         for f in (plant, controller, passthrough):
             f.close()
         fmus = {"plant": plant_path, "controller": controller_path}
@@ -213,9 +229,9 @@ def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
             "sweep": {"runs per second, 1 worker": {"value": throughput[1], "target": ""},
                       "runs per second, 2 workers": {"value": throughput[2], "target": ""},
                       "2 workers / 1 worker": {"value": throughput[2] / throughput[1], "target": ">= 1.7"}}}
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "bench.json").write_text(json.dumps(data, indent=2))
-    (out_dir / "bench.md").write_text(_markdown(data))
+    for name, text in (("bench.json", json.dumps(data, indent=2)), ("bench.md", _markdown(data))):
+        with replacing(out_dir / name) as temporary:  # whole or not at all (cosim.atomic)
+            temporary.write_text(text)
     return data
 
 

@@ -1,46 +1,58 @@
 """The ``ballscrew`` command line (also ``python -m ballscrew_cosim.cosim``).
 
-Errors in what the user asked for end in one line on stderr and exit status 2.
+Errors in what the user asked for end in one line on stderr and exit status 2; every output path is
+checked before any work (:mod:`.atomic`). Ctrl-C during ``run`` writes the rows computed so far with
+a final ``# run interrupted at t = ...`` line, during ``sweep`` the finished samples; exit status 130.
 """
 from __future__ import annotations
 
 import argparse
+import os
+import signal
+import statistics
 import sys
+import threading
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 from ..model.params import PRESETS, preset
 from ..model.system import CONTROLLERS
 
-from .argtypes import count, nonzero, positive
+from .argtypes import UsageError, amplitude_nm, count, natural, output_path, positive, refused
 from .artifacts import load_fmu
+from .atomic import check_file, check_folder
 from .fmu import FmuError
 from .master import CosimError
 
 DIST = Path("dist")
-
-
-class UsageError(Exception):
-    """A bad option value: reported as one line, exit status 2."""
+INTERRUPTED = 130  # exit status after Ctrl-C (128 + SIGINT), as a shell reports it
 
 
 @contextmanager
-def _refused(what: str = ""):
-    """Turn the ``ValueError`` of a check applied to the user's values (a scenario, a range, a file
-    read) into a :class:`UsageError`; only code that validates user input runs inside it, so that a
-    ``ValueError`` anywhere else stays an internal error with its traceback (exit status 1)."""
+def _sigint_flag() -> Iterator[threading.Event]:
+    """While inside, Ctrl-C (SIGINT) sets the yielded event instead of raising ``KeyboardInterrupt``.
+    Raised in the loop, the interrupt lost every row computed (and raised inside an FMU's Python code,
+    which pythonfmu runs in this interpreter, it would turn into an fmi2Fatal status); with the event
+    the run stops at its next look (:func:`~.scenario.run_scenario`'s ``stop``) and the results are
+    written whole. A SIGINT ignored by the parent (``nohup``, a background job of a script) stays
+    ignored."""
+    event = threading.Event()
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        yield event
+        return
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: event.set())
     try:
-        yield
-    except (ValueError, KeyError) as exc:
-        message = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
-        raise UsageError(f"{what}{message}") from None
-    except OSError as exc:
-        raise UsageError(f"{what}{exc.filename or ''}: {exc.strerror or exc}") from None
+        yield event
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _cmd_build(args) -> int:
     from ..fmu_build.build import build_all
 
+    with refused():
+        check_folder(args.out, "--out")
     for path in build_all(args.out):
         print(path)
     return 0
@@ -63,8 +75,12 @@ def _cmd_ssp(args) -> int:
 def _cmd_plant(args) -> int:
     from .plant_run import run_plant
 
+    from .grid import Grid
+
     params = preset(args.preset)
     amplitude = args.torque_factor * params.breakaway_torque
+    with refused():
+        Grid.of(0.0, args.stop_time, args.step)
     summary = run_plant(args.fmu, params, amplitude, args.frequency, args.stop_time, args.step)
     print(f"plant FMU alone, preset {args.preset}: torque {amplitude:.4g} N.m "
           f"({args.torque_factor:g} x breakaway) at {args.frequency:g} Hz, {summary.steps} steps of {args.step:g} s")
@@ -78,23 +94,32 @@ def _cmd_plant(args) -> int:
 def _cmd_run(args) -> int:
     from .plots import plot_run
     from .progress import progress_bar
-    from .scenario import Scenario, metrics, run_scenario, write_csv
+    from .scenario import Scenario, check_memory, metrics, run_scenario, total_steps, write_csv
 
+    inputs = [args.plant, args.controller_fmu]
+    with refused():
+        check_file(args.out, "--out", inputs, (".csv",))
+        if args.plot is not None:
+            check_file(args.plot, "--plot", [*inputs, args.out], (".png",))
     with load_fmu(args.plant, "plant") as plant, load_fmu(args.controller_fmu, "controller") as controller:
-        with _refused():
+        with refused():
             scenario = Scenario(preset=args.preset, controller=args.controller, amplitude=args.amplitude_nm * 1e-9,
                                 profile=args.profile, time_scale=args.time_scale, stop_time=args.stop_time,
                                 step=args.step, algorithm=args.algorithm, plant_scale=_scales(args.scale),
                                 overrides=_overrides(args.set, {"plant": plant, "controller": controller}))
             params = scenario.plant_params()
-        steps = round(scenario.stop_time / scenario.step)
-        with progress_bar(steps, "co-simulation") as advance:
-            rows, result = run_scenario(scenario, plant, controller, advance)
-    note = None if result.completed else f"run stopped: {result.error}"
-    write_csv(rows, args.out, note)
-    if args.plot is not None:
-        plot_run(rows, args.plot, f"{_LABELS[args.controller]}, {args.amplitude_nm:g} nm {args.profile}, "
-                 f"preset {args.preset}, step {args.step:g} s")
+            check_memory(total_steps(scenario) + 1, f"--stop-time {args.stop_time:g} with --step {args.step:g}")
+        with _sigint_flag() as interrupted:
+            with progress_bar(total_steps(scenario), "co-simulation") as advance:
+                rows, result = run_scenario(scenario, plant, controller, advance, stop=interrupted.is_set)
+            stopped = interrupted.is_set()
+            t_end = f"t = {rows['time'][-1]:.9g} s"
+            note = (f"run stopped: {result.error}" if not result.completed
+                    else f"run interrupted at {t_end}" if stopped else None)
+            write_csv(rows, args.out, note)
+            if args.plot is not None and not stopped:
+                plot_run(rows, args.plot, f"{_LABELS[args.controller]}, {args.amplitude_nm:g} nm {args.profile}, "
+                         f"preset {args.preset}, step {args.step:g} s")
     m = metrics(rows)
     print(f"{_LABELS[args.controller]} tracking {args.amplitude_nm:g} nm ({args.profile}), preset {args.preset}, "
           f"{args.algorithm}, step {args.step:g} s, {result.steps} steps")
@@ -105,10 +130,15 @@ def _cmd_run(args) -> int:
     print(f"  time in stick {100 * m.stick_fraction:.1f} %, stick/slip switches {m.switches}")
     final_w = ", ".join(f"{rows[name][-1]:.5g}" for name in ("w0", "w1", "w2", "w3"))
     print(f"  final w = [{final_w}]")
-    print(f"  results: {args.out}" + (f", plot: {args.plot}" if args.plot else ""))
+    plotted = args.plot is not None and not stopped
+    print(f"  results: {args.out}" + (f", plot: {args.plot}" if plotted else ""))
     if not result.completed:
         print(f"ballscrew: error: {result.error}", file=sys.stderr)
         return 1
+    if interrupted.is_set():
+        what = f"at {t_end}: {len(rows)} rows" if stopped else "after the run had finished: every row"
+        print(f"ballscrew: interrupted {what} written to {args.out}", file=sys.stderr)
+        return INTERRUPTED
     return 0
 
 
@@ -156,17 +186,24 @@ def _scales(items: list[str]) -> dict[str, float]:
 
 def _cmd_sweep(args) -> int:
     from .progress import progress_bar
-    from .scenario import Scenario
-    from .sweep import Range, plot_rows, read_rows, run_sweep, write_rows
+    from .scenario import Scenario, check_memory, total_steps
+    from .sweep import (Range, SchedulerUnreachable, SweepInterrupted, plot_rows, read_rows, run_sweep,
+                        write_rows)
 
-    if args.out.suffix not in (".csv", ".parquet"):
-        raise UsageError(f"--out {str(args.out)!r}: the extension must be .csv or .parquet")
+    inputs = [args.plant, args.controller_fmu]
     if args.plot_only:
-        with _refused("--plot-only: "):
+        plot = args.plot or args.out.with_suffix(".png")
+        with refused():
+            check_file(plot, "--plot", [*inputs, args.out], (".png",))
+        with refused("--plot-only: "):
             rows = read_rows(args.out)
-        plot_rows(rows, args.plot or args.out.with_suffix(".png"))
+        plot_rows(rows, plot)
+        print(f"plot: {plot}")
         return 0
-    with _refused():
+    with refused():
+        check_file(args.out, "--out", inputs, (".csv", ".parquet"))
+        if args.plot is not None:
+            check_file(args.plot, "--plot", [*inputs, args.out], (".png",))
         ranges = [Range.parse(v) for v in args.vary]
     if not ranges:
         raise UsageError("give at least one --vary NAME=LOW:HIGH")
@@ -174,23 +211,34 @@ def _cmd_sweep(args) -> int:
     unknown = [c for c in controllers if c not in CONTROLLERS]
     if unknown:
         raise UsageError(f"--controller {args.controller!r}: {unknown[0]!r} is unknown (known: {', '.join(CONTROLLERS)})")
-    with _refused():
+    with refused():
         base = Scenario(preset=args.preset, amplitude=args.amplitude_nm * 1e-9, stop_time=args.stop_time,
                         step=args.step)
+        if args.scheduler is None:  # one sample's rows in each local worker; a remote cluster's memory is its own
+            check_memory(total_steps(base) + 1, f"--stop-time {args.stop_time:g} with --step {args.step:g}",
+                         args.workers or os.cpu_count() or 1)
     fmus = {"plant": args.plant, "controller": args.controller_fmu}
     for which, path in fmus.items():
         load_fmu(path, which).close()  # refuse missing, corrupted or stale FMUs before starting workers
     total = len(controllers) * (args.samples if args.method == "random" else args.samples ** len(ranges))
-    with progress_bar(total, "sweep") as advance:
-        rows = run_sweep(base, controllers, ranges, args.samples, args.seed, fmus, args.method,
-                         args.workers, args.scheduler, progress=advance)
-    write_rows(rows, args.out)
+    names = [r.name for r in ranges]
+    try:
+        with progress_bar(total, "sweep") as advance:
+            rows = run_sweep(base, controllers, ranges, args.samples, args.seed, fmus, args.method,
+                             args.workers, args.scheduler, progress=advance, sample_timeout=args.sample_timeout)
+    except SchedulerUnreachable as exc:
+        raise UsageError(str(exc)) from None
+    except SweepInterrupted as exc:
+        write_rows(exc.rows, args.out, names)
+        print(f"ballscrew: {exc}; they are written to {args.out}", file=sys.stderr)
+        return INTERRUPTED
+    write_rows(rows, args.out, names)
     failed = sum(1 for r in rows if r["error"])
     print(f"sweep: {len(rows)} runs ({failed} failed) of {', '.join(controllers)}, preset {args.preset}, "
           f"{args.amplitude_nm:g} nm, varying {', '.join(f'{r.name} x{r.low:g}..{r.high:g}' for r in ranges)}")
     ok = [r["rms_error"] for r in rows if not r["error"]]
     if ok:
-        print(f"  RMS tracking error: median {1e9 * sorted(ok)[len(ok) // 2]:.4g} nm, max {1e9 * max(ok):.4g} nm")
+        print(f"  RMS tracking error: median {1e9 * statistics.median(ok):.4g} nm, max {1e9 * max(ok):.4g} nm")
     print(f"  results: {args.out}")
     if args.plot is not None:
         plot_rows(rows, args.plot)
@@ -201,6 +249,8 @@ def _cmd_sweep(args) -> int:
 def _cmd_bench(args) -> int:
     from .bench import run_bench
 
+    with refused():
+        check_folder(args.out, "--out")
     data = run_bench(args.out, repeats=args.repeats, steps=args.steps)
     print((args.out / "bench.md").read_text())
     return 0 if data else 1
@@ -217,11 +267,11 @@ def parser() -> argparse.ArgumentParser:
     sub = top.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     build = sub.add_parser("build", help="build the FMUs into dist/")
-    build.add_argument("--out", type=Path, default=DIST, help="output folder (default: dist/)")
+    build.add_argument("--out", type=output_path, default=DIST, help="output folder (default: dist/)")
     build.set_defaults(func=_cmd_build)
 
     ssp = sub.add_parser("ssp", help="write dist/BallScrewSystem.ssp (SSP 1.0) from the built FMUs")
-    ssp.add_argument("--out", type=Path, default=DIST, help="folder of the FMUs and the SSP (default: dist/)")
+    ssp.add_argument("--out", type=output_path, default=DIST, help="folder of the FMUs and the SSP (default: dist/)")
     ssp.set_defaults(func=_cmd_ssp)
 
     plant = sub.add_parser("plant", help="run the plant FMU alone on a sine torque")
@@ -239,7 +289,7 @@ def parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="closed-loop co-simulation of the plant and controller FMUs")
     run.add_argument("--preset", choices=list(PRESETS), default="dual-mode")
     run.add_argument("--controller", choices=["pi", "ff", "aff"], default="aff")
-    run.add_argument("--amplitude-nm", type=nonzero, default=400.0, help="maximum nut displacement [nm]")
+    run.add_argument("--amplitude-nm", type=amplitude_nm, default=400.0, help="maximum nut displacement [nm]")
     run.add_argument("--profile", choices=list(PROFILES), default="rise-return")
     run.add_argument("--time-scale", type=positive, default=1.0,
                      help="rise time, move time or period of the profile [s] (default 1)")
@@ -252,8 +302,8 @@ def parser() -> argparse.ArgumentParser:
                      help="scale a plant parameter relative to the preset, e.g. Kr=0.7 (repeatable)")
     run.add_argument("--plant", type=Path, default=DIST / "BallScrewPlant.fmu")
     run.add_argument("--controller-fmu", type=Path, default=DIST / "BallScrewController.fmu")
-    run.add_argument("--out", type=Path, default=Path("results/run.csv"))
-    run.add_argument("--plot", type=Path, default=None, help="PNG of reference, response and error")
+    run.add_argument("--out", type=output_path, default=Path("results/run.csv"), help="CSV of the recorded signals")
+    run.add_argument("--plot", type=output_path, default=None, help="PNG (.png) of reference, response and error")
     run.set_defaults(func=_cmd_run)
 
     sweep = sub.add_parser("sweep", help="Monte-Carlo or grid sweep of plant parameter scalings on Dask")
@@ -263,8 +313,8 @@ def parser() -> argparse.ArgumentParser:
                        help="scale a plant parameter by a factor in [LOW, HIGH], e.g. Kr=0.7:1.3 (repeatable)")
     sweep.add_argument("--samples", type=count, default=200, help="samples (random) or points per axis (grid)")
     sweep.add_argument("--method", choices=["random", "grid"], default="random")
-    sweep.add_argument("--seed", type=int, default=0)
-    sweep.add_argument("--amplitude-nm", type=nonzero, default=400.0)
+    sweep.add_argument("--seed", type=natural, default=0)
+    sweep.add_argument("--amplitude-nm", type=amplitude_nm, default=400.0)
     sweep.add_argument("--stop-time", type=positive, default=4.0)
     sweep.add_argument("--step", type=positive, default=1e-4)
     where = sweep.add_mutually_exclusive_group()
@@ -272,9 +322,12 @@ def parser() -> argparse.ArgumentParser:
     where.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT", help="an existing Dask cluster")
     sweep.add_argument("--plant", type=Path, default=DIST / "BallScrewPlant.fmu")
     sweep.add_argument("--controller-fmu", type=Path, default=DIST / "BallScrewController.fmu")
-    sweep.add_argument("--out", type=Path, default=Path("results/sweep.parquet"), help=".csv or .parquet")
-    sweep.add_argument("--plot", type=Path, default=None, help="PNG of the error distribution per controller")
+    sweep.add_argument("--out", type=output_path, default=Path("results/sweep.parquet"), help=".csv or .parquet")
+    sweep.add_argument("--plot", type=output_path, default=None, help="PNG of the error distribution per controller")
     sweep.add_argument("--plot-only", action="store_true", help="only plot an existing --out file")
+    sweep.add_argument("--sample-timeout", type=positive, default=None, metavar="SECONDS",
+                       help="a sample without a result after this long is recorded as failed "
+                            "(default: 60 s + 1 ms per step of a run)")
     sweep.set_defaults(func=_cmd_sweep)
 
     from . import paper
@@ -284,7 +337,7 @@ def parser() -> argparse.ArgumentParser:
     paper_parser.set_defaults(func=paper.command)
 
     bench = sub.add_parser("bench", help="measure the cost of a communication step (writes bench.md, bench.json)")
-    bench.add_argument("--out", type=Path, default=Path("results"))
+    bench.add_argument("--out", type=output_path, default=Path("results"))
     bench.add_argument("--repeats", type=count, default=5)
     bench.add_argument("--steps", type=count, default=20000)
     bench.set_defaults(func=_cmd_bench)

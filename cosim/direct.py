@@ -9,6 +9,7 @@ from ..model.control import Reference
 from ..model.plant import Mode, Plant, PlantState
 from ..model.trajectories import make_profile
 
+from .grid import Grid
 from .master import Algorithm
 from .scenario import Scenario
 
@@ -31,15 +32,16 @@ def run_direct(scenario: Scenario) -> np.ndarray:
         x, v, a = profile.evaluate(t)
         return Reference(x / lead, v / lead, a / lead)
 
-    steps = round(scenario.stop_time / h)
-    out = np.zeros((steps + 1, 9))
+    grid = Grid.of(0.0, scenario.stop_time, h)  # the master's communication points
+    out = np.zeros((grid.n + 1, 9))
     ref = ref_at(0.0)
     theta_in = state.theta  # the controller's input
     u = controller.torque(ref, theta_in)
     gauss_seidel = Algorithm(scenario.algorithm) is Algorithm.GAUSS_SEIDEL
     t = 0.0
     out[0] = (t, lead * ref.theta, lead * state.theta, u, 1.0, *controller.state.psi)
-    for k in range(1, steps + 1):
+    for k in range(1, grid.n + 1):
+        h = grid.size(k - 1)
         state = plant.advance(state, u, h)
         if gauss_seidel:
             theta_in = state.theta
@@ -48,7 +50,7 @@ def run_direct(scenario: Scenario) -> np.ndarray:
         u = controller.torque(ref, theta_in)
         if not gauss_seidel:
             theta_in = state.theta
-        t = k * h
+        t = grid.time(k)
         out[k] = (t, lead * ref.theta, lead * state.theta, u, float(state.mode == Mode.STICK),
                   *controller.state.psi)
     return out

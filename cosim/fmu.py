@@ -9,6 +9,14 @@ or else when the :class:`FmuFile` is garbage-collected or the process exits (``w
 without that, every run, test and sweep worker left about 0.8 MB per extraction behind. Removing it
 while an instance is still live is harmless on Linux (the loaded binary stays mapped, the bundled
 Python code is already imported).
+
+An FMU is an archive from anywhere: before anything is read from it, its central directory must
+list at most :data:`MAX_ENTRIES` entries of at most :data:`MAX_UNCOMPRESSED` bytes in all (a 0.55 MB
+zip can unpack to 300 MB, and one of 20,000 entries took 22 s to extract; our FMUs have 30 entries,
+0.73 MB). Python's ``zipfile`` writes no more than each entry's declared size (a lying size fails its
+CRC check) and only inside the extraction folder (``..`` and leading ``/`` are stripped, no links
+are created); fmpy's ``extract`` also refuses absolute and drive paths. Every refusal is one
+``FmuError`` line.
 """
 from __future__ import annotations
 
@@ -18,6 +26,7 @@ import re
 import shutil
 import tempfile
 import weakref
+import zipfile
 from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +37,8 @@ from fmpy.logging import addLoggerProxy
 from fmpy.model_description import ModelDescription, ScalarVariable
 
 STATUS_NAMES = ("ok", "warning", "discard", "error", "fatal", "pending")
+MAX_ENTRIES = 10_000  # entries of an FMU archive
+MAX_UNCOMPRESSED = 2**30  # 1 GiB: the sum of the entries' uncompressed sizes
 
 
 class FmuError(Exception):
@@ -49,6 +60,7 @@ class FmuFile:
         self.path = Path(path)
         if not self.path.is_file():
             raise FmuError(f"FMU file {str(self.path)!r} does not exist")
+        _check_archive(self.path)
         try:
             self.model_description: ModelDescription = read_model_description(str(self.path))
         except Exception as exc:  # fmpy raises plain Exceptions for bad archives and XML
@@ -65,6 +77,9 @@ class FmuFile:
         self._remove_extraction = weakref.finalize(self, shutil.rmtree, self.unzip_dir, ignore_errors=True)
         try:
             extract(str(self.path), unzipdir=str(self.unzip_dir))
+        except Exception as exc:  # fmpy raises plain Exceptions for illegal paths, zipfile its own
+            self.close()
+            raise FmuError(f"{self.path}: cannot be extracted ({one_line(str(exc))})") from None
         except BaseException:
             self.close()
             raise
@@ -90,6 +105,42 @@ class FmuFile:
         self.close()
 
 
+def _check_archive(path: Path) -> None:
+    """``FmuError`` unless ``path`` is a zip archive whose central directory lists at most
+    :data:`MAX_ENTRIES` entries and :data:`MAX_UNCOMPRESSED` bytes uncompressed (read before extracting)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            entries = archive.infolist()
+    except (zipfile.BadZipFile, OSError, ValueError) as exc:
+        raise FmuError(f"{path}: not a valid FMU ({exc})") from None
+    if len(entries) > MAX_ENTRIES:
+        raise FmuError(f"{path}: the archive has {len(entries)} entries (must be at most {MAX_ENTRIES})")
+    size = sum(e.file_size for e in entries)
+    if size > MAX_UNCOMPRESSED:
+        raise FmuError(f"{path}: the archive unpacks to {size} bytes (must be at most {MAX_UNCOMPRESSED}, 1 GiB)")
+
+
+class FMU2FreeGuard(FMU2Slave):
+    """fmpy's ``FMU2Slave``, refusing every call after ``fmi2FreeInstance``: fmpy would call into the
+    freed instance and the unloaded library (a second ``freeInstance`` aborts the process with a double
+    free, any other call segfaults). Every fmpy call goes through ``_call``; ``freeInstance`` is idempotent.
+    The name starts with ``FMU2``: fmpy picks the FMI version of the functions it loads from it."""
+
+    freed = False
+
+    def _call(self, fname: str, *args):
+        if self.freed:
+            raise FmuError(f"{self.instanceName}: {fname} called after the instance was freed (fmi2FreeInstance)")
+        return super()._call(fname, *args)
+
+    def freeInstance(self) -> None:
+        if not self.freed:
+            try:
+                super().freeInstance()  # fmi2FreeInstance, then the library is unloaded
+            finally:
+                self.freed = True
+
+
 @dataclass
 class Instance:
     """One instantiated FMU (``slave``, an fmpy ``FMU2Slave``) with the messages it logged."""
@@ -108,7 +159,7 @@ class Instance:
         self._callbacks.freeMemory = defaultCallbacks.freeMemory
         self._callbacks.componentEnvironment = self._env
         addLoggerProxy(byref(self._callbacks))  # formats printf-style messages, then calls _LOGGER
-        self.slave = FMU2Slave(guid=self.fmu.guid, unzipDirectory=str(self.fmu.unzip_dir),
+        self.slave = FMU2FreeGuard(guid=self.fmu.guid, unzipDirectory=str(self.fmu.unzip_dir),
                                modelIdentifier=self.fmu.model_identifier, instanceName=self.name)
         self.slave.instantiate(callbacks=self._callbacks, loggingOn=self.logging_on)
 
@@ -120,6 +171,7 @@ class Instance:
         return one_line(self.log[-1].message) if self.log else ""
 
     def free(self) -> None:
+        """fmi2FreeInstance (once: later calls do nothing; any FMI call afterwards raises ``FmuError``)."""
         self.slave.freeInstance()
         _LOG_TARGETS.pop(self._env, None)
 

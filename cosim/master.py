@@ -1,5 +1,8 @@
 """The co-simulation master: a fixed-step loop over any list of FMUs joined by named connections.
 
+The communication points are those of :class:`.grid.Grid`: ``t_k = t0 + k*h``, the last one exactly
+the stop time (a shorter last step when ``h`` does not divide the run), which is always recorded.
+
 One readable loop in the manner of fmpy's ``simulation.py``, on fmpy's low-level ``FMU2Slave``:
 fmpy loads, instantiates and initializes; the loop itself calls the fmi2 functions directly with
 value references batched per FMU and preallocated ctypes buffers: one ``fmi2SetReal``, one
@@ -21,9 +24,7 @@ transfers them once.
 """
 from __future__ import annotations
 
-import base64
 import ctypes
-import json
 import math
 from dataclasses import dataclass, field
 from enum import Enum
@@ -36,7 +37,9 @@ from fmpy.fmi2 import fmi2Boolean, fmi2Real, fmi2ValueReference
 
 from ..model import checks
 
+from . import saved_state
 from .fmu import FmuError, FmuFile, Instance
+from .grid import Grid
 
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
@@ -47,7 +50,8 @@ class Algorithm(str, Enum):
 
 
 class CosimError(Exception):
-    """A failed FMI call before the steps (start values, initialization): names FMU, call and time."""
+    """A failed FMI call before the steps (start values, initialization: names FMU, call and time), or
+    a refused snapshot or serialized state."""
 
 
 @dataclass(frozen=True)
@@ -210,9 +214,11 @@ class Session:
     def __init__(self, master: Master, start_time: float, stop_time: float,
                  reuse: dict[str, Instance] | None = None) -> None:
         self.master, self.start_time, self.h = master, start_time, master.step
-        self.total_steps = round((stop_time - start_time) / master.step)
-        if self.total_steps < 1:
-            raise FmuError(f"stop time {stop_time!r} gives no step of {master.step!r} s from {start_time!r}")
+        try:
+            self.grid = Grid.of(start_time, stop_time, master.step)
+        except ValueError as exc:
+            raise FmuError(str(exc)) from None
+        self.total_steps = self.grid.n
         self.k, self.rows, self.error = 0, 0, None
         self.logs: dict[str, list] = {}
         self._owned = reuse is None
@@ -278,8 +284,9 @@ class Session:
         for name, port in ports.items():
             port.connect([(ports[si], ports[si].out_index[sv]) for si, sv, _ in inputs[name]])
         self.order = [ports[c.name] for c in m.components]
-        # recorded rows: raw copies of the ports' buffers, assembled into the structured array at the end
-        rows = self.total_steps // m.record_every + 1
+        # recorded rows: raw copies of the ports' buffers, assembled into the structured array at the end;
+        # every record_every-th step and the last one (at the stop time)
+        rows = -(-self.total_steps // m.record_every) + 1
         self._row_steps = np.zeros(rows, dtype=np.int64)  # the step of each recorded row
         self._raw = {p.name: np.zeros((rows, max(p.n_out, 1))) for p in self.order}
         self._raw_bool = {p.name: np.zeros((rows, max(p.n_bool, 1)), dtype=np.int32) for p in self.order}
@@ -312,10 +319,11 @@ class Session:
     # -- stepping ------------------------------------------------------------------------------------
     @property
     def time(self) -> float:
-        return self.start_time + self.k * self.h
+        return self.grid.time(self.k)
 
     def advance(self, n: int, progress: Callable[[int], None] | None = None) -> bool:
         """Take up to ``n`` steps (not past the stop time); False if an FMU call failed (``error``)."""
+        self._live("advance")
         if self.error is not None:
             return False
         # per port, the three calls with their constant arguments bound (functools.partial is C)
@@ -325,20 +333,22 @@ class Session:
                  partial(p.get_real, p.component, p.vr_out, p.n_out, p.val_out) if p.n_out else None)
                 for p in self.order]
         start, h, every = self.start_time, self.h, self.master.record_every
+        final, last_h = self.total_steps, self.grid.last
+        before_last = final - 1
         record = self._record if self._recorded_ports or self._bool_ports else None
         report_every = max(1, self.total_steps // 100) if progress is not None else 0
         gauss_seidel = self.master.algorithm is Algorithm.GAUSS_SEIDEL
         k, last, rows, row_steps = self.k, min(self.total_steps, self.k + n), self.rows, self._row_steps
         try:
             while k < last:
-                t = start + k * h
+                t, hk = start + k * h, (h if k < before_last else last_h)  # grid.time(k), grid.size(k)
                 if gauss_seidel:
                     for port, copies, val_in, set_in, step, get_out in plan:
                         for j, buffer, index in copies:
                             val_in[j] = buffer[index]
                         if set_in is not None and (status := set_in()) > 1:
                             raise _Failure(port, "fmi2SetReal", status)
-                        if (status := step(t, h, 1)) > 1:
+                        if (status := step(t, hk, 1)) > 1:
                             raise _Failure(port, "fmi2DoStep", status)
                         if get_out is not None and (status := get_out()) > 1:
                             raise _Failure(port, "fmi2GetReal", status)
@@ -349,13 +359,13 @@ class Session:
                         if set_in is not None and (status := set_in()) > 1:
                             raise _Failure(port, "fmi2SetReal", status)
                     for port, copies, val_in, set_in, step, get_out in plan:
-                        if (status := step(t, h, 1)) > 1:
+                        if (status := step(t, hk, 1)) > 1:
                             raise _Failure(port, "fmi2DoStep", status)
                     for port, copies, val_in, set_in, step, get_out in plan:
                         if get_out is not None and (status := get_out()) > 1:
                             raise _Failure(port, "fmi2GetReal", status)
                 k += 1
-                if k % every == 0:
+                if k % every == 0 or k == final:
                     row_steps[rows] = k
                     if record is not None:
                         record(rows)
@@ -378,41 +388,113 @@ class Session:
     # -- rollback ------------------------------------------------------------------------------------
     def save(self) -> Snapshot:
         """The FMU state of every instance (fmi2GetFMUstate) and the master's buffers."""
+        self._live("save")
         return Snapshot(self.k, self.rows, {p.name: p.inst.slave.getFMUstate() for p in self.order},
                         {p.name: list(p.val_out) for p in self.order})
 
     def restore(self, snapshot: Snapshot) -> None:
-        """Roll every FMU and the recorded rows back to ``snapshot`` (fmi2SetFMUstate)."""
+        """Roll every FMU and the recorded rows back to ``snapshot`` (fmi2SetFMUstate), all or nothing:
+        an FMU may refuse its state only here (ours accept any bytes at fmi2DeSerializeFMUstate and
+        check them when set), so the FMUs set before a refusal are set back to their current state;
+        then ``CosimError`` (one line) and the session is unchanged."""
+        self._live("restore")
+        try:
+            self._check_fits(snapshot.step, snapshot.rows)
+        except ValueError as exc:
+            raise CosimError(f"snapshot refused: {exc}") from None
+        current = {p.name: p.inst.slave.getFMUstate() for p in self.order}
+        try:
+            for j, port in enumerate(self.order):
+                try:
+                    port.inst.slave.setFMUstate(snapshot.states[port.name])
+                except FMICallException as exc:
+                    for done in self.order[:j]:
+                        done.inst.slave.setFMUstate(current[done.name])
+                    raise CosimError(f"snapshot refused: {port.name}: fmi2SetFMUstate failed (status "
+                                     f"{STATUS[exc.status]}); log: {port.inst.last_message()}") from None
+        finally:
+            for port in self.order:
+                port.inst.slave.freeFMUstate(current[port.name])
         for port in self.order:
-            port.inst.slave.setFMUstate(snapshot.states[port.name])
             port.val_out[:] = snapshot.outputs[port.name]
         self.k, self.rows, self.error = snapshot.step, snapshot.rows, None
 
     def free(self, snapshot: Snapshot) -> None:
+        self._live("free")
         for port in self.order:
             port.inst.slave.freeFMUstate(snapshot.states[port.name])
 
     def serialize(self, snapshot: Snapshot) -> bytes:
         """``snapshot`` as bytes (fmi2SerializeFMUstate per FMU), to restore in another session."""
-        return json.dumps({
-            "step": snapshot.step, "outputs": snapshot.outputs,
-            "states": {p.name: base64.b64encode(bytes(p.inst.slave.serializeFMUstate(snapshot.states[p.name])))
-                       .decode("ascii") for p in self.order},
-        }).encode("utf-8")
+        self._live("serialize")
+        return saved_state.encode(saved_state.SavedState(
+            snapshot.step, self.grid.time(snapshot.step), self.h, snapshot.outputs,
+            {p.name: bytes(p.inst.slave.serializeFMUstate(snapshot.states[p.name])) for p in self.order}))
 
     def deserialize(self, data: bytes) -> Snapshot:
         """A snapshot of this session's FMUs from :meth:`serialize`'s bytes (any session of the same
-        system); restoring it continues the saved run. Recorded rows continue after the current ones."""
-        saved = json.loads(data.decode("utf-8"))
-        states = {p.name: p.inst.slave.deSerializeFMUstate(base64.b64decode(saved["states"][p.name]))
-                  for p in self.order}
-        return Snapshot(saved["step"], self.rows, states, saved["outputs"])
+        system and step); restoring it continues the saved run. Recorded rows continue after the
+        current ones. ``data`` is untrusted: :func:`.saved_state.decode` bounds and checks it, then it
+        must fit this session (components, outputs, step and time on this run's grid, room for the
+        rows); else ``CosimError`` (one line) and the session and its FMUs are unchanged."""
+        self._live("deserialize")
+        try:
+            saved = saved_state.decode(data)
+            self._check_fits(saved.step, self.rows)
+            self._check_matches(saved)
+        except ValueError as exc:
+            raise CosimError(f"serialized master state refused: {exc}") from None
+        states: dict[str, object] = {}
+        for port in self.order:
+            try:
+                states[port.name] = port.inst.slave.deSerializeFMUstate(saved.blobs[port.name])
+            except FMICallException as exc:
+                for name, state in states.items():
+                    self.instances[name].slave.freeFMUstate(state)
+                raise CosimError(f"serialized master state refused: {port.name}: fmi2DeSerializeFMUstate failed "
+                                 f"(status {STATUS[exc.status]}); log: {port.inst.last_message()}") from None
+        return Snapshot(saved.step, self.rows, states, saved.outputs)
+
+    def _check_matches(self, saved: saved_state.SavedState) -> None:
+        """``ValueError`` unless ``saved`` has this session's components, output counts, step size and
+        the time of its step on this run's grid."""
+        names = sorted(p.name for p in self.order)
+        for field_name, got in (("outputs", saved.outputs), ("states", saved.blobs)):
+            if sorted(got) != names:
+                raise ValueError(f"{field_name} has the components {sorted(got)} (this session has {names})")
+        for port in self.order:
+            if len(saved.outputs[port.name]) != port.n_out:
+                raise ValueError(f"outputs[{port.name!r}] has {len(saved.outputs[port.name])} values "
+                                 f"(this session exchanges {port.n_out})")
+        if saved.h != self.h:
+            raise ValueError(f"h = {saved.h!r} differs from this session's step {self.h!r} s")
+        if saved.time != self.grid.time(saved.step):
+            raise ValueError(f"time = {saved.time!r} at step {saved.step} differs from this session's "
+                             f"t_{saved.step} = {self.grid.time(saved.step)!r} s")
+
+    def _check_fits(self, step: int, rows: int) -> None:
+        """``ValueError`` unless ``step`` is a step of this run and the rows recorded from there to the
+        stop time, after ``rows`` rows, fit the recording buffers."""
+        n, every, room = self.total_steps, self.master.record_every, len(self._row_steps)
+        if isinstance(step, bool) or not isinstance(step, int) or not 0 <= step <= n:
+            raise ValueError(f"step = {step!r} is out of range (must be an integer from 0 to {n}, the steps of this run)")
+        more = n // every - step // every + (n % every != 0)  # rows recorded after step (the last always)
+        if not isinstance(rows, int) or not 1 <= rows <= room - more:
+            raise ValueError(f"{rows!r} recorded rows and {more} more from step {step} exceed the "
+                             f"{room} rows of this run")
+
+    def _live(self, call: str) -> None:
+        """``FmuError`` if the session is closed: its ports' FMI functions point into freed instances
+        (calling them crashes the process)."""
+        if not self.instances:
+            raise FmuError(f"Session.{call}: the session is closed (its FMU instances are terminated and freed)")
 
     # -- results -------------------------------------------------------------------------------------
     def result(self) -> Result:
         rows = self.rows
         data = np.zeros(rows, dtype=[("time", "f8")] + [(name, kind) for name, kind, _, _ in self._fields])
-        data["time"] = self.start_time + self._row_steps[:rows] * self.h
+        steps = self._row_steps[:rows]
+        data["time"] = np.where(steps == self.total_steps, self.grid.stop, self.start_time + steps * self.h)
         for name, kind, instance, index in self._fields:
             raw = self._raw[instance] if kind == "f8" else self._raw_bool[instance]
             data[name] = raw[:rows, index]
@@ -440,7 +522,7 @@ def _ok(port: _Port, call: str, status: int) -> None:
 def _as(vtype: str, instance: str, variable: str, value):
     """``value`` as the FMI type of the variable (the checks of ``model.checks``); ``FmuError`` naming
     the variable and the value if it cannot be."""
-    check = {"Real": checks.number, "Integer": checks.integer, "Boolean": checks.boolean}.get(vtype)
+    check = {"Real": checks.number, "Integer": checks.int32, "Boolean": checks.boolean}.get(vtype)
     if check is None:
         raise FmuError(f"{instance}.{variable}: a {vtype} variable cannot be set (only Real, Integer, Boolean)")
     try:

@@ -8,6 +8,7 @@ from pathlib import Path
 from ..model.params import PlantParams
 
 from .fmu import FmuFile
+from .grid import Grid
 
 OUTPUTS = ("theta", "omega", "x", "friction_torque", "p")
 
@@ -33,11 +34,13 @@ def run_plant(fmu_path: Path, params: PlantParams, torque_amplitude: float, freq
         s.setReal([inst.vr(n) for n in names], [getattr(params, n) for n in names])
         s.exitInitializationMode()
         vr_u, vr_x, vr_stick = inst.vr("torque"), inst.vr("x"), inst.vr("sticking")
-        steps = round(stop_time / step)
+        grid = Grid.of(0.0, stop_time, step)  # the master's time grid: the last step lands on stop_time
+        steps = grid.n
         switches, stick_steps, max_abs_x, was_sticking, x = 0, 0, 0.0, True, 0.0
         for k in range(steps):
-            s.setReal([vr_u], [torque_amplitude * math.sin(2.0 * math.pi * frequency * k * step)])
-            s.doStep(k * step, step)
+            t = grid.time(k)
+            s.setReal([vr_u], [torque_amplitude * math.sin(2.0 * math.pi * frequency * t)])
+            s.doStep(t, grid.size(k))
             (x,), (sticking,) = s.getReal([vr_x]), s.getBoolean([vr_stick])
             switches += bool(sticking) != was_sticking
             was_sticking = bool(sticking)

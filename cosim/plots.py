@@ -12,6 +12,8 @@ import numpy as np  # noqa: E402
 
 from ..model.system import SIGNAL  # noqa: E402
 
+from .atomic import replacing  # noqa: E402
+
 
 def plot_run(rows: np.ndarray, path: Path, title: str) -> None:
     """Reference and response [nm] above, tracking error ``x_ref - x`` [nm] below, stick shaded."""
@@ -31,9 +33,18 @@ def plot_run(rows: np.ndarray, path: Path, title: str) -> None:
     for ax in (top, bottom):
         ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_png(fig, path)
+
+
+def save_png(fig, path: Path, dpi: int = 120) -> None:
+    """Write ``fig`` as a PNG at exactly ``path`` (matplotlib would append ``.png`` to a name without
+    an extension: ``--plot out`` wrote ``out.png`` and reported ``out``), whole or not at all, and close
+    it."""
+    try:
+        with replacing(path) as temporary:
+            fig.savefig(temporary, dpi=dpi, format="png")
+    finally:
+        plt.close(fig)
 
 
 def _shade_slip(ax, t: np.ndarray, sticking: np.ndarray) -> None:

@@ -8,6 +8,7 @@ algorithm and start values overridden by name.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable
@@ -16,7 +17,9 @@ import numpy as np
 
 from ..model.system import COLUMNS, COMPONENTS, CONNECTIONS, CONTROLLER, PLANT, RECORD, SIGNALS, LoopSetup
 
+from .atomic import replacing
 from .fmu import FmuFile
+from .grid import Grid
 from .master import Algorithm, Component, Master, Result
 
 
@@ -45,11 +48,34 @@ def closed_loop(scenario: Scenario, plant_fmu: FmuFile, controller_fmu: FmuFile,
                   Algorithm(scenario.algorithm), scenario.start_values(), record)
 
 
+#: Steps between two looks at ``stop`` in :func:`run_scenario` (about 20 ms of a run).
+CHUNK = 2000
+
+
 def run_scenario(scenario: Scenario, plant_fmu: FmuFile, controller_fmu: FmuFile,
-                 progress: Callable[[int], None] | None = None) -> tuple[np.ndarray, Result]:
-    """Run ``scenario``; return the table of :data:`COLUMNS` (a structured array) and the raw result."""
-    result = closed_loop(scenario, plant_fmu, controller_fmu).run(scenario.stop_time, progress=progress)
+                 progress: Callable[[int], None] | None = None,
+                 stop: Callable[[], bool] | None = None) -> tuple[np.ndarray, Result]:
+    """Run ``scenario``; return the table of :data:`COLUMNS` (a structured array) and the raw result.
+
+    ``stop()`` is asked every :data:`CHUNK` steps; when it says true the run ends there with the rows
+    recorded so far (``result.steps`` then falls short of the run's steps while ``result.error`` is
+    None). The command line stops on Ctrl-C this way (a ``KeyboardInterrupt`` raised in the loop
+    would lose the rows, and raised inside an FMU's Python code it becomes an fmi2Fatal status)."""
+    session = closed_loop(scenario, plant_fmu, controller_fmu).start(scenario.stop_time)
+    try:
+        while session.k < session.total_steps and not (stop is not None and stop()):
+            if not session.advance(CHUNK, progress):
+                break
+    finally:
+        session.close()
+    result = session.result()
     return table(result.data), result
+
+
+def total_steps(scenario: Scenario) -> int:
+    """Communication steps of ``scenario`` (:class:`~.grid.Grid`: a last, shorter step counted as one);
+    ``ValueError`` naming the stop time and the step if there are none or too many."""
+    return Grid.of(0.0, scenario.stop_time, scenario.step).n
 
 
 def table(data: np.ndarray) -> np.ndarray:
@@ -78,13 +104,47 @@ def metrics(rows: np.ndarray) -> Metrics:
     return Metrics(rms, peak, float(np.mean(stick)), int(np.count_nonzero(stick[1:] != stick[:-1])))
 
 
+#: Bytes held per recorded row while a run's results exist (:func:`check_memory`): the master's raw
+#: buffers (the recorded outputs, 8 B each, and the step index), its structured result (time and
+#: the outputs) and the table of :data:`SIGNALS`, 8 B per field: 320 B, against 235 B measured (peak
+#: RSS of a 300,001-row run, divided by the rows).
+BYTES_PER_ROW = 2 * 8 * (len(RECORD) + 1) + 8 * len(SIGNALS)
+#: Share of the machine's available memory that one process's recorded rows may take.
+MEMORY_SHARE = 0.5
+
+
+def available_memory() -> int:
+    """Available memory [B]: ``MemAvailable`` of ``/proc/meminfo``, else the free physical pages."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+
+
+def check_memory(rows: int, what: str, processes: int = 1) -> None:
+    """Refuse (``ValueError``, one line) recording ``rows`` rows in each of ``processes`` processes when
+    that needs more than :data:`MEMORY_SHARE` of the available memory. The master preallocates the
+    rows of the whole run: ``--stop-time 2e4`` reserved 20.7 GB at once and ran out after hours, and
+    ``--stop-time 1e6`` ended in numpy's ``ArrayMemoryError``."""
+    need = rows * BYTES_PER_ROW * processes
+    limit = MEMORY_SHARE * available_memory()
+    if need > limit:
+        raise ValueError(f"{what}: {rows} recorded rows need {need / 1e9:.3g} GB of memory"
+                         f"{f' ({processes} processes)' if processes > 1 else ''}, more than the limit of "
+                         f"{limit / 1e9:.3g} GB ({100 * MEMORY_SHARE:g} % of the available memory): shorten the "
+                         f"stop time or lengthen the step")
+
+
 def write_csv(rows: np.ndarray, path: Path, note: str | None = None) -> None:
     """CSV with a header line ``name [unit]``; ``note`` (e.g. where a failed run stopped) ends the file
-    as a comment line."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    as a comment line. Written whole or not at all (:func:`~.atomic.replacing`)."""
     header = ",".join(f"{name} [{unit}]" for name, unit in COLUMNS)
     fmt = ["%d" if s.integer else "%.17g" for s in SIGNALS]
-    with open(path, "w") as f:
+    with replacing(path) as temporary, open(temporary, "w") as f:
         f.write(header + "\n")
         np.savetxt(f, rows.view((np.float64, len(COLUMNS))) if len(rows) else np.empty((0, len(COLUMNS))),
                    delimiter=",", fmt=fmt)

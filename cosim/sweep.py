@@ -20,7 +20,10 @@ import hashlib
 import itertools
 import math
 import shutil
+import signal
 import tempfile
+import threading
+import time
 import weakref
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,9 +35,10 @@ from distributed.diagnostics.plugin import WorkerPlugin
 from ..model.params import PARAMETER_NAMES
 from ..model.system import COMPONENTS, CONTROLLER, PLANT, SIGNAL
 
+from .atomic import replacing
 from .fmu import FmuFile
 from .master import CosimError
-from .scenario import Scenario, closed_loop, metrics, table
+from .scenario import Scenario, closed_loop, metrics, table, total_steps
 
 
 @dataclass(frozen=True)
@@ -109,7 +113,9 @@ class ReleaseWorkerFmus(WorkerPlugin):
 
 
 def run_sample(blobs: dict[str, bytes], scenario: Scenario, index: int) -> dict:
-    """One sample: a full co-simulation on this worker's reused instances; never raises."""
+    """One sample: a full co-simulation on this worker's reused instances; never raises. A failed
+    run's row has its error and no metrics (NaN in the file: the metrics of the rows before a failure
+    describe a shorter run; a failure at the first step gave an RMS error of 0.0)."""
     files, instances = _worker_fmus(blobs)
     if not instances:
         instances.update({name: files[name].instantiate(name) for name in COMPONENTS})
@@ -121,12 +127,13 @@ def run_sample(blobs: dict[str, bytes], scenario: Scenario, index: int) -> dict:
         finally:
             session.close()
         result = session.result()
+        if not result.completed:
+            row["error"] = result.error
+            return row
         rows = table(result.data)
         m = metrics(rows)
         row.update(rms_error=m.rms_error, max_error=m.max_error, stick_fraction=m.stick_fraction,
                    switches=m.switches, **{f"w{i}": float(rows[f"w{i}"][-1]) for i in range(4)})
-        if not result.completed:
-            row["error"] = result.error
     except (CosimError, ValueError) as exc:
         row["error"] = str(exc)
     return row
@@ -134,28 +141,66 @@ def run_sample(blobs: dict[str, bytes], scenario: Scenario, index: int) -> dict:
 
 # -- on the client ------------------------------------------------------------------------------------
 def local_cluster(workers: int | None = None):
-    """A ``LocalCluster`` of worker processes, one thread each (pythonfmu holds the GIL)."""
+    """A ``LocalCluster`` of worker processes, one thread each (pythonfmu holds the GIL).
+
+    The workers start with SIGINT ignored (inherited): Ctrl-C on a terminal signals the whole process
+    group, and a ``KeyboardInterrupt`` raised inside an FMU's Python code on a worker fails its sample
+    (fmi2Fatal); the client alone handles Ctrl-C (:class:`SweepInterrupted`)."""
     import os
 
     from distributed import LocalCluster
 
     scratch = tempfile.mkdtemp(prefix="bscosim_dask_")  # for the dask-scratch-space of the scheduler and workers
-    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                           dashboard_address=":0", local_directory=scratch,
-                           scheduler_kwargs={"local_directory": scratch})
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", local_directory=scratch,
+                               scheduler_kwargs={"local_directory": scratch})
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
     weakref.finalize(cluster, shutil.rmtree, scratch, ignore_errors=True)
     return cluster
+
+
+#: [s] How long a client waits for the scheduler of ``--scheduler`` (Dask's default is 30 s, then a
+#: traceback).
+CONNECT_TIMEOUT = 5.0
+#: The default per-sample timeout: a fixed allowance (start-up, the first load of the FMUs on a
+#: worker) plus a bound per step about 60 x the measured cost of a step (15 us).
+TIMEOUT_BASE, TIMEOUT_PER_STEP = 60.0, 1e-3  # [s], [s]
+
+
+def default_sample_timeout(scenario: Scenario) -> float:
+    """[s] ``TIMEOUT_BASE + TIMEOUT_PER_STEP * steps``: 100 s for the default 4 s run at 1e-4 s."""
+    return TIMEOUT_BASE + TIMEOUT_PER_STEP * total_steps(scenario)
+
+
+class SchedulerUnreachable(Exception):
+    """No Dask scheduler answered at the address given, or the address is malformed."""
+
+
+class SweepInterrupted(Exception):
+    """Ctrl-C during a sweep: ``rows`` are the samples finished before it (ordered), out of ``total``."""
+
+    def __init__(self, rows: list[dict], total: int) -> None:
+        super().__init__(f"sweep interrupted: {len(rows)} of {total} samples finished")
+        self.rows, self.total = rows, total
 
 
 def run_sweep(base: Scenario, controllers: list[str], ranges: list[Range], n: int, seed: int,
               fmus: dict[str, Path], method: str = "random", workers: int | None = None,
               scheduler: str | None = None, client=None,
-              progress: Callable[[int], None] | None = None) -> list[dict]:
+              progress: Callable[[int], None] | None = None, sample_timeout: float | None = None) -> list[dict]:
     """Rows (one per controller and sample, ordered) with the factors, the metrics and any error.
 
     Runs on ``client`` if given, else on the cluster at ``scheduler``, else on a new local cluster of
-    ``workers`` processes (default: one per core)."""
-    from distributed import Client, as_completed
+    ``workers`` processes (default: one per core). A sample without a result after ``sample_timeout``
+    seconds (default :func:`default_sample_timeout`) is a failed row, and its worker gets no more
+    samples (a stopped worker used to hang the sweep for ever). Ctrl-C raises
+    :class:`SweepInterrupted` with the rows finished so far."""
+    from distributed import Client
 
     factors = samples(ranges, n, seed, method)
     jobs = []
@@ -165,32 +210,112 @@ def run_sweep(base: Scenario, controllers: list[str], ranges: list[Range], n: in
             scenario = Scenario(**{**base.__dict__, "controller": controller, "plant_scale": scale})
             scenario.start_values()  # bad controller or profile names fail here, on the client
             jobs.append((controller, i, scale, scenario))
+    timeout = default_sample_timeout(base) if sample_timeout is None else sample_timeout
+    names = [r.name for r in ranges]
     blobs = {name: Path(path).read_bytes() for name, path in fmus.items()}
+    done: dict[tuple[str, int], dict] = {}
     cluster = local_cluster(workers) if client is None and scheduler is None else None
     own_client = client is None
-    client = client or Client(scheduler or cluster)
     try:
+        if client is None:
+            try:
+                client = Client(scheduler or cluster, timeout=CONNECT_TIMEOUT)
+            except (OSError, TimeoutError) as exc:
+                raise SchedulerUnreachable(f"--scheduler {scheduler!r}: no Dask scheduler answered within "
+                                           f"{CONNECT_TIMEOUT:g} s ({exc})") from None
+            except ValueError as exc:  # distributed's parse of the address
+                raise SchedulerUnreachable(f"--scheduler {scheduler!r}: not a scheduler address ({exc})") from None
         client.register_plugin(ReleaseWorkerFmus())
         shared = client.scatter([blobs], broadcast=True, hash=False)[0]  # one future for the whole dict
-        futures = {client.submit(run_sample, shared, sc, i, pure=False): (c, i, scale) for c, i, scale, sc in jobs}
-        done: dict[tuple[str, int], dict] = {}
-        for future in as_completed(futures):
-            controller, i, scale = futures[future]
-            try:
-                row = future.result()
-            except Exception as exc:  # a worker died: record it, keep the sweep
-                row = {"sample": i, "error": f"worker failure: {exc!r}"}
-            done[(controller, i)] = {"controller": controller, **row, **scale}
-            if progress is not None:
-                progress(1)
+        _collect(client, shared, jobs, timeout, done, progress)
+    except KeyboardInterrupt:
+        finished = [_complete(done[key], names) for key in _order(controllers, factors) if key in done]
+        raise SweepInterrupted(finished, len(jobs)) from None
     finally:
-        if own_client:
+        if own_client and client is not None:
             client.close()
         if cluster is not None:
             cluster.close()
-    names = [r.name for r in ranges]
-    order = [(c, i) for c in controllers for i in range(len(factors))]
-    return [_complete(done[key], names) for key in order]
+    return [_complete(done[key], names) for key in _order(controllers, factors)]
+
+
+def _order(controllers: list[str], factors: np.ndarray) -> list[tuple[str, int]]:
+    return [(c, i) for c in controllers for i in range(len(factors))]
+
+
+def _collect(client, shared, jobs: list, timeout: float, done: dict, progress) -> None:
+    """Run ``jobs`` with as many samples in flight as the usable workers have threads (so that a
+    sample's clock starts when it can run), each with its deadline; fill ``done`` by (controller,
+    sample). A sample past its deadline is recorded as failed and its worker is no longer used.
+
+    On Ctrl-C the samples in flight are waited for (until their deadline; a second Ctrl-C stops the
+    wait) before ``KeyboardInterrupt`` goes on: workers closed in the middle of a sample left their
+    FMU extractions in the temporary folder."""
+    queue = list(jobs)
+    running: dict = {}  # future -> (controller, index, scale, deadline)
+    stuck: set[str] = set()
+
+    def settle(late: list) -> None:
+        """Record the finished samples and the ``late`` ones (failed) and drop them from ``running``."""
+        for future in [f for f in running if f.done()] + late:
+            controller, i, scale, _ = running.pop(future)
+            if future in late:
+                future.cancel()
+                row = {"sample": i, "error": f"no result within the sample timeout of {timeout:g} s "
+                                             f"(worker stuck or too slow); its worker gets no more samples"}
+            else:
+                try:
+                    row = future.result()
+                except Exception as exc:  # a worker died: record it, keep the sweep
+                    row = {"sample": i, "error": f"worker failure: {exc!r}"}
+            done[(controller, i)] = {"controller": controller, **row, **scale}
+            if progress is not None:
+                progress(1)
+
+    try:
+        while queue or running:
+            usable = {w: info["nthreads"] for w, info in client.scheduler_info()["workers"].items()
+                      if w not in stuck}
+            if not usable and not running:
+                for controller, i, scale, _ in queue:
+                    done[(controller, i)] = {"controller": controller, "sample": i, **scale,
+                                             "error": f"not run: every worker stopped answering (sample "
+                                                      f"timeout {timeout:g} s)"}
+                return
+            while queue and len(running) < sum(usable.values()):
+                controller, i, scale, scenario = queue.pop(0)
+                where = {"workers": list(usable), "allow_other_workers": False} if stuck else {}
+                future = client.submit(run_sample, shared, scenario, i, pure=False, **where)
+                running[future] = (controller, i, scale, time.monotonic() + timeout)
+            _wait(client, running, "FIRST_COMPLETED")
+            now = time.monotonic()
+            late = [f for f, (*_, deadline) in running.items() if not f.done() and now >= deadline]
+            if late:
+                processing = client.processing()
+                stuck.update(w for w, keys in processing.items() if any(f.key in keys for f in late))
+            settle(late)
+    except KeyboardInterrupt:
+        try:
+            _wait(client, running, "ALL_COMPLETED")
+        except KeyboardInterrupt:
+            pass
+        settle([])
+        raise
+
+
+def _wait(client, running: dict, return_when: str) -> None:
+    """Wait for the futures of ``running`` (``return_when`` as in ``distributed.wait``), at most until
+    the nearest deadline."""
+    from distributed import wait
+
+    if not running:
+        return
+    seconds = max(0.0, min(deadline for *_, deadline in running.values()) - time.monotonic())
+    try:
+        with client.as_current():  # distributed.wait waits on the current client
+            wait(list(running), timeout=seconds + 0.05, return_when=return_when)
+    except TimeoutError:
+        pass
 
 
 def _complete(row: dict, names: list[str]) -> dict:
@@ -201,23 +326,30 @@ def _complete(row: dict, names: list[str]) -> dict:
     return out
 
 
-def write_rows(rows: list[dict], path: Path) -> None:
-    """CSV or Parquet by the file's extension; deterministic for the same rows."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    columns = list(rows[0])
-    if path.suffix == ".parquet":
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+def columns(names: list[str]) -> list[str]:
+    """The columns of a sweep's rows, with ``names`` the varied parameters."""
+    return ["controller", "sample", *names, *METRICS, "error"]
 
-        tbl = pa.table({c: [r[c] for r in rows] for c in columns})
-        pq.write_table(tbl, path)
-    elif path.suffix == ".csv":
-        with open(path, "w") as f:
-            f.write(",".join(columns) + "\n")
-            for r in rows:
-                f.write(",".join(_cell(r[c]) for c in columns) + "\n")
-    else:
+
+def write_rows(rows: list[dict], path: Path, names: list[str] | None = None) -> None:
+    """CSV or Parquet by the file's extension; deterministic for the same rows; written whole or not at
+    all (:func:`~.atomic.replacing`). ``names`` (the varied parameters) give the columns of an empty
+    table; by default they are read from the rows."""
+    cols = columns(names) if names is not None else list(rows[0])
+    if path.suffix not in (".parquet", ".csv"):
         raise ValueError(f"--out {str(path)!r}: the extension must be .csv or .parquet")
+    with replacing(path) as temporary:
+        if path.suffix == ".parquet":
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            tbl = pa.table({c: [r[c] for r in rows] for c in cols})
+            pq.write_table(tbl, temporary)
+        else:
+            with open(temporary, "w") as f:
+                f.write(",".join(cols) + "\n")
+                for r in rows:
+                    f.write(",".join(_cell(r[c]) for c in cols) + "\n")
 
 
 def _cell(value) -> str:
@@ -228,14 +360,24 @@ def _cell(value) -> str:
 
 
 def read_rows(path: Path) -> list[dict]:
+    """The rows of a sweep file (CSV or Parquet); ``ValueError`` if it is not one (a run's CSV, say)."""
     if path.suffix == ".parquet":
         import pyarrow.parquet as pq
 
-        return pq.read_table(path).to_pylist()
-    import csv
+        tbl = pq.read_table(path)  # pyarrow's ArrowInvalid (a ValueError) for a file that is not Parquet
+        rows, present = tbl.to_pylist(), tbl.column_names
+    else:
+        import csv
 
-    with open(path) as f:
-        return [{k: _parse(v) for k, v in r.items()} for r in csv.DictReader(f)]
+        with open(path, newline="") as f:
+            reader = csv.DictReader(f)
+            rows = [{k: _parse(v) for k, v in r.items()} for r in reader]
+            present = reader.fieldnames or []
+    missing = [c for c in ("controller", "sample", "rms_error", "error") if c not in present]
+    if missing:
+        raise ValueError(f"{path}: not a sweep result (no column {', '.join(repr(c) for c in missing)}; "
+                         f"columns: {', '.join(present[:6]) or 'none'})")
+    return rows
 
 
 def _parse(text: str):
@@ -250,7 +392,7 @@ def _parse(text: str):
 
 def plot_rows(rows: list[dict], path: Path) -> None:
     """Distribution of the RMS tracking error [nm] per controller (failed samples counted in the title)."""
-    from .plots import plt
+    from .plots import plt, save_png
 
     error = SIGNAL["error"]
     by_controller: dict[str, list[float]] = {}
@@ -269,6 +411,4 @@ def plot_rows(rows: list[dict], path: Path) -> None:
     ax.legend()
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_png(fig, path)

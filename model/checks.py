@@ -50,10 +50,23 @@ def _bounded(name: str, value: object, strict: bool) -> float:
 
 
 def at_most(name: str, value: object, limit: float, unit: str = "") -> float:
-    """A finite real number ``<= limit`` (a bound of the model's validity, named in the error)."""
-    x = finite(name, value)
-    if x > limit:
-        raise ValueError(f"{name} = {value!r} is out of range (must be <= {limit:g}{' ' + unit if unit else ''})")
+    """A finite real number ``<= limit`` (a bound of the model's validity, named in the error; ``+inf``,
+    a derived quantity that overflowed, is out of range too)."""
+    return _limited(name, value, limit, unit, lower=False)
+
+
+def at_least(name: str, value: object, limit: float, unit: str = "") -> float:
+    """A finite real number ``>= limit`` (a bound of the model's validity, named in the error)."""
+    return _limited(name, value, limit, unit, lower=True)
+
+
+def _limited(name: str, value: object, limit: float, unit: str, lower: bool) -> float:
+    x = number(name, value)
+    if x < limit if lower else x > limit:
+        relation = ">=" if lower else "<="
+        raise ValueError(f"{name} = {value!r} is out of range (must be {relation} {limit:g}{' ' + unit if unit else ''})")
+    if not math.isfinite(x):  # NaN, or the infinity on the side of the limit
+        raise ValueError(f"{name} = {value!r} is not finite (must be a finite number)")
     return x
 
 
@@ -72,6 +85,19 @@ def integer(name: str, value: object) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
         raise ValueError(f"{name} = {value!r} is not an integer")
     return value
+
+
+INT32_MIN, INT32_MAX = -2**31, 2**31 - 1  # fmi2Integer is a C int
+
+
+def int32(name: str, value: object) -> int:
+    """An integer (as :func:`integer`) in the range of ``fmi2Integer`` (a C ``int``, 32-bit signed):
+    beyond it ctypes silently wraps the value (``2**32`` arrives as 0)."""
+    n = integer(name, value)
+    if not INT32_MIN <= n <= INT32_MAX:
+        raise ValueError(f"{name} = {value!r} is out of range (must be an integer from {INT32_MIN} to {INT32_MAX}, "
+                         f"the range of fmi2Integer)")
+    return n
 
 
 def boolean(name: str, value: object) -> bool:

@@ -21,10 +21,19 @@ Table 1 has eigenvalues near -58,000 1/s) and for any step length.
 from __future__ import annotations
 
 import math
+import sys
 from typing import NamedTuple
 
 _SERIES_LIMIT = 2.0  # use the power series when t*(|c/J| + sqrt(k/J)) <= this
 _SERIES_TERMS = 34  # 2**34/34! < 1e-28: the truncated series is exact to rounding
+
+#: Largest ``rate = c/J + sqrt(k/J)`` [1/s] for which :meth:`LinearMode._series` stays finite,
+#: ``DBL_MAX**(1/34)`` = 1.16e9 1/s. The series carries the derivatives ``y1^(n)(0)`` for ``n <= 34``,
+#: which follow ``d(n+2) = -a*d(n+1) - w2*d(n)`` from ``d(0) = 0, d(1) = 1``; by induction
+#: ``|d(n)| <= r**(n-1)`` for ``r >= 1`` the positive root of ``r**2 = a*r + w2``, and ``r <= a + sqrt(w2)
+#: = rate``. So ``rate**34 <= DBL_MAX`` keeps every carried derivative finite; beyond it they overflow and
+#: the coefficients come out NaN (measured: NaN from rate ~ 3e9 1/s on).
+MAX_RATE = sys.float_info.max ** (1.0 / _SERIES_TERMS)
 _NEAR_CRITICAL = 0.5  # below this q*t the hyperbolic form replaces the eigenvalue differences
 
 
@@ -47,7 +56,7 @@ def _phi1(lam: float, t: float) -> float:
 class LinearMode:
     """``J*x'' + c*x' + k*x = f`` with ``J > 0``, ``c >= 0``, ``k >= 0`` (SI units of the mode)."""
 
-    __slots__ = ("J", "c", "k", "a", "w2", "s", "disc", "q", "lam1", "lam2", "rate")
+    __slots__ = ("J", "c", "k", "a", "w2", "s", "disc", "q", "lam1", "lam2", "rate", "period")
 
     def __init__(self, J: float, c: float, k: float) -> None:
         self.J, self.c, self.k = J, c, k
@@ -62,6 +71,9 @@ class LinearMode:
         else:
             self.lam1 = self.lam2 = self.s
         self.rate = self.a + math.sqrt(self.w2)  # scale of the fastest dynamics [1/s]
+        # Oscillatory modes: x(t + period) - x_eq = exp(s*period)*(x(t) - x_eq), with x_eq = f/k the
+        # equilibrium, so every later period repeats the first one shrunk toward x_eq. [s]
+        self.period = 2.0 * math.pi / self.q if self.disc < 0.0 else math.inf
 
     # -- transition over a time t ---------------------------------------------------------------
     def response(self, t: float) -> Response:

@@ -7,19 +7,57 @@ limit ``p0`` of Eq. 1), ``A`` [1] stiction gradient, ``lead`` [m/rad] nut travel
 """
 from __future__ import annotations
 
+import math
+import sys
 from dataclasses import dataclass, fields, replace
 
 from . import checks
+from .linear import MAX_RATE
 
 # The limits of Section "System model": J, theta0, lead > 0; the rest >= 0.
 _STRICTLY_POSITIVE = frozenset({"J", "theta0", "lead"})
+_DBL_MAX = sys.float_info.max
+#: Smallest ``J`` [kg.m2] whose reciprocal is a finite float (``1/J`` scales every force into an
+#: acceleration, Eq. 3-4): ``1/DBL_MAX`` rounds to a float whose reciprocal overflows, so the next float up.
+J_MIN = math.nextafter(1.0 / _DBL_MAX, math.inf)
+#: Smallest ``theta0`` [rad]: the smallest normal float. The stepper locates the stick boundary
+#: ``|p| = theta0`` to ``4*ulp(theta0)`` and clamps ``p`` onto it; a subnormal ``theta0`` has fewer
+#: significant bits (5e-324 is one ulp, and ``4*ulp`` exceeds it), so that tolerance is no longer small
+#: against the stick region (measured: a slip at 5e-324 rad ended at rest instead of its terminal velocity).
+THETA0_MIN = sys.float_info.min
 
 
 def check_value(name: str, value: float) -> float:
     """The plant parameter ``name`` checked against its limit (``ValueError`` naming value and limit)."""
     if name not in PARAMETER_NAMES:
         raise ValueError(f"{name!r} is not a plant parameter (known: {', '.join(PARAMETER_NAMES)})")
-    return (checks.positive if name in _STRICTLY_POSITIVE else checks.nonnegative)(name, value)
+    x = (checks.positive if name in _STRICTLY_POSITIVE else checks.nonnegative)(name, value)
+    if name == "J":
+        return checks.at_least(name, x, J_MIN, "kg.m2")
+    if name == "theta0":
+        return checks.at_least(name, x, THETA0_MIN, "rad")
+    return x
+
+
+def check_model(P: "PlantParams") -> None:
+    """The limits on combinations of parameters beyond which the model is meaningless in floats
+    (``ValueError`` naming the quantity, its value and the limit). Each is derived, not chosen:
+
+    * stick-mode rate ``(B+Br)/J + sqrt(Kr*(1+A)/J) <= DBL_MAX**(1/34)`` = 1.16e9 1/s
+      (:data:`model.linear.MAX_RATE`): beyond it the exact solution of Eq. 4 overflows to NaN for the
+      short times that its power series covers. It also bounds the slip rate ``B/J``, and keeps every
+      product of the stepper finite: ``(c/J)**2`` and ``k/J`` are below 1.4e18. This refuses
+      ``Kr = 1e300`` or ``A = 1e300`` (unbounded work per step before the limit existed), ``J <= 1e-200``
+      and ``B`` or ``Br >= 1e200`` with the other parameters of Table 1 (NaN outputs before).
+    * breakaway torque ``Kr*(1+A)*theta0 <= DBL_MAX`` N.m: the stick/slip decision compares the
+      torque with it, and the slip mode subtracts the Coulomb torque ``Kr*theta0`` (not larger) from
+      the input; an infinite one makes every slip step NaN.
+    * breakaway travel ``lead*theta0 <= DBL_MAX`` m: the nut displacement at the first breakaway.
+    """
+    checks.at_most("stick-mode rate (B+Br)/J + sqrt(Kr*(1+A)/J)",
+                   (P.B + P.Br) / P.J + math.sqrt(P.K / P.J), MAX_RATE, "1/s")
+    checks.at_most("breakaway torque Kr*(1+A)*theta0", P.breakaway_torque, _DBL_MAX, "N.m")
+    checks.at_most("breakaway travel lead*theta0", P.breakaway_travel, _DBL_MAX, "m")
 
 
 @dataclass(frozen=True, slots=True)
@@ -37,6 +75,7 @@ class PlantParams:
     def __post_init__(self) -> None:
         for f in fields(self):
             check_value(f.name, getattr(self, f.name))
+        check_model(self)
 
     @property
     def K(self) -> float:

@@ -18,6 +18,7 @@ the new mode from the event.
 from __future__ import annotations
 
 import math
+import struct
 from enum import IntEnum
 from typing import NamedTuple
 
@@ -25,6 +26,7 @@ from .linear import LinearMode, Response
 from .params import PlantParams
 
 _MAX_EVENTS_PER_STEP = 10_000
+_ARITHMETIC_ITERATIONS = 40  # of _bracketed_root before it may bisect the floats (see there)
 
 
 class Mode(IntEnum):
@@ -182,7 +184,21 @@ class Plant:
         return self.settle(new, torque), t_event
 
     def _first_event(self, state, lin, x0, v0, f, h) -> float | None:
-        """Time of the first switch in ``(0, h]``, or ``None``."""
+        """Time of the first switch in ``(0, h]``, or ``None``.
+
+        In stick the search covers at most two periods of an oscillatory mode, which bounds the work
+        per step (at most four velocity zeros) whatever ``h`` and the parameters. It ends at the last
+        velocity zero in them, at least 1.5 periods: ending at a time where ``p`` may touch the bound
+        (two periods after a start at rest on it) would take the touch for a crossing, while a touch
+        at a turn is recognised as one. That loses no event: with
+        ``p_eq = f/k``, ``p(t + n*period) - p_eq = rho**n*(p(t) - p_eq)``, ``0 < rho = exp(s*period)
+        <= 1``. If ``|p_eq| < theta0``, a crossing ``p(t*) >= theta0`` at ``t* = t + n*period`` has
+        ``p(t) - p_eq = (p(t*) - p_eq)/rho**n >= theta0 - p_eq > 0``, so ``p`` crossed already in the
+        first period (likewise for ``-theta0``). If ``|p_eq| >= theta0``, ``p - p_eq`` takes both
+        signs in every period, so ``p`` passes ``p_eq`` and hence the bound within the first period.
+        The half period beyond the first is a margin for the rounding of the period. Without this bound an
+        underdamped step of 1e5 s enumerated 2.5e7 zeros (54 s, 1.4 GB; issue 11).
+        """
         if state.mode != Mode.STICK:
             # slip: the event is the velocity crossing zero against the slip direction
             zeros = lin.velocity_zeros(x0, v0, f, h)
@@ -192,8 +208,12 @@ class Plant:
             v1 = r.vv * v0 + r.vf * f
             return h if state.mode * v1 < 0.0 else None
         theta0 = self.params.theta0
-        zeros = lin.velocity_zeros(x0, v0, f, h)
-        edges = [0.0, *zeros, h]
+        if h <= 2.0 * lin.period:
+            zeros = lin.velocity_zeros(x0, v0, f, h)
+            edges = [0.0, *zeros, h]
+        else:  # an oscillatory mode: stop at the last turn within two periods (see the docstring)
+            zeros = lin.velocity_zeros(x0, v0, f, 2.0 * lin.period)
+            edges = [0.0, *zeros]
         touch = 4.0 * math.ulp(theta0)
         for i, (ta, tb) in enumerate(zip(edges, edges[1:])):
             for bound in (theta0, -theta0):  # p monotone on [ta, tb]: a crossing brackets
@@ -237,11 +257,17 @@ def _bracketed_root(g, dg, ta: float, tb: float) -> float:
     """Root of ``g`` in ``[ta, tb]`` where ``g(ta)`` and ``g(tb)`` differ in sign (or ``g(tb) = 0``).
 
     Newton steps from the bracket end nearer the root, falling back to bisection whenever a step
-    leaves the bracket; stops when the bracket is a few ulps wide or ``g`` is exactly zero.
+    leaves the bracket; stops when the bracket is a few ulps wide or ``g`` is exactly zero. Both
+    converge linearly toward a root many decades below the bracket's width (a free mass of tiny ``J``
+    crosses ``theta0`` after 1e-158 s of a 1e4 s step: 200 halvings did not reach it, 10 ms); after
+    :data:`_ARITHMETIC_ITERATIONS`, while the bracket still spans more than a factor 2, it bisects the
+    floats of the bracket instead (the midpoint of their bit patterns): at most 64 such steps reach a
+    factor 2 from any bracket in ``[0, inf)``, where the usual steps converge again. A bracket already
+    within a factor 2 by then keeps the usual steps, so the results of every ordinary step are unchanged.
     """
     ga = g(ta)
     t = tb
-    for _ in range(200):
+    for i in range(200):
         gt = g(t)
         if gt == 0.0:
             return t
@@ -251,7 +277,16 @@ def _bracketed_root(g, dg, ta: float, tb: float) -> float:
             tb = t
         if tb - ta <= 4.0 * math.ulp(tb):
             return tb
+        if i >= _ARITHMETIC_ITERATIONS and tb > 2.0 * ta:
+            t = _float_midpoint(ta, tb)
+            continue
         slope = dg(t)
         t_new = t - gt / slope if slope != 0.0 else math.nan
         t = t_new if ta < t_new < tb else 0.5 * (ta + tb)
     return tb
+
+
+def _float_midpoint(ta: float, tb: float) -> float:
+    """The float halfway between ``0 <= ta < tb`` in the order of the floats (of their bit patterns)."""
+    a, b = (struct.unpack("<q", struct.pack("<d", x))[0] for x in (ta, tb))
+    return struct.unpack("<d", struct.pack("<q", (a + b) // 2))[0]

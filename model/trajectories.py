@@ -9,6 +9,12 @@ rest at 0 (except the sine, which starts moving). The controller divides by the 
   the start and the stop, are constant-acceleration blends of duration ``2*blend`` (``blend`` on each
   side of the corner, at the start and the end ``blend`` inside the move): velocity is continuous and
   ``x_d''`` is bounded by ``V/blend`` with ``V = amplitude/(rise_time - blend)``.
+* :class:`RiseHoldReturn` is the "fast move, hold, return" reading of the paper's command (issue 14):
+  up to the maximum in ``rise_time`` (constant velocity between constant-acceleration blends of
+  ``blend`` at the start and at the maximum: the "sharp turn" into the hold), a hold of ``hold``
+  seconds at the maximum, then back to 0 in ``rise_time`` the same way. ``x_d''`` is bounded by
+  ``V/blend`` with ``V = amplitude/(rise_time - blend)``; the controller FMU has no ``hold``
+  parameter, so through the FMU the hold is the default :data:`HOLD`.
 * :class:`Quintic` is a smooth point-to-point move (minimum-jerk polynomial, zero velocity and
   acceleration at both ends), then a hold.
 * :class:`Sine` is ``amplitude*sin(2*pi*frequency*(t - t_start))``.
@@ -47,6 +53,17 @@ class PiecewiseAcceleration:
         return x0 + v0 * dt + 0.5 * a * dt * dt, v0 + a * dt, a
 
 
+def _check_blended_move(move) -> None:
+    """The checks shared by the blended moves: finite ``amplitude`` and ``t_start``, ``rise_time`` and
+    ``blend`` > 0 with ``blend < rise_time/2`` (the two blends of a rise must not overlap)."""
+    checks.finite("amplitude", move.amplitude)
+    checks.positive("rise_time", move.rise_time)
+    checks.positive("blend", move.blend)
+    checks.finite("t_start", move.t_start)
+    if not move.blend < 0.5 * move.rise_time:
+        raise ValueError(f"blend = {move.blend!r} is out of range (must be < rise_time/2 = {0.5 * move.rise_time!r})")
+
+
 @dataclass(frozen=True)
 class RiseAndReturn:
     """The paper's rise-to-maximum-and-return move with blended corners (see the module docstring)."""
@@ -57,13 +74,7 @@ class RiseAndReturn:
     t_start: float = 0.0  # [s]
 
     def __post_init__(self) -> None:
-        checks.finite("amplitude", self.amplitude)
-        checks.positive("rise_time", self.rise_time)
-        checks.positive("blend", self.blend)
-        checks.finite("t_start", self.t_start)
-        if not self.blend < 0.5 * self.rise_time:
-            raise ValueError(f"blend = {self.blend!r} is out of range (must be < rise_time/2 = "
-                             f"{0.5 * self.rise_time!r})")
+        _check_blended_move(self)
         T, tb = self.rise_time, self.blend
         V = self.amplitude / (T - tb)
         a = V / tb
@@ -74,6 +85,38 @@ class RiseAndReturn:
     @property
     def duration(self) -> float:
         return 2.0 * self.rise_time
+
+    def evaluate(self, t: float) -> tuple[float, float, float]:
+        return self._motion.evaluate(t)
+
+
+#: [s] default hold of :class:`RiseHoldReturn` at the maximum: long enough for a response with the
+#: paper's 3 s PI rise time (and half as much again) to reach 90 % of the maximum before the return.
+HOLD = 5.0
+
+
+@dataclass(frozen=True)
+class RiseHoldReturn:
+    """Rise to the maximum, hold, return (see the module docstring); the blends as in :class:`RiseAndReturn`."""
+
+    amplitude: float = 25e-9  # maximum nut displacement [m] (may be negative)
+    rise_time: float = 0.1  # time from the start to the maximum, and of the return [s]
+    blend: float = 0.02  # duration of each constant-acceleration blend [s]
+    t_start: float = 0.0  # [s]
+    hold: float = HOLD  # time at the maximum [s]
+
+    def __post_init__(self) -> None:
+        _check_blended_move(self)
+        checks.nonnegative("hold", self.hold)
+        T, tb = self.rise_time, self.blend
+        a = self.amplitude / (T - tb) / tb
+        move = [(tb, a), (T - 2 * tb, 0.0), (tb, -a)]
+        motion = PiecewiseAcceleration(self.t_start, [*move, (self.hold, 0.0), *((d, -acc) for d, acc in move)])
+        object.__setattr__(self, "_motion", motion)
+
+    @property
+    def duration(self) -> float:
+        return 2.0 * self.rise_time + self.hold
 
     def evaluate(self, t: float) -> tuple[float, float, float]:
         return self._motion.evaluate(t)
@@ -133,15 +176,18 @@ class Sine:
 
 
 #: Profiles by name, with the index used by the controller FMU's ``trajectory`` parameter.
-PROFILES = {"rise-return": RiseAndReturn, "quintic": Quintic, "sine": Sine}
+PROFILES = {"rise-return": RiseAndReturn, "quintic": Quintic, "sine": Sine, "rise-hold-return": RiseHoldReturn}
 PROFILE_INDEX = {name: i for i, name in enumerate(PROFILES)}
 
 
 def make_profile(name: str, amplitude: float, time_scale: float, blend: float = 0.02, t_start: float = 0.0):
     """Build a profile from the controller FMU's parameters: ``time_scale`` is the rise time, the move
-    time or the period [s]; ``blend`` is used by the rise-and-return move only."""
+    time or the period [s]; ``blend`` is used by the rise-and-return moves only (the rise-hold-return
+    move holds for :data:`HOLD`)."""
     if name == "rise-return":
         return RiseAndReturn(amplitude, time_scale, blend, t_start)
+    if name == "rise-hold-return":
+        return RiseHoldReturn(amplitude, time_scale, blend, t_start)
     if name == "quintic":
         return Quintic(amplitude, time_scale, t_start)
     if name == "sine":

@@ -2,8 +2,11 @@
 from __future__ import annotations
 
 import ast
+import resource
+import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import pytest
 from fmpy.fmi1 import FMICallException
@@ -29,6 +32,19 @@ def refused(call, *args, status: str) -> FMICallException:
         call(*args)
     assert f"({status})" in str(info.value), str(info.value)
     return info.value
+
+
+ROOT = Path(__file__).resolve().parents[1]
+CHILD_MEMORY = 4 * 2**30  # [B] address space of a child process (an interpreter with fmpy, numpy and an FMU)
+
+
+def run_child(script: str, env: dict, timeout: float = 120) -> subprocess.CompletedProcess:
+    """``script`` in a child Python (from the project folder, so ``tests`` imports) with a memory
+    limit and a timeout: for calls that could crash, run away or exhaust memory."""
+    def limit_memory() -> None:
+        resource.setrlimit(resource.RLIMIT_AS, (CHILD_MEMORY, CHILD_MEMORY))
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=timeout,
+                          env=env, cwd=ROOT, preexec_fn=limit_memory)
 
 
 def bundled_modules(fmu_path) -> dict[str, bytes]:

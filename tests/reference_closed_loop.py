@@ -14,14 +14,20 @@ Plant (SI units: rad, rad/s, N.m, kg.m^2, N.m.s/rad, N.m/rad)::
     slip- : p  = -theta0 (p' = 0), F = -Kr*theta0
     all   : theta' = omega,   J*omega' = u - B*omega - F
 
-Switches (as in ``tests/reference_hybrid.py``): stick -> slip+ when p reaches +theta0 with
-omega > 0 (stick -> slip- symmetric); slip+ -> stick when omega crosses zero downwards (slip-
-upwards), omega then set to exactly 0.  At a boundary state (after an event, at a trajectory
-breakpoint, at the start) the mode is decided with the CURRENT torque ``u(t, y)``: stick at
-``p = +theta0`` goes to slip+ if ``omega > 0`` or (``omega == 0`` and ``u > K*theta0``); slip+ goes
-to stick if ``omega < 0`` or (``omega == 0`` and ``u < Kr*theta0``); symmetric for the minus side.
+Mode (Eq. 1-3 read directly, a function of the state and the current torque, no memory): Eq. 1's
+reset integrator holds, ``p' = 0``, while ``(omega > 0 and p >= +theta0)`` or ``(omega < 0 and
+p <= -theta0)``; that is slip, with the friction of Eq. 3 (``sgn(p)*Kr*theta0``); otherwise ``p' =
+omega`` and the friction is Eq. 2's ``K*p + Br*omega`` (stick).  On the boundary at rest (``|p| =
+theta0``, ``omega == 0``) Eq. 1 gives ``p' = omega = 0`` and Eq. 2's friction ``sgn(p)*K*theta0``;
+the state moves outward at once (``omega' > 0`` outward, so the integrator holds from the next
+instant: slip) exactly when the torque exceeds it, ``sgn(p)*u > K*theta0``, and stays in stick
+otherwise (see :func:`friction_mode`).  The integration locates the instants at which the mode can
+change: ``p`` reaching ``+-theta0`` outward in stick, ``omega`` crossing zero in slip (set to exactly
+0 there); the mode after each of them, at the start and at every trajectory breakpoint is
+:func:`friction_mode` of the state, and ``switches`` counts the changes of mode.
 
-Controller (continuous time, Eq. 6-10 as written)::
+Controller (continuous time, Eq. 6-10 as written; its initial feedforward from Eq. 14 by
+:func:`eq14_micro`, its adaptation gains by :func:`adaptation_gains`)::
 
     theta_d = x_d / lead,  e = theta_d - theta
     u   = Kc*e + I/tau + psi . phi          (psi . phi omitted in mode 'pi')
@@ -49,6 +55,43 @@ MAX_SWITCHES_PER_SEGMENT = 10_000
 _TH, _OM, _P, _I = range(4)
 _PSI = slice(4, 8)
 _N = 8
+
+
+def eq14_micro(params):
+    """``psi`` of Eq. 14 from the micro-mode model (Eq. 4: ``J*theta'' + (B + Br)*theta' + Kr*(1+A)*theta``):
+    ``(w0, w1, w2, w3) = (c, b, a, 0) = (Kr*(1+A) [N.m/rad], B + Br [N.m.s/rad], J [kg.m2], 0 [N.m])``
+    (``w3 = -d/v_c`` with the disturbance ``d`` unknown to the design, taken as 0)."""
+    J, B, Br, Kr, A = (float(params[k]) for k in ("J", "B", "Br", "Kr", "A"))
+    return Kr * (1.0 + A), B + Br, J, 0.0
+
+
+def adaptation_gains(params, amplitude, rate):
+    """diag(Gamma) of Eq. 10 by the rule documented for ``ballscrew_cosim.model.system.adaptation_gains``,
+    re-derived here: with ``psi_i' = gamma_i*phi_i*e``, ``w_i`` moves by ``rate`` [1/s] times its design
+    value ``W_i`` per second when the error is ``e_ref`` = 1 % of the amplitude (in rad,
+    ``theta_A = amplitude/lead``) and ``phi_i`` has its typical size for the move:
+    ``gamma_i = rate*W_i/(phi_i*e_ref)`` with ``W = (Kr*(1+A), B + Br, J, Kr*(1+A)*theta0)`` (the
+    Eq. 14 values and, for ``w3``, the breakaway torque) and ``phi = (theta_A, theta_A/(1 s),
+    theta_A/(1 s)^2, v_c = 1)``."""
+    w0, w1, w2, _ = eq14_micro(params)
+    theta_a = abs(float(amplitude)) / float(params["lead"])
+    e_ref = 0.01 * theta_a
+    scales = (w0, w1, w2, w0 * float(params["theta0"]))
+    phis = (theta_a, theta_a, theta_a, 1.0)
+    return tuple(float(rate) * w / (phi * e_ref) for w, phi in zip(scales, phis))
+
+
+def friction_mode(p, omega, u, K, theta0):
+    """The mode of Eq. 1-3 at ``(p [rad], omega [rad/s])`` under the torque ``u`` [N.m] (``K = Kr*(1+A)``):
+    slip(+-) where the reset integrator holds (``+-omega > 0`` with ``+-p >= theta0``, or at rest on the
+    bound with Eq. 2's friction ``K*theta0`` exceeded, ``+-u > K*theta0``), stick otherwise."""
+    for sign in (1.0, -1.0):
+        if sign * p >= theta0:
+            outward = sign * omega
+            if outward > 0.0 or (outward == 0.0 and sign * u > K * theta0):
+                return SLIP_POS if sign > 0.0 else SLIP_NEG
+            return STICK
+    return STICK
 
 
 class RiseAndReturnReference:
@@ -219,32 +262,13 @@ def simulate_closed_loop(params, mode, Kc, tau, gamma, v_c, psi0, amplitude, ris
         stop.terminal, stop.direction = True, -float(m)
         return rhs, jac, [(stop, STICK)]
 
-    def decide(m, t, y, piece):
-        """One boundary decision with the current torque."""
-        u = float(torque(t, y, piece))
-        w, p = y[_OM], y[_P]
-        if m == STICK:
-            if p >= theta0 and (w > 0.0 or (w == 0.0 and u > K * theta0)):
-                return SLIP_POS
-            if p <= -theta0 and (w < 0.0 or (w == 0.0 and u < -K * theta0)):
-                return SLIP_NEG
-            return STICK
-        if m * w < 0.0 or (w == 0.0 and m * u < Kr * theta0):
-            return STICK
-        return m
-
-    def settle(m, t, y, piece):
-        """Iterate the boundary decision (clamping p on entering slip); return (mode, switches)."""
-        n = 0
-        for _ in range(4):
-            new = decide(m, t, y, piece)
-            if new == m:
-                return m, n
-            m = new
-            n += 1
-            if m != STICK:
-                y[_P] = m * theta0
-        raise RuntimeError(f"mode decision does not settle at t = {t}")
+    def enter(m, t, y, piece):
+        """The mode of the state ``y`` at ``t`` (:func:`friction_mode`), ``p`` clamped to the bound in slip;
+        returns (mode, 1 if it differs from ``m`` else 0)."""
+        new = friction_mode(y[_P], y[_OM], float(torque(t, y, piece)), K, theta0)
+        if new != STICK:
+            y[_P] = new * theta0
+        return new, int(new != m)
 
     y = np.zeros(_N)
     y[_PSI] = psi_start
@@ -254,8 +278,8 @@ def simulate_closed_loop(params, mode, Kc, tau, gamma, v_c, psi0, amplitude, ris
     nfev = n_steps = 0
     for ta, tb, piece in traj.segments(t_stop):
         t = ta
-        m, extra = settle(m, t, y, piece)
-        switches += extra
+        m, changed = enter(m, t, y, piece)
+        switches += changed
         seg_switches = 0
         while True:
             rhs, jac, events = system(m, piece)
@@ -271,14 +295,13 @@ def simulate_closed_loop(params, mode, Kc, tau, gamma, v_c, psi0, amplitude, ris
             if sol.status == 0:
                 break
             fired = next(i for i, te in enumerate(sol.t_events) if te.size)
-            m = events[fired][1]
-            if m == STICK:
-                y[_OM] = 0.0
+            if events[fired][1] == STICK:
+                y[_OM] = 0.0  # the velocity zero located in slip
             else:
-                y[_P] = m * theta0
-            m, extra = settle(m, t_end, y, piece)
-            switches += 1 + extra
-            seg_switches += 1 + extra
+                y[_P] = events[fired][1] * theta0  # the bound located in stick (root to rtol)
+            m, changed = enter(m, t_end, y, piece)
+            switches += changed
+            seg_switches += 1
             if seg_switches > MAX_SWITCHES_PER_SEGMENT:
                 raise RuntimeError(f"more than {MAX_SWITCHES_PER_SEGMENT} switches in [{ta}, {tb}]")
             t = t_end

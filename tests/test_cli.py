@@ -66,8 +66,8 @@ def test_failed_run_writes_partial_csv_and_exits_1(fmu_dir, tmp_path):
     out = tmp_path / "fail.csv"
     run = ballscrew("run", "--set", "controller.Kc=1e306", "--stop-time", "0.1", "--out", str(out), *_fmus(fmu_dir))
     assert run.returncode == 1
-    assert "plant: fmi2DoStep failed at t = 0.0002 s" in run.stderr
-    assert out.read_text().splitlines()[-1].startswith("# run stopped: plant: fmi2DoStep failed")
+    assert "controller: fmi2DoStep failed at t = 0.0001 s" in run.stderr
+    assert out.read_text().splitlines()[-1].startswith("# run stopped: controller: fmi2DoStep failed")
 
 
 def test_build_command(tmp_path):

@@ -32,8 +32,9 @@ def test_bundles_only_the_controller_and_what_it_imports(controller_fmu):
     modules = set(bundled_modules(controller_fmu))
     assert {"fmu_build/slaves/controller.py", "fmu_build/slaves/pythonfmu_fixes.py", "model/control.py",
             "model/trajectories.py", "model/params.py", "model/checks.py"} <= modules
-    for other in ("fmu_build/slaves/plant.py", "fmu_build/slaves/passthrough.py", "model/plant.py",
-                  "model/linear.py"):
+    # model/linear.py comes along with model/params.py, whose limit on the stick-mode rate is the
+    # closed-form solver's range (linear.MAX_RATE); the plant's stepper itself stays out.
+    for other in ("fmu_build/slaves/plant.py", "fmu_build/slaves/passthrough.py", "model/plant.py"):
         assert other not in modules, f"the controller FMU bundles {other}"
 
 

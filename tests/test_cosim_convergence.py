@@ -12,8 +12,10 @@ deviation from the continuous loop should vanish at first order in ``h``:
     (with the exact design model the Eq. 14 feedforward inverts the stick dynamics exactly, so the
     continuous loop's error is identically 0 and the reference's w's never move).
 (b) Jacobi: the Gauss-Seidel / Jacobi difference also vanishes at order ~1 (same limit).
-(c) 400 nm (breaks away): the observed order is only reported (stick/slip events make it irregular;
-    a switch-time shift of O(h) moves whole slip bursts); ``D`` must decrease coarse -> fine.
+(c) 400 nm (breaks away): the observed order is irregular (about 0.14: a switch-time shift of O(h)
+    moves whole slip bursts), so ``D(h)`` and the co-simulation's switch count are held to what they
+    measure today (:data:`BREAKAWAY_MEASURED`: ``D`` within 20 %, the counts exactly), to be tightened
+    as the accuracy improves; ``D`` must also decrease coarse -> fine.
 (d) The FMU loop equals ``cosim.direct.run_direct`` (same algorithm on the model classes) to 1e-12.
 
 Run with ``-s`` to see the tables; the values are also recorded with ``record_property``.
@@ -30,29 +32,47 @@ from ballscrew_cosim.cosim.fmu import FmuFile
 from ballscrew_cosim.cosim.scenario import Scenario, run_scenario
 from ballscrew_cosim.model.control import ControllerParams, FFCoefficients, model_coefficients
 from ballscrew_cosim.model.params import preset
-from tests.reference_closed_loop import simulate_closed_loop
+from ballscrew_cosim.model.system import ADAPTATION_RATES
+from tests.reference_closed_loop import adaptation_gains, eq14_micro, simulate_closed_loop
 
 DESIGN = preset("dual-mode")
 H_LIST = (1e-3, 3e-4, 1e-4, 3e-5)
-STOP = 2.5
+#: [s] the 2 s move and 0.4 s of hold; k*h equals 2.4 exactly in floating point for every h of H_LIST
+#: (2.5 is not a multiple of 3e-4 or 3e-5), so every step of every run is h.
+STOP = 2.4
 RISE, BLEND = 1.0, 0.02
-_GAINS = ControllerParams()  # the controller's gains in every scenario (PI+AFF: with the gains() below)
-KC, TAU, V_C = _GAINS.Kc, _GAINS.tau, _GAINS.v_c
+#: The paper's PI gains Kc [N.m/rad], tau [rad.s/(N.m)] and v_c [1] (Eq. 6-9), which every scenario
+#: here runs with (the controller FMU's defaults: test_reference_inputs_are_the_projects checks that).
+KC, TAU, V_C = 125.0, 0.05, 1.0
+#: The multiplier of the adaptation-gain rule for dual-mode, 10**-0.5 (chosen by the paper's rate sweep,
+#: README "Reproducing the paper"; the project's value is ADAPTATION_RATES["dual-mode"], checked below).
+RATE = 10 ** -0.5
 SMALL, LARGE = 25e-9, 400e-9
 DEGRADED = {"Kr": 0.7, "Br": 1.3, "J": 1.2}  # plant_scale of the off-design adaptation case
 
-#: D(3e-5)/amplitude bound for the 25 nm cases. Measured: 1.33e-5 (aff), 1.25e-5 (aff, degraded
-#: plant) and 4.7e-6 (pi); the first-order constant D/(h*amplitude) is 0.443, 0.418 and 0.157 /s,
-#: constant to 0.5 % over the four steps, so the bound is ~4x (aff) and ~10x (pi) the measured
-#: value, i.e. it allows for the constant, not for a change of order. It is far below
-#: anything a wrong coupling would give: the PI loop's own tracking error is 0.57*amplitude and the
-#: AFF error at h = 1e-3 is already 4.4e-4*amplitude.
+#: Measured on 2026-12-12 with ``.venv/bin/python -m pytest -s tests/test_cosim_convergence.py``
+#: (the tables it prints): D(3e-5)/amplitude of the 25 nm cases is 1.66e-5 (aff), 1.57e-5 (aff,
+#: degraded plant) and 4.72e-6 (pi); the first-order constant D/(h*amplitude) is 0.554, 0.524 and
+#: 0.157 /s, constant to 0.5 % over the four steps. The bound is 3x (aff) and 10x (pi) the measured
+#: value, i.e. it allows for the constant, not for a change of order. It is far below anything a
+#: wrong coupling would give: the PI loop's own tracking error is 0.57*amplitude and the AFF error at
+#: h = 1e-3 is already 5.5e-4*amplitude (the same run's D(1e-3)).
 D_FINEST_REL_BOUND = 5e-5
+#: The 400 nm PI+AFF case, measured on 2026-12-12 with ``.venv/bin/python -m pytest -s
+#: tests/test_cosim_convergence.py -k breakaway`` (its table): h -> (D(h)/amplitude, stick/slip switches
+#: of the co-simulation at the communication points). The monolithic reference switches 24 times
+#: (total and at the points of every grid). Asserted: D within BREAKAWAY_D_TOLERANCE of these
+#: values, the switch counts exactly.
+BREAKAWAY_MEASURED = {1e-3: (0.31095, 16), 3e-4: (0.23599, 20), 1e-4: (0.19414, 20), 3e-5: (0.19171, 22)}
+BREAKAWAY_REFERENCE_SWITCHES = 24
+BREAKAWAY_D_TOLERANCE = 0.2
 
 
 def _grid(h: float, stop: float = STOP) -> np.ndarray:
-    """The master's communication points ``0.0 + k*h``."""
-    return np.arange(round(stop / h) + 1) * h
+    """The master's communication points ``0.0 + k*h`` (``stop`` a multiple of ``h``)."""
+    n = round(stop / h)
+    assert n * h == stop, (stop, h)
+    return np.arange(n + 1) * h
 
 
 def _order(hs, ds) -> tuple[float, np.ndarray]:
@@ -118,11 +138,11 @@ def reference():
         if key not in cache:
             plant = DESIGN.scaled(**(plant_scale or {}))  # the controller keeps the design values
             grids = [_grid(h) for h in H_LIST]
-            gamma = Scenario(amplitude=amplitude).gains() if controller == "aff" else (0.0,) * 4
+            design = DESIGN.as_dict()  # Eq. 14 and the gain rule from the reference's own formulas
+            gamma = adaptation_gains(design, amplitude, RATE) if controller == "aff" else (0.0,) * 4
             t0 = time.perf_counter()
-            res = simulate_closed_loop(plant.as_dict(), controller, KC, TAU, gamma, V_C,
-                                       model_coefficients(DESIGN, FFCoefficients.MICRO), amplitude,
-                                       RISE, BLEND, np.concatenate(grids), rtol=rtol)
+            res = simulate_closed_loop(plant.as_dict(), controller, KC, TAU, gamma, V_C, eq14_micro(design),
+                                       amplitude, RISE, BLEND, np.concatenate(grids), rtol=rtol)
             elapsed = time.perf_counter() - t0
             print(f"\n  reference {controller} {amplitude * 1e9:g} nm rtol={rtol:g} {plant_scale or ''}: "
                   f"{res['n_steps']} Radau "
@@ -135,6 +155,21 @@ def reference():
         return cache[key]
 
     return run
+
+
+def test_reference_inputs_are_the_projects():
+    """The reference's Eq. 14 values, gain rule and PI gains (written out from the paper's formulas in
+    tests/reference_closed_loop.py) are what the co-simulated controller runs with."""
+    assert RATE == ADAPTATION_RATES["dual-mode"]
+    for amplitude in (SMALL, LARGE):
+        ours = adaptation_gains(DESIGN.as_dict(), amplitude, RATE)
+        theirs = Scenario(preset="dual-mode", amplitude=amplitude).gains()
+        np.testing.assert_allclose(ours, theirs, rtol=1e-15, atol=0.0)
+    np.testing.assert_allclose(eq14_micro(DESIGN.as_dict()), model_coefficients(DESIGN, FFCoefficients.MICRO),
+                               rtol=1e-15, atol=0.0)
+    defaults = ControllerParams()  # the scenarios set no Kc, tau, v_c: the FMU runs with these defaults
+    assert (KC, TAU, V_C) == (defaults.Kc, defaults.tau, defaults.v_c)
+    assert not any(k.split(".")[1] in ("Kc", "tau", "v_c") for k in Scenario(preset="dual-mode").start_values())
 
 
 def _distance(rows: np.ndarray, ref: dict) -> float:
@@ -230,22 +265,26 @@ def _switch_times(t: np.ndarray, sticking: np.ndarray) -> np.ndarray:
     return t[1:][np.diff(s) != 0.0]
 
 
-def test_breakaway_case_is_reported(cosim, reference, record_property):
+def test_breakaway_case_against_the_measured_accuracy(cosim, reference, record_property):
     refs = reference("aff", LARGE)
-    ds = []
-    lines = []
+    ds, counts, lines = [], [], []
     for h in H_LIST:
         rows, ref = cosim("aff", LARGE, h), refs[h]
         ds.append(_distance(rows, ref))
         sw_c, sw_r = _switch_times(rows["time"], rows["sticking"]), _switch_times(ref["time"], ref["sticking"])
-        assert sw_c.size > 0 and sw_r.size > 0 and ref["total_switches"] > 0
+        counts.append(int(sw_c.size))
+        assert ref["total_switches"] == sw_r.size == BREAKAWAY_REFERENCE_SWITCHES
         shift = float(np.max(np.abs(sw_c - sw_r))) if sw_c.size == sw_r.size else float("nan")
         lines.append(f"    h={h:g}: switches co-sim {sw_c.size}, reference {sw_r.size}, "
                      f"max switch-time shift {shift:.4g} s")
         record_property(f"400 nm switches h={h:g}", [int(sw_c.size), int(sw_r.size), shift])
-    fit, successive = _report(record_property, "GS vs reference, aff, 400 nm (reported only)", H_LIST, ds, LARGE)
+    fit, successive = _report(record_property, "GS vs reference, aff, 400 nm", H_LIST, ds, LARGE)
     print("\n".join(lines))
     assert ds[-1] < ds[0]
+    for h, d, count in zip(H_LIST, ds, counts):
+        measured_d, measured_count = BREAKAWAY_MEASURED[h]
+        assert abs(d / LARGE - measured_d) <= BREAKAWAY_D_TOLERANCE * measured_d, (h, d / LARGE, measured_d)
+        assert count == measured_count, (h, count, measured_count)
 
 
 # -- (d) FMU loop == direct loop ---------------------------------------------------------------------------

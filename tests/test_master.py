@@ -58,13 +58,15 @@ def test_failure_mid_run_keeps_results_and_names_fmu_call_time(plant_file, contr
     rows, result = run_scenario(Scenario(stop_time=1.0, step=1e-4, overrides={"controller.Kc": 1e306}),
                                 plant_file, controller_file)
     assert not result.completed
-    assert result.error.startswith("plant: fmi2DoStep failed at t = 0.0002 s (status discard)")
-    assert "torque = -inf is not finite" in result.error
-    assert len(rows) == result.steps + 1 == 3 and np.all(np.isfinite(rows["x"]))
+    # Kc*e overflows once the plant has been driven to a huge angle: the controller refuses its own
+    # step (the torque it would output is -inf) before the plant ever receives a non-finite input
+    assert result.error.startswith("controller: fmi2DoStep failed at t = 0.0001 s (status discard)")
+    assert "torque = -inf" in result.error
+    assert len(rows) == result.steps + 1 == 2 and np.all(np.isfinite(rows["x"]))
     path = tmp_path / "partial.csv"
     write_csv(rows, path, f"run stopped: {result.error}")
     lines = path.read_text().splitlines()
-    assert lines[-1].startswith("# run stopped: plant: fmi2DoStep failed") and len(lines) == 1 + 3 + 1
+    assert lines[-1].startswith("# run stopped: controller: fmi2DoStep failed") and len(lines) == 1 + 2 + 1
     back = read_csv(path)
     assert np.array_equal(back["x"], rows["x"])
 
@@ -72,7 +74,7 @@ def test_failure_mid_run_keeps_results_and_names_fmu_call_time(plant_file, contr
 def test_unknown_controller_or_profile_refused_naming_the_known_ones():
     with pytest.raises(ValueError, match=r"controller 'lqr' is unknown \(known: pi, ff, aff\)"):
         Scenario(controller="lqr").start_values()
-    with pytest.raises(ValueError, match=r"profile 'step' is unknown \(known: rise-return, quintic, sine\)"):
+    with pytest.raises(ValueError, match=r"profile 'step' is unknown \(known: rise-return, quintic, sine, rise-hold-return\)"):
         Scenario(profile="step").start_values()
 
 

@@ -7,7 +7,11 @@ the 1e-4 s report): the same adaptation rate, first diverging rate and re-tuned 
 PI normalized RMS errors within 1 %; PI+AFF at 400 nm 4.2 % vs 3.75 %; PI+FF overshoot at 400 nm
 7.3 % vs 7.5 %; table1 R1 = 0.21 vs 0.22 and R3 = 0.89 vs 0.91. (table1's high-gain runs, Kc >= 1000
 and PI+FF with Kc = 1800, exceed the sampled loop's slip-mode stability bound Kc < 2B/h = 400 N.m/rad
-at this step and diverge; nothing below depends on them.)
+at this step and diverge.) The table1 fixture runs the rate sweep over :data:`TABLE1_RATES` and the
+re-tuning over :data:`TABLE1_RETUNE_KC` only, not the full grids of ``cosim.paper`` (26 + 7 runs, about
+27 s): the full grids and the rules on them are exercised by the dual-mode fixture, and the rules on
+synthetic data by ``test_rate_rule_and_divergence``; the subsets keep every run the table1 verdicts
+and rate depend on (the chosen rate 1.0, the first diverging rate, the best non-diverging Kc).
 
 Exactly the claims the 1e-4 s report finds reproduced hold here (:data:`HOLDS`), the others do not
 (the judge itself is tested on both sides of every threshold in test_paper_judge.py); for the dual-mode
@@ -22,7 +26,10 @@ import numpy as np
 import pytest
 
 from ballscrew_cosim.cosim import paper
+from ballscrew_cosim.cosim.paper import runs as paper_runs
 from ballscrew_cosim.cosim.scenario import COLUMNS
+from ballscrew_cosim.model.params import preset
+from ballscrew_cosim.model.trajectories import make_profile
 
 STEP = 5e-4
 #: Claims that the 1e-4 s report finds reproduced, per preset.
@@ -35,6 +42,12 @@ DUAL_MODE_1E4 = {
     (3, "nrms_aff_400"): (0.0375, 0.25),
     (2, "overshoot_ff_400"): (0.0749, 0.15),
 }
+
+#: The table1 fixture's subsets of paper.RATES and paper.RETUNE_KC (see the module docstring): the rates
+#: from 10**-0.5 to 10**2 (the report's rate 1 and first diverging rate 31.6 with a half-decade on each
+#: side) and the Kc below the diverging ones (>= 1000 at this step).
+TABLE1_RATES = tuple(10.0 ** (k / 2) for k in range(-1, 5))
+TABLE1_RETUNE_KC = (125.0, 250.0, 500.0)
 
 pytestmark = pytest.mark.slow
 
@@ -49,7 +62,10 @@ def dual_mode(tmp_path_factory, plant_file, controller_file):
 @pytest.fixture(scope="module")
 def table1(tmp_path_factory, plant_file, controller_file):
     out = tmp_path_factory.mktemp("paper_table1")
-    return paper.reproduce(["table1"], out, STEP, plant=plant_file, controller=controller_file, write=False)
+    with pytest.MonkeyPatch.context() as patch:  # the grids run_preset reads (see the module docstring)
+        patch.setattr(paper_runs, "RATES", TABLE1_RATES)
+        patch.setattr(paper_runs, "RETUNE_KC", TABLE1_RETUNE_KC)
+        return paper.reproduce(["table1"], out, STEP, plant=plant_file, controller=controller_file, write=False)
 
 
 def _claims(result, name):
@@ -109,9 +125,46 @@ def test_dual_mode_claims_and_numbers(dual_mode):
     assert m["ff_25"].nrms < 0.5 * paper.EQUAL_FLOOR and m["aff_25"].nrms < 0.5 * paper.EQUAL_FLOOR
     # the PI in stick peaks near Kc/(Kc + Kr(1+A)) of the reference
     assert m["pi_25"].peak == pytest.approx(125 / (125 + 168), abs=0.03)
-    # PI+AFF beats the same PI at 400 nm by far, and the adaptation moved w
+    # PI+AFF beats the same PI at 400 nm by far
     assert m["aff_400"].nrms < 0.3 * m["pi125_400"].nrms
-    assert m["aff_400"].final_w != m["ff_25"].final_w
+
+
+def _adapted_w(run) -> np.ndarray:
+    """w0..w3 after every step by the documented rule, recomputed from the run's full-resolution rows:
+    ``psi += h*Gamma*phi(t+h)*e(t+h)`` (backward rectangle, ``model/control.py``) from the Eq. 14 micro
+    values of the design model, with ``e`` the recorded angle error, ``theta_d`` the recorded reference
+    over the lead and ``theta_d'``, ``theta_d''`` of the trajectory at the step's end ``t + h`` (as
+    the controller evaluates it: the previous point plus the step)."""
+    scenario, rows = run.scenario, run.rows
+    design = preset(scenario.preset)
+    gamma = np.array([scenario.overrides[f"controller.gamma{i}"] for i in range(4)])
+    psi = np.array([design.Kr * (1.0 + design.A), design.B + design.Br, design.J, 0.0])  # Eq. 14, micro
+    profile = make_profile(scenario.profile, scenario.amplitude, scenario.time_scale)
+    out = np.empty((len(rows), 4))
+    out[0] = psi
+    for k in range(1, len(rows)):
+        h = STEP  # the step size the master passes to fmi2DoStep
+        _, v, a = profile.evaluate(rows["time"][k - 1] + h)
+        phi = np.array([rows["x_ref"][k] / design.lead, v / design.lead, a / design.lead, 1.0])  # v_c = 1
+        psi = psi + h * gamma * phi * rows["theta_error"][k]
+        out[k] = psi
+    return out
+
+
+def test_final_w_is_what_the_adaptation_law_gives(dual_mode):
+    """The PI+AFF runs' w (every step and the reported final_w) against the law recomputed from the
+    recorded error and reference; the adaptation moved w by far more than the tolerance."""
+    (pre,) = dual_mode.presets
+    for key in ("aff_400", "aff_Kr70_400"):
+        run = pre.runs[key]
+        expected = _adapted_w(run)
+        got = np.column_stack([run.rows[f"w{i}"] for i in range(4)])
+        moved = np.max(np.abs(expected - expected[0]), axis=0)
+        # the same sums of 8000 increments in another association (numpy arrays): rounding only
+        tol = 1e-9 * (np.abs(expected[0]) + moved)
+        assert np.all(np.abs(got - expected) <= tol), (key, np.max(np.abs(got - expected), axis=0), tol)
+        np.testing.assert_array_equal(run.metrics.final_w, got[-1])
+        assert np.all(moved > 1e3 * tol), (key, moved, tol)
 
 
 def test_table1_claims(table1):
@@ -119,7 +172,8 @@ def test_table1_claims(table1):
     assert sorted(claims) == [1, 2, 3, 4]
     assert {n for n, c in claims.items() if c.holds} == HOLDS["table1"], {n: c.numbers for n, c in claims.items()}
     (pre,) = table1.presets
-    assert pre.rate == 1.0
+    assert pre.rate == 1.0 and pre.rate_divergent == pytest.approx(10 ** 1.5)
+    assert pre.kc_retuned in TABLE1_RETUNE_KC
 
 
 def test_rate_rule_and_divergence():

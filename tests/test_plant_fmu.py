@@ -207,15 +207,25 @@ def test_many_refusals_do_not_crash_the_host(plant_fmu):
         f = FmuFile({str(plant_fmu)!r})
         inst = initialized(f, "many")
         s = inst.slave
+        # each refused call: fmi2Fatal and its own message (README "Bad input and statuses")
+        calls = (("fmi2SetReal", lambda: s.setReal([inst.vr("J")], [1.0]),
+                  "J is a fixed parameter and cannot be set after initialization (attempted value 1.0)"),
+                 ("fmi2GetReal", lambda: s.getReal([9999]),
+                  "value reference 9999 is unknown (BallScrewPlant has value references 0..15)"),
+                 ("fmi2SetFMUstate", lambda: s.setFMUstate(s.deSerializeFMUstate(b"garbage")),
+                  "FMU state refused: "))
         for k in range(60):
-            for call in (lambda: s.setReal([inst.vr("J")], [1.0]), lambda: s.getReal([9999]),
-                         lambda: s.setFMUstate(s.deSerializeFMUstate(b"garbage"))):
+            for function, call, message in calls:
                 try:
                     call()
-                except FMICallException:
-                    pass
+                except FMICallException as exc:
+                    assert str(exc) == f"{{function}} failed with status 4 (fatal).", str(exc)
+                    text = inst.last_message()
+                    assert text == message if not message.endswith(": ") else text.startswith(message), text
+                else:
+                    raise AssertionError(f"{{function}} was not refused")
             s.doStep(k * 1e-3, 1e-3)
-        assert "value reference 9999 is unknown" in inst.log[-1].message or "refused" in inst.log[-1].message
+        assert s.getReal([inst.vr("J")]) == [2.5e-4]  # the refused value was not applied
         s.terminate(); inst.free(); f.close()
         print("survived")
     """)

@@ -10,12 +10,20 @@
 
 Profiles, with ``T`` the period chosen per ``h`` (table ``HORIZONS``):
 
-* ``stick``: sine of amplitude 0.5 x the static breakaway torque ``Kr*(1+A)*theta0``;
 * ``sine`` / ``triangle``: amplitude 2.5 x the *dynamic* breakaway torque at ``w = 2*pi/T``,
   ``theta0*|K - J*w**2 + i*(B + Br)*w|``, the amplitude at which the steady stick response reaches
   ``|p| = theta0``. For slow torques this is the static breakaway torque; for fast ones the
   microdynamic damping dominates (Table 1: 2.5 x static breakaway moves ``p`` by less than 5e-10 rad
   within 15 ms), and an amplitude of 2-3 x the static value would never leave stick.
+
+A stick-only profile (0.5 x the breakaway torque; 6 cases, 14 s) is no longer run here: what it
+checked is covered elsewhere. The stick mode's solution over a held step is the transition matrix
+that ``tests/test_linear.py`` checks against 400-digit mpmath exponentials for both presets' stick
+modes at t = 1e-6 .. 1 s (``*-stick-t*`` cases, 1e-11 relative); the stepper's stick stretches (the
+fast path without a possible switch, and the decision that none occurs) run in every case below,
+which start at rest in stick and stick between the slip bursts; staying in stick under a torque
+below breakaway is checked on the boundary against Radau in ``tests/test_stepper_boundary.py`` and
+for random states by the invariants of ``tests/test_stepper_invariants.py``.
 
 Sample ``k`` of the stepper is its state after ``k`` steps, with the boundary mode decision made
 for the torque of the following step (``Plant.settle``), which is how the references define the
@@ -32,7 +40,8 @@ from tests.reference_hybrid import simulate
 from tests.data import plant_cases
 
 # Tolerances: a stated margin of about 20x above the worst case measured over the 18 reference cases
-# (theta 5.0e-11 of max |theta| in table1/stick/1e-5, p 6.6e-13 of theta0, omega 1.5e-11 of
+# of the earlier version of this file, which also ran the stick profile (theta 5.0e-11 of max |theta|
+# in table1/stick/1e-5, p 6.6e-13 of theta0, omega 1.5e-11 of
 # max(|omega|, theta0/h), friction 4.7e-9 of max |friction|; flags and switch counts equal everywhere;
 # 2026-12-12). The shared cases: theta 7.5e-13 and 2.9e-12.
 THETA_TOL = 1e-9  # x max |theta_ref|
@@ -57,8 +66,6 @@ def _dynamic_breakaway(P: PlantParams, period: float) -> float:
 def _torque(profile: str, P: PlantParams, h: float) -> np.ndarray:
     n, period = HORIZONS[h]
     phase = np.arange(n) * h / period
-    if profile == "stick":
-        return 0.5 * P.breakaway_torque * np.sin(2.0 * np.pi * phase)
     amplitude = 2.5 * _dynamic_breakaway(P, period)
     if profile == "sine":
         return amplitude * np.sin(2.0 * np.pi * phase)
@@ -84,20 +91,17 @@ def _run_stepper(P: PlantParams, torque, h: float) -> dict[str, np.ndarray]:
 
 
 @pytest.mark.parametrize("h", list(HORIZONS), ids=lambda h: f"h{h:g}")
-@pytest.mark.parametrize("profile", ["stick", "sine", "triangle"])
+@pytest.mark.parametrize("profile", ["sine", "triangle"])
 @pytest.mark.parametrize("preset", list(PRESETS))
 def test_matches_radau_reference(preset, profile, h):
     """theta, p, omega and the friction torque within the tolerances above, the stick/slip flags equal
-    at every sample and the switch counts equal; the reference must show no switch for the
-    ``stick`` profile and >= 2 switches for the others (so the comparison covers switching)."""
+    at every sample and the switch counts equal; the reference must show >= 2 switches (so the
+    comparison covers switching)."""
     P = PRESETS[preset]
     torque = _torque(profile, P, h)
     ref = simulate(P.as_dict(), torque, h, rtol=REFERENCE_RTOL, atol_scale=REFERENCE_ATOL_SCALE)
     switches = ref["switches"][-1]
-    if profile == "stick":
-        assert switches == 0, f"the stick profile switched {switches} times in the reference"
-    else:
-        assert switches >= 2, f"the {profile} profile switched only {switches} times in the reference"
+    assert switches >= 2, f"the {profile} profile switched only {switches} times in the reference"
     got = _run_stepper(P, torque, h)
 
     theta_err = np.max(np.abs(got["theta"] - ref["theta"]))

@@ -7,7 +7,7 @@ import math
 import pytest
 
 from ballscrew_cosim.cosim.scenario import Scenario, metrics, run_scenario
-from ballscrew_cosim.cosim.sweep import Range, local_cluster, read_rows, run_sweep, samples, write_rows
+from ballscrew_cosim.cosim.sweep import METRICS, Range, local_cluster, read_rows, run_sweep, samples, write_rows
 
 RANGES = [Range("Kr", 0.7, 1.3), Range("theta0", 0.7, 1.3), Range("Br", 0.7, 1.3)]
 BASE = Scenario(stop_time=0.3, step=2e-4)
@@ -57,8 +57,10 @@ def test_failed_samples_are_rows_with_their_error(fmus, two_worker_client):
     rows = run_sweep(failing, ["aff"], RANGES[:1], 3, 0, fmus, client=two_worker_client)
     assert len(rows) == 3
     for r in rows:
-        assert r["error"].startswith("plant: fmi2DoStep failed at t = ") and "torque" in r["error"]
-        assert not math.isnan(r["rms_error"])  # the metrics of the rows recorded before the failure
+        assert r["error"].startswith("controller: fmi2DoStep failed at t = ") and "torque = -inf" in r["error"]
+        # no metrics for a failed run (issue 11): those of the rows before the failure describe a
+        # shorter run, and a failure at the first step gave an RMS error of 0.0
+        assert all(math.isnan(r[m]) for m in METRICS)
 
 
 def test_grid_and_bad_ranges():

@@ -5,18 +5,23 @@ from pathlib import Path
 
 from ...model.params import PRESETS, preset as get_preset
 
-from ..argtypes import positive
+from ..argtypes import output_path, positive, refused
+from ..atomic import check_folder
+from ..scenario import check_memory
 from .report import claim_numbers
-from .runs import DIST, reproduce, total_steps
+from .runs import DIST, reproduce, runs_per_preset, total_steps
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--preset", action="append", choices=list(PRESETS), default=None,
                         help="preset to reproduce (repeatable; default: table1 and dual-mode)")
-    parser.add_argument("--out", type=Path, default=Path("results/paper"), help="output folder (default results/paper)")
+    parser.add_argument("--out", type=output_path, default=Path("results/paper"),
+                        help="output folder (default results/paper)")
     parser.add_argument("--step", type=positive, default=1e-4, help="communication step [s] (default 1e-4)")
     parser.add_argument("--plant", type=Path, default=DIST / "BallScrewPlant.fmu")
     parser.add_argument("--controller-fmu", type=Path, default=DIST / "BallScrewController.fmu")
+    parser.add_argument("--readings", action="store_true",
+                        help="the readings study of issue 14 instead (readings.md, readings.csv in --out)")
 
 
 def command(args) -> int:
@@ -24,9 +29,17 @@ def command(args) -> int:
 
     from ..artifacts import load_fmu  # refuses missing, corrupted or stale FMUs (not the build in the manifest)
 
+    with refused():  # before the runs (about 70 s): a bad folder used to fail after all of them
+        check_folder(args.out, "--out")
+    if args.readings:
+        from . import readings_report
+
+        return readings_report.command(args)
     presets = list(dict.fromkeys(args.preset or ["table1", "dual-mode"]))
     for name in presets:
         get_preset(name)
+    with refused():
+        check_memory(total_steps(presets, args.step) + len(presets) * runs_per_preset(), f"--step {args.step:g}")
     with load_fmu(args.plant, "plant") as plant, load_fmu(args.controller_fmu, "controller") as controller:
         with progress_bar(total_steps(presets, args.step), "paper") as advance:
             paper = reproduce(presets, args.out, args.step, advance, plant=plant, controller=controller)

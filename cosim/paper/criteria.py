@@ -175,8 +175,8 @@ def run_metrics(rows: np.ndarray, amplitude: float, error: str | None) -> RunMet
         stick, switches = 0.0, 0
     t, x, xr = rows["time"], rows["x"], rows["x_ref"]
     level = 0.9 * float(np.max(xr)) if len(rows) else math.inf
-    rise = _first_time(t, x, level)
-    rise_ref = _first_time(t, xr, level)
+    rise = first_time(t, x, level)
+    rise_ref = first_time(t, xr, level)
     overshoot = (float(np.max(x)) - float(np.max(xr))) / amp if len(rows) else math.nan
     peak = float(np.max(x)) / amp if len(rows) else math.nan
     diverged = error is not None or not finite or not (mx <= DIVERGENCE_FACTOR * amp)
@@ -185,7 +185,7 @@ def run_metrics(rows: np.ndarray, amplitude: float, error: str | None) -> RunMet
                       overshoot, peak, stick, switches, error is None, diverged, final_w)
 
 
-def _first_time(t: np.ndarray, y: np.ndarray, level: float) -> float | None:
+def first_time(t: np.ndarray, y: np.ndarray, level: float) -> float | None:
     """First time ``y >= level``, linearly interpolated between samples; ``None`` if never."""
     hit = np.flatnonzero(y >= level)
     if not len(hit):

@@ -15,6 +15,8 @@ def draw_figures(p: PresetResult, out: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ..plots import save_png
+
     paths = []
     name = p.preset
     r = p.runs
@@ -22,8 +24,7 @@ def draw_figures(p: PresetResult, out: Path) -> list[Path]:
     def save(fig, stem: str) -> None:
         path = out / f"{stem}_{name}.png"
         fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        save_png(fig, path, dpi=110)
         paths.append(path)
 
     # Figures 4 and 5: responses.

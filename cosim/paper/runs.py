@@ -11,6 +11,7 @@ import numpy as np
 from ...model.params import preset as get_preset
 from ...model.system import adaptation_gains
 
+from ..atomic import replacing
 from ..fmu import FmuFile
 from ..scenario import Scenario, run_scenario, write_csv
 from .criteria import (AMPLITUDES, CSV_SPACING, KC_FF_400, KC_PAPER, NM, POOR, POOR_FACTOR, RATES, RETUNE_KC,
@@ -145,7 +146,8 @@ def reproduce(presets: list[str], out: Path, step: float = 1e-4, progress: Calla
         for p in results:
             _write_csvs(p, out, step)
             p.figures = draw_figures(p, out)
-        report.write_text(render_report(paper))
+        with replacing(report) as temporary:
+            temporary.write_text(render_report(paper))
     return paper
 
 

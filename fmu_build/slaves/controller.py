@@ -5,6 +5,9 @@ current communication point and the current inputs (direct feedthrough, declared
 """
 from __future__ import annotations
 
+import copy
+from typing import Any, Mapping
+
 from pythonfmu import Boolean, Integer, Real
 from pythonfmu.default_experiment import DefaultExperiment
 
@@ -21,6 +24,17 @@ _MODEL_NAMES = ("J", "B", "Br", "Kr", "A")
 _GAMMA_UNITS = ("N.m/(rad3.s)", "N.m.s/rad3", "N.m.s3/rad3", "N.m/(rad.s)")
 _W_UNITS = ("N.m/rad", "N.m.s/rad", "N.m.s2/rad", "N.m")
 _REF_INPUTS = ("theta_ref_in", "dtheta_ref_in", "ddtheta_ref_in")
+
+
+def _controller_params(v: Mapping[str, Any]) -> ControllerParams:
+    """The gains of Eq. 6-10 from the variable values ``v`` (``ValueError`` naming a bad one)."""
+    return ControllerParams(v["mode"], v["Kc"], v["tau"], tuple(v[f"gamma{i}"] for i in range(4)), v["v_c"])
+
+
+def _reference_at(profile, lead: float, t: float) -> Reference:
+    """The reference angle and its derivatives at ``t`` [s]: the nut trajectory over ``lead``."""
+    x, v, a = profile.evaluate(t)
+    return Reference(x / lead, v / lead, a / lead)
 
 
 def _model_check(name: str):
@@ -127,67 +141,68 @@ class BallScrewControllerSlave(ModelSlave):
         integral, psi = self.controller.state
         return [integral, list(psi)]
 
-    @controller_state.setter
-    def controller_state(self, value: list) -> None:
-        integral, psi = value
-        self.controller.state = ControllerState(integral, tuple(psi))
-
     def reference(self) -> Reference:
         if self.external_reference:
             return Reference(self.theta_ref_in, self.dtheta_ref_in, self.ddtheta_ref_in)
         return self._ref
 
-    def _reference_at(self, t: float) -> Reference:
-        x, v, a = self.profile.evaluate(t)
-        return Reference(x / self.lead, v / self.lead, a / self.lead)
-
     # -- hooks of the framework ------------------------------------------------------------------------
     def _initialize(self) -> None:
-        self._build()
+        self.__dict__.update(self._built(self.__dict__, self.time))
 
-    def _build(self) -> None:
-        """Profile, controller (from its initial psi) and reference at the current time."""
-        self.profile = make_profile(list(PROFILES)[self.trajectory], self.amplitude, self.time_scale,
-                                    self.blend, self.t_start)
-        model = PlantParams(**{n: getattr(self, f"{n}_model") for n in _MODEL_NAMES}, lead=self.lead)
-        psi0 = (model_coefficients(model, FFCoefficients(self.ff_coefficients)) if self.w_from_model
-                else tuple(getattr(self, f"w{i}_start") for i in range(4)))
-        self.controller = Controller(self._controller_params(), psi0)
-        self._ref = self._reference_at(self.time)
+    @staticmethod
+    def _built(v: Mapping[str, Any], time: float) -> dict[str, Any]:
+        """Profile, controller (from its initial psi) and reference at ``time`` from the variable
+        values ``v``; touches nothing."""
+        profile = make_profile(list(PROFILES)[v["trajectory"]], v["amplitude"], v["time_scale"], v["blend"],
+                               v["t_start"])
+        model = PlantParams(**{n: v[f"{n}_model"] for n in _MODEL_NAMES}, lead=v["lead"])
+        psi0 = (model_coefficients(model, FFCoefficients(v["ff_coefficients"])) if v["w_from_model"]
+                else tuple(v[f"w{i}_start"] for i in range(4)))
+        return {"profile": profile, "controller": Controller(_controller_params(v), psi0),
+                "_ref": _reference_at(profile, v["lead"], time)}
 
-    def _controller_params(self, **overrides) -> ControllerParams:
-        values = {"Kc": self.Kc, "tau": self.tau, **{f"gamma{i}": getattr(self, f"gamma{i}") for i in range(4)}}
-        values.update(overrides)
-        gamma = tuple(values[f"gamma{i}"] for i in range(4))
-        return ControllerParams(self.mode, values["Kc"], values["tau"], gamma, self.v_c)
-
-    def _validate_tunables(self, pending) -> None:
+    def _tuned(self, pending) -> dict:
         for name, value in pending.items():
             self._by_name[name].check(value)
-        self.controller.params = self._controller_params(**pending)
+        tuned = copy.copy(self.controller)  # same state, new gains; the current one is kept for a refused step
+        tuned.params = _controller_params({**self.__dict__, **pending})
+        return {"controller": tuned}
 
-    def _step(self, current_time: float, step_size: float) -> None:
+    def _step(self, current_time: float, step_size: float) -> bool:
         end = current_time + step_size
-        ref_end = self.reference() if self.external_reference else self._reference_at(end)
-        self.controller.advance(ref_end, self.theta, step_size)
-        self._ref = ref_end
+        ref_end = self.reference() if self.external_reference else _reference_at(self.profile, self.lead, end)
+        controller = self.controller
+        before = controller.state
+        controller.advance(ref_end, self.theta, step_size)
+        integral, (w0, w1, w2, w3) = controller.state
+        # The torque output (computed when read) with the held input must be finite too: Kc*e or a
+        # product w_i*phi_i can overflow for finite gains and inputs (e.g. Kc = 1.8e308, e = -10).
+        u = controller.torque(ref_end, self.theta)
+        if (integral - integral) + (w0 - w0) + (w1 - w1) + (w2 - w2) + (w3 - w3) + (u - u) == 0.0:  # all finite
+            self._ref = ref_end
+            return True
+        controller.state = before
+        gains = ", ".join(f"gamma{i} = {g!r}" for i, g in enumerate(controller.params.gamma))
+        return self._refuse(f"step from t = {current_time!r} with h = {step_size!r} refused: the controller state "
+                            f"or its torque is not finite (integral = {integral!r}, w = {[w0, w1, w2, w3]!r}, "
+                            f"torque = {u!r}) for Kc = {controller.params.Kc!r}, tau = {controller.params.tau!r}, "
+                            f"{gains}, v_c = {controller.params.v_c!r}, input theta = {self.theta!r} and reference "
+                            f"{ref_end.theta!r} rad; the state is unchanged")
 
-    def _check_state(self, internal, values):
+    def _check_state(self, internal, values, initialized, time):
         state = internal["controller_state"]
         if not (isinstance(state, list) and len(state) == 2):
-            raise ValueError(f"FMU state refused: controller_state = {state!r} is not [integral, [w0..w3]]")
+            raise ValueError(f"controller_state = {state!r} is not [integral, [w0..w3]]")
         integral, psi = state
         if not (isinstance(psi, list) and len(psi) == 4):
-            raise ValueError(f"FMU state refused: psi = {psi!r} is not a list of 4 numbers")
+            raise ValueError(f"psi = {psi!r} is not a list of 4 numbers")
         for name, value in (("integral", integral), *((f"w{i}", w) for i, w in enumerate(psi))):
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"FMU state refused: {name} = {value!r} is not a number")
+                raise ValueError(f"{name} = {value!r} is not a number")
             finite(name)(value)
-        return {"controller_state": [float(integral), [float(w) for w in psi]]}
-
-    def _restored(self) -> None:
-        """After a state is restored: rebuild profile, controller and reference around its state."""
-        if self.initialized:
-            state = self.controller.state
-            self._build()
-            self.controller.state = state
+        if not initialized:
+            return {}  # the outputs follow the parameters (fmi2Set* before initialization): no controller yet
+        built = self._built(values, time)  # profile, controller and reference around the restored state
+        built["controller"].state = ControllerState(float(integral), tuple(float(w) for w in psi))
+        return built

@@ -71,33 +71,49 @@ class BallScrewPlantSlave(ModelSlave):
         self.plant = Plant(self._params())
         self.state = self.plant.settle(PlantState(self.theta_start, self.omega_start, 0.0, Mode.STICK), self.torque)
 
-    def _validate_tunables(self, pending) -> None:
+    def _tuned(self, pending) -> dict:
         for name, value in pending.items():
             check_value(name, value)
         params = self._params(**pending)
-        if params != self.plant.params:
-            self.plant = Plant(params)
-            # a smaller theta0 takes effect on the next step: settle() clamps p onto the new limit
+        # a smaller theta0 takes effect on the next step: settle() clamps p onto the new limit
+        return {} if params == self.plant.params else {"plant": Plant(params)}
 
-    def _step(self, current_time: float, step_size: float) -> None:
-        self.state = self.plant.advance(self.state, self.torque, step_size)
+    def _step(self, current_time: float, step_size: float) -> bool:
+        try:
+            state = self.plant.advance(self.state, self.torque, step_size)
+        except ArithmeticError as exc:  # an overflow on the way: no finite result either
+            return self._refuse(self._not_finite(f"{type(exc).__name__}: {exc}", current_time, step_size))
+        theta, omega, p, _ = state
+        if (theta - theta) + (omega - omega) + (p - p) == 0.0:  # all finite (x - x is NaN for inf and NaN)
+            self.state = state
+            return True
+        return self._refuse(self._not_finite(f"theta = {theta!r}, omega = {omega!r}, p = {p!r}", current_time,
+                                             step_size))
 
-    def _check_state(self, internal, values):
+    def _not_finite(self, result: str, current_time: float, step_size: float) -> str:
+        """The message of a step whose result is not finite, naming the parameters and the rates of
+        Eq. 2-4 they set (the last line of defence: whatever the parameter limits, no NaN with fmi2OK)."""
+        P = self.plant.params
+        parameters = ", ".join(f"{name} = {getattr(P, name)!r}" for name in ("J", "B", "Br", "Kr", "A", "theta0"))
+        return (f"step from t = {current_time!r} with h = {step_size!r} and torque = {self.torque!r} refused: the "
+                f"result is not finite ({result}) for the parameters {parameters} (rates B/J = {P.B / P.J!r}, "
+                f"(B+Br)/J = {(P.B + P.Br) / P.J!r}, Kr*(1+A)/J = {P.K / P.J!r}); the state is unchanged")
+
+    def _check_state(self, internal, values, initialized, time):
         state = internal["state"]
         if not (isinstance(state, (list, tuple)) and len(state) == 4):
-            raise ValueError(f"FMU state refused: state = {state!r} is not [theta, omega, p, mode]")
+            raise ValueError(f"state = {state!r} is not [theta, omega, p, mode]")
         theta, omega, p, mode = state
         if isinstance(mode, bool) or mode not in (-1, 0, 1):
-            raise ValueError(f"FMU state refused: mode = {mode!r} is not one of -1, 0, 1")
-        for name, value in (("theta", theta), ("omega", omega), ("p", p), ("torque", values["torque"])):
+            raise ValueError(f"mode = {mode!r} is not one of -1, 0, 1")
+        for name, value in (("theta", theta), ("omega", omega), ("p", p)):
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"FMU state refused: {name} = {value!r} is not a number")
+                raise ValueError(f"{name} = {value!r} is not a number")
             finite(name)(value)
-        for name in PARAMETER_NAMES:
-            check_value(name, values[name])
-        params = PlantParams(**{name: values[name] for name in PARAMETER_NAMES})
-        if abs(p) > params.theta0:
-            raise ValueError(f"FMU state refused: |p| = {abs(p)!r} exceeds theta0 = {params.theta0!r}")
-        if params != self.plant.params:
-            self.plant = Plant(params)
-        return {"state": PlantState(float(theta), float(omega), float(p), Mode(mode))}
+        restored = {"state": PlantState(float(theta), float(omega), float(p), Mode(mode))}
+        if initialized:  # the parameters are checked: build the plant they give
+            params = PlantParams(**{name: values[name] for name in PARAMETER_NAMES})
+            if abs(p) > params.theta0:
+                raise ValueError(f"|p| = {abs(p)!r} exceeds theta0 = {params.theta0!r}")
+            restored["plant"] = self.plant if params == self.plant.params else Plant(params)
+        return restored

@@ -1,16 +1,18 @@
 """The life cycle, value access and FMU state of our slaves (:class:`ModelSlave`), on pythonfmu 0.7.
 
-Phases are data: :data:`ALLOWED` gives the calls each phase accepts (after the masks of the Modelica
-Reference FMUs) and :data:`TRANSITIONS` the phase each life-cycle call leads to. The getters, the
-inputs and the FMU state are accepted in every phase.
+Phases are data: :data:`ALLOWED` gives the calls each phase accepts (the FMI 2.0 Co-Simulation state
+machine, after the masks of the Modelica Reference FMUs) and :data:`TRANSITIONS` the phase each
+life-cycle call leads to. The getters, the inputs and the FMU state are accepted in every phase.
 
 Statuses (stock pythonfmu 0.7 cannot return fmi2Error):
-* invalid parameters at ``exitInitializationMode``, a fixed parameter set after initialization, a
-  corrupted or foreign FMU state: a ``ValueError`` naming the variable, the value and the limit, which
-  pythonfmu reports as fmi2Fatal with the message in the log; the instance stays usable;
-* a refused step (non-finite input, step size <= 0, a tunable parameter set to an invalid value,
-  a step outside the stepping phase): the message is logged with status error and ``do_step``
-  returns False, which is fmi2Discard; the state is unchanged.
+* invalid parameters at ``exitInitializationMode``, a fixed parameter set after initialization, an
+  output set, a life-cycle call the phase does not accept, a corrupted, malformed or foreign FMU state:
+  a ``ValueError`` naming the variable, the value and the limit, which pythonfmu reports as fmi2Fatal
+  with the message in the log; the instance stays usable and unchanged;
+* a refused step (non-finite input, step size <= 0, a communication point that is not finite or lies
+  before the FMU's time, a tunable parameter set to an invalid value, a result that is not finite, a
+  step outside the stepping phase): the message is logged with status error and ``do_step`` returns
+  False, which is fmi2Discard; the state (and the parameters) are unchanged.
 Every entry point the binary calls is wrapped by :func:`~.pythonfmu_fixes.entry` (reference balance
 on exceptions, see that module).
 """
@@ -26,20 +28,24 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
-from . import model_description
+from . import model_description, state_format
 from .pythonfmu_fixes import entry, remember_binary
 from .variables import Var, convert
 
-# The life-cycle calls and what each phase accepts: "set_parameter" sets a parameter at once (the
-# outputs follow it, see ``_preview``), "set_tunable" defers a tunable one to the next step (a fixed
-# one is refused). The life-cycle calls are accepted in every phase, as pythonfmu's binary does not
-# order them either (a host that calls them out of order is not refused).
-_LIFE_CYCLE = frozenset({"setup_experiment", "enter_initialization_mode", "exit_initialization_mode", "terminate"})
+# What each phase accepts, after the FMI 2.0 Co-Simulation state machine (section 4.2.4, the masks of
+# the Modelica Reference FMUs): the life-cycle calls, "set_parameter" (a parameter set at once; the
+# outputs follow it, see ``_preview``) and "set_tunable" (a tunable parameter deferred to the next step;
+# a fixed one is refused). One deviation: fmi2Terminate, which only ends the instance, is accepted in
+# every phase (FMI 2.0: only after initialization), as hosts call it to end after a failed call (our
+# master's close does), where a refusal would bury the error that matters in the log. The inputs, the
+# getters and the FMU state are not phase-checked. fmi2Reset, with which the master reuses an instance,
+# is accepted in every phase without reaching the slave: pythonfmu's binary answers it by creating a
+# new instance of the slave class, which starts "instantiated".
 ALLOWED: dict[str, frozenset[str]] = {
-    "instantiated": _LIFE_CYCLE | {"set_parameter"},
-    "initialization": _LIFE_CYCLE | {"set_parameter"},
-    "stepping": _LIFE_CYCLE | {"set_tunable", "do_step"},
-    "terminated": _LIFE_CYCLE | {"set_tunable"},
+    "instantiated": frozenset({"setup_experiment", "enter_initialization_mode", "set_parameter", "terminate"}),
+    "initialization": frozenset({"exit_initialization_mode", "set_parameter", "terminate"}),
+    "stepping": frozenset({"terminate", "set_tunable", "do_step"}),
+    "terminated": frozenset({"terminate"}),
 }
 TRANSITIONS: dict[str, str] = {"enter_initialization_mode": "initialization",
                                "exit_initialization_mode": "stepping", "terminate": "terminated"}
@@ -50,13 +56,17 @@ _NOT_INITIALIZED = ", not initialized (call exitInitializationMode first)"
 _WHY = {"instantiated": _NOT_INITIALIZED, "initialization": _NOT_INITIALIZED, "stepping": "", "terminated": ""}
 _META = ("_phase", "_time", "_pending", "_model", "_owner")  # the FMU state's keys besides the variables
 _INF = math.inf
+# How far before the FMU's time a communication point may lie, relative to that time: rounding only.
+# A host computing t0 + k*h differs from the FMU's t + h by a few ulps; 1e-12 is about 4500 ulps.
+_TIME_SLACK = 1e-12
+_MESSAGE_CHARS = 300  # a refused state's message is cut there (its values come from untrusted bytes)
 
 
 class ModelSlave(Fmi2Slave):
     """Base of our slaves. Subclasses define ``VARIABLES``, ``DEFAULT_EXPERIMENT``, ``STATE_KEYS``
     (internal attributes saved with the FMU state, besides the variables declared ``saved``) and
     implement ``_initialize`` (build the model from parameters that :meth:`_start` has checked),
-    ``_validate_tunables``, ``_step`` and ``_check_state``."""
+    ``_tuned``, ``_step`` and ``_check_state`` (see their docstrings)."""
 
     VARIABLES: tuple[Var, ...] = ()
     DEFAULT_EXPERIMENT = DefaultExperiment(start_time=0.0, stop_time=1.0, step_size=1e-4)
@@ -104,7 +114,11 @@ class ModelSlave(Fmi2Slave):
     def _require(self, call: str) -> None:
         """``ValueError`` (fmi2Fatal) for a life-cycle call the phase does not accept."""
         if call not in self._allowed:
-            raise ValueError(f"{call} refused: the FMU is {self.phase}{_WHY[self.phase]}")
+            accepting = " or ".join(p for p in PHASES if call in ALLOWED[p])
+            fmi_name = "fmi2" + "".join(word.capitalize() for word in call.split("_"))
+            restart = "; fmi2Reset starts over" if "instantiated" in accepting else ""
+            raise ValueError(f"{fmi_name} refused: the FMU is {self.phase}, and FMI 2.0 accepts it only when "
+                             f"the FMU is {accepting}{restart}")
 
     def _transition(self, call: str, action: Callable[[], None] | None = None) -> None:
         """A life-cycle call: refused unless the phase accepts it, then ``action`` (whose
@@ -128,7 +142,9 @@ class ModelSlave(Fmi2Slave):
         """Setter of every settable variable: type conversion, phase rules, tunables deferred."""
         value = convert(var, value)
         if var.causality == "parameter" and "set_parameter" not in self._allowed:
-            if var.variability != "tunable" or "set_tunable" not in self._allowed:
+            if "set_tunable" not in self._allowed:
+                raise ValueError(f"{var.name} cannot be set: the FMU is {self.phase} (attempted value {value!r})")
+            if var.variability != "tunable":
                 raise ValueError(f"{var.name} is a fixed parameter and cannot be set after initialization "
                                  f"(attempted value {value!r})")
             self._pending[var.name] = value  # validated and applied at the next do_step
@@ -164,8 +180,8 @@ class ModelSlave(Fmi2Slave):
         variables = []
         for vr in vrs:
             var = self.vars.get(vr)
-            if var is None:
-                raise ValueError(f"value reference {vr} is unknown ({self.modelName} has value references "
+            if var is None:  # pythonfmu's binary passes the unsigned fmi2ValueReference as a signed int
+                raise ValueError(f"value reference {vr % 2**32} is unknown ({self.modelName} has value references "
                                  f"0..{len(self.vars) - 1})")
             if not isinstance(var, kind):
                 raise ValueError(f"value reference {vr} ({var.name}) is not of type {kind.__name__}")
@@ -188,6 +204,9 @@ class ModelSlave(Fmi2Slave):
         non-finite inputs up to date (``x - x == 0`` exactly for finite ``x``), which ``do_step`` checks.
         Any other list: each variable's checked setter."""
         variables = self._variables(vrs, kind)
+        for vr, var in zip(vrs, variables):
+            if var.causality == Fmi2Causality.output:
+                raise ValueError(f"value reference {vr} ({var.name}) cannot be set: its causality is output")
         names = [v.name for v in variables]
         attributes, nonfinite = self.__dict__, self._nonfinite
         if kind is not Real or not all(v.causality == Fmi2Causality.input for v in variables):
@@ -281,28 +300,41 @@ class ModelSlave(Fmi2Slave):
         if not 0.0 < step_size < _INF:  # also refuses NaN
             return self._refuse(f"step size = {step_size!r} at t = {current_time!r} refused "
                                 "(must be a finite number > 0)")
+        if not self.time - _TIME_SLACK * abs(self.time) <= current_time < _INF:  # also refuses NaN
+            return self._refuse(f"doStep at t = {current_time!r} refused: the communication point must be a "
+                                f"finite number, not before the FMU's time {self.time!r} (restore an FMU "
+                                "state to go back)")
         if self._nonfinite:
             name = min(self._nonfinite)
             value = getattr(self, name)
             return self._refuse(f"input {name} = {value!r} is not finite (must be a finite number) at "
                                 f"t = {current_time!r}: step refused")
-        if self._pending and not self._apply_pending():
-            return False
-        self._step(current_time, step_size)
-        self.time = current_time + step_size
-        return True
+        if self._pending:
+            return self._step_tuned(current_time, step_size)
+        if self._step(current_time, step_size):
+            self.time = current_time + step_size
+            return True
+        return False
 
-    def _apply_pending(self) -> bool:
-        """Validate the tunables set since the last step and apply them, or refuse them all."""
+    def _step_tuned(self, current_time: float, step_size: float) -> bool:
+        """The step after tunable parameters were set: validate them all, apply them and step; a
+        refused step (an invalid value, or a result that is not finite) keeps the previous values."""
         pending, self._pending = self._pending, {}
         try:
-            self._validate_tunables(pending)
+            derived = self._tuned(pending)
         except ValueError as exc:
             return self._refuse(f"parameter {exc}; the new value is rejected, the step refused and the "
                                 "previous parameter values are kept")
-        for name, value in pending.items():
-            setattr(self, name, value)
-        return True
+        kept = {name: self.__dict__[name] for name in (*pending, *derived)}
+        self.__dict__.update(pending)
+        self.__dict__.update(derived)
+        if self._step(current_time, step_size):
+            self.time = current_time + step_size
+            return True
+        self.__dict__.update(kept)
+        values = ", ".join(f"{name} = {value!r}" for name, value in pending.items())
+        return self._refuse(f"the parameter values set since the last step ({values}) are rejected and the "
+                            "previous ones kept")
 
     def _refuse(self, message: str) -> bool:
         self.log(message, Fmi2Status.error)
@@ -319,56 +351,96 @@ class ModelSlave(Fmi2Slave):
 
     @entry
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        """Restore ``state``: all of it checked first (with the checks of ``fmi2Set*`` and of the
+        phase), then applied at once; a refused state leaves the instance untouched."""
+        try:
+            phase, time, values, pending, derived = self._checked_state(state)
+        except ValueError as exc:
+            message = str(exc)
+            cut = message[:_MESSAGE_CHARS] + (" ..." if len(message) > _MESSAGE_CHARS else "")
+            raise ValueError(f"FMU state refused: {cut}") from None
+        self.__dict__.update(values)
+        self.__dict__.update(derived)
+        self._enter(phase)
+        self.time, self._pending = time, pending
+        self._check_inputs()
+        if not self.initialized:
+            self._preview()  # the outputs follow the restored parameters, as after fmi2Set*
+
+    def _checked_state(self, state: dict[str, Any]) -> tuple[str, float, dict, dict, dict]:
+        """The phase, time, variable values, pending tunables and derived attributes (``_check_state``)
+        of ``state``, every one checked; ``ValueError`` naming the first bad one. Touches nothing."""
         if "_invalid" in state:
-            raise ValueError(f"FMU state refused: {state['_invalid']}")
+            raise ValueError(state["_invalid"])
         if state.get("_model") != self.modelName:
-            raise ValueError(f"FMU state refused: not a {self.modelName} state")
+            raise ValueError(f"not a {self.modelName} state")
         if state.get("_owner") not in (None, id(self)):
-            raise ValueError("FMU state refused: it was taken from another instance "
+            raise ValueError("it was taken from another instance "
                              "(serialize and deserialize it to move a state between instances)")
         expected = {*self._saved, *self.STATE_KEYS, *_META}
         if set(state) != expected:
-            raise ValueError(f"FMU state refused: keys differ from a {self.modelName} state "
+            raise ValueError(f"keys differ from a {self.modelName} state "
                              f"(missing {sorted(expected - set(state))}, unknown {sorted(set(state) - expected)})")
-        values = {name: convert(self._by_name[name], state[name]) for name in self._saved}
-        if state["_phase"] not in ALLOWED:
-            raise ValueError(f"FMU state refused: phase {state['_phase']!r} is not one of {PHASES}")
-        internal = self._check_state({k: state[k] for k in self.STATE_KEYS}, values)
-        for name, value in {**values, **internal}.items():
-            setattr(self, name, value)
-        self._enter(state["_phase"])
-        self.time = float(state["_time"])
-        self._pending = {k: convert(self._by_name[k], v) for k, v in state["_pending"].items()}
-        self._check_inputs()
-        self._restored()
+        phase, time = state["_phase"], state["_time"]
+        if not (isinstance(phase, str) and phase in ALLOWED):
+            raise ValueError(f"_phase = {phase!r} is not one of {PHASES}")
+        initialized = phase in INITIALIZED
+        if isinstance(time, bool) or not isinstance(time, (int, float)) or not math.isfinite(time):
+            raise ValueError(f"_time = {time!r} is not a finite number")
+        values = {}
+        for name in self._saved:
+            var = self._by_name[name]
+            values[name] = convert(var, state[name])
+            if initialized and var.causality == "parameter" and var.check is not None:
+                var.check(values[name])  # before initialization fmi2Set* accepts any value of the type too
+        pending = self._checked_pending(state["_pending"], phase)
+        derived = self._check_state({k: state[k] for k in self.STATE_KEYS}, values, initialized, float(time))
+        return phase, float(time), values, pending, derived
+
+    def _checked_pending(self, pending: Any, phase: str) -> dict[str, Any]:
+        """A state's pending tunables: what ``fmi2Set*`` defers, so tunable parameters only, and only
+        after initialization (their values are checked at the next step, as after ``fmi2Set*``)."""
+        if not isinstance(pending, dict):
+            raise ValueError(f"_pending = {pending!r} is not an object of tunable parameter values")
+        if pending and phase not in INITIALIZED:
+            raise ValueError(f"_pending = {pending!r} in phase {phase}: parameters are deferred only after "
+                             "initialization")
+        checked = {}
+        for name, value in pending.items():
+            var = self._by_name.get(name)
+            if var is None or var.causality != "parameter":
+                raise ValueError(f"_pending sets {name!r}, which is not a parameter of {self.modelName}")
+            if var.variability != "tunable":
+                raise ValueError(f"_pending sets {name} = {value!r}, but {name} is a fixed parameter and "
+                                 "cannot be set after initialization")
+            checked[name] = convert(var, value)
+        return checked
 
     @staticmethod
     def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
-        return json.dumps({**state, "_owner": None}, allow_nan=False).encode("utf-8")
+        return state_format.encode({**state, "_owner": None})
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes) -> dict[str, Any]:
         """Never raises (the binary calls it on the class, where no reference can be balanced): an
-        unreadable state becomes a marker that ``_set_fmu_state`` refuses."""
-        try:
-            state = json.loads(data.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            return {"_invalid": f"not a valid serialized state ({exc})"}
-        return state if isinstance(state, dict) else {"_invalid": "not a valid serialized state"}
+        unreadable or oversized state becomes a marker that ``_set_fmu_state`` refuses."""
+        return state_format.decode(data)
 
     # -- hooks of the subclasses ---------------------------------------------------------------------
     def _initialize(self) -> None:
         raise NotImplementedError
 
-    def _validate_tunables(self, pending: dict[str, Any]) -> None:
+    def _tuned(self, pending: dict[str, Any]) -> dict[str, Any]:
+        """Check the tunable values ``pending`` (``ValueError`` naming a bad one) and return the derived
+        attributes built from them (for example the model object); touches nothing."""
         raise NotImplementedError
 
-    def _step(self, current_time: float, step_size: float) -> None:
+    def _step(self, current_time: float, step_size: float) -> bool:
+        """Advance the state over the step, or refuse (a logged message, False) and keep it."""
         raise NotImplementedError
 
-    def _check_state(self, internal: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:
-        """Validate and convert the internal part of a state being restored."""
+    def _check_state(self, internal: dict[str, Any], values: dict[str, Any], initialized: bool,
+                     time: float) -> dict[str, Any]:
+        """The attributes to set for a state being restored (its internal part ``internal`` checked and
+        converted, and what is derived from it and the checked ``values``); touches nothing."""
         raise NotImplementedError
-
-    def _restored(self) -> None:
-        """Rebuild derived objects after a state was restored (nothing by default)."""

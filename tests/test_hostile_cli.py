@@ -1,0 +1,351 @@
+"""Hostile and careless use of the command line (issue 11, items 6-10 and 12): bad output paths are
+refused before any simulation, Ctrl-C keeps what was computed, concurrent runs do not corrupt a file,
+a run too long for the memory is refused up front, a stuck sweep worker does not hang the sweep.
+
+Every command runs as a subprocess with a timeout (the failures were tracebacks after minutes of
+work, or hangs), the long ones with an address-space limit.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ballscrew_cosim.cosim import atomic, scenario
+from ballscrew_cosim.cosim.scenario import check_memory, read_csv, write_csv
+from ballscrew_cosim.cosim.sweep import read_rows
+
+ROOT = Path(__file__).resolve().parents[1]
+#: A run that takes minutes (1e7 steps): a command refused "before any simulation" must exit long
+#: before it could have done it.
+LONG = ["--stop-time", "1000"]
+MEMORY_LIMIT = 4 * 2**30  # [B] address space of the children that run long
+
+
+def _limit_memory():
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT, MEMORY_LIMIT))
+
+
+def ballscrew(*args, timeout=60, **kwargs):
+    return subprocess.run([sys.executable, "-m", "ballscrew_cosim.cosim", *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=ROOT, **kwargs)
+
+
+def start(*args, **kwargs) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "ballscrew_cosim.cosim", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT, preexec_fn=_limit_memory, **kwargs)
+
+
+def _fmus(fmu_dir):
+    return ["--plant", str(fmu_dir / "BallScrewPlant.fmu"),
+            "--controller-fmu", str(fmu_dir / "BallScrewController.fmu")]
+
+
+def one_line(run, *needles):
+    """Exit status 2, one line on stderr containing every needle, no traceback."""
+    lines = run.stderr.strip().splitlines()
+    assert run.returncode == 2 and len(lines) == 1, run.stderr
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+
+
+# -- 6. bad output paths: refused before any simulation -----------------------------------------------
+@pytest.fixture
+def a_file(tmp_path):
+    path = tmp_path / "file"
+    path.write_text("not a folder")
+    return path
+
+
+@pytest.mark.parametrize("make_out,needles", [
+    (lambda tmp, f: "/proc/x.csv", ["--out '/proc/x.csv': cannot write in /proc"]),
+    (lambda tmp, f: str(f / "x.csv"), ["is a file, so the folder", "cannot be created"]),
+    (lambda tmp, f: str(tmp), ["the extension must be .csv"]),
+    (lambda tmp, f: str(tmp / "d.csv"), ["is a folder, not a file"]),
+    (lambda tmp, f: "", ["argument --out: '' is not a file or folder name"]),
+    (lambda tmp, f: str(tmp / "x.parquet"), ["the extension must be .csv"]),  # it wrote CSV text
+])
+def test_run_bad_out_refused_before_the_run(fmu_dir, tmp_path, a_file, make_out, needles):
+    (tmp_path / "d.csv").mkdir()
+    t0 = time.monotonic()
+    run = ballscrew("run", *LONG, "--out", make_out(tmp_path, a_file), *_fmus(fmu_dir))
+    one_line(run, *needles)
+    assert time.monotonic() - t0 < 30
+
+
+def test_run_out_equal_to_an_input_or_the_plot(fmu_dir, tmp_path):
+    """``--out`` equal to ``--plant`` overwrote the FMU; ``--out x.png --plot x.png`` lost the CSV."""
+    plant = tmp_path / "plant.csv"  # the plant FMU under a name the --out check would accept
+    plant.write_bytes((fmu_dir / "BallScrewPlant.fmu").read_bytes())
+    before = plant.read_bytes()
+    run = ballscrew("run", *LONG, "--out", str(plant), "--plant", str(plant),
+                    "--controller-fmu", str(fmu_dir / "BallScrewController.fmu"))
+    one_line(run, "is also an input or another output", "writing it would destroy it")
+    assert plant.read_bytes() == before
+    run = ballscrew("run", *LONG, "--out", str(tmp_path / "x.png"), "--plot", str(tmp_path / "x.png"),
+                    *_fmus(fmu_dir))
+    one_line(run, "--out", "the extension must be .csv")
+    run = ballscrew("run", *LONG, "--out", str(tmp_path / "x.csv"), "--plot", str(tmp_path / "x.csv"), *_fmus(fmu_dir))
+    one_line(run, "--plot", "the extension must be .png")
+    assert not any(tmp_path.glob("x.*"))
+
+
+def test_run_plot_path_is_written_as_given(fmu_dir, tmp_path):
+    """``--plot DIR`` wrote ``DIR.png`` and reported ``DIR``: a folder or a name without .png is refused."""
+    (tmp_path / "fig.png").mkdir()
+    run = ballscrew("run", *LONG, "--plot", str(tmp_path / "fig.png"), "--out", str(tmp_path / "x.csv"),
+                    *_fmus(fmu_dir))
+    one_line(run, "--plot", "is a folder, not a file")
+    run = ballscrew("run", *LONG, "--plot", str(tmp_path / "fig"), "--out", str(tmp_path / "x.csv"), *_fmus(fmu_dir))
+    one_line(run, "--plot", "the extension must be .png")
+    run = ballscrew("run", "--stop-time", "0.01", "--plot", str(tmp_path / "p.png"), "--out", str(tmp_path / "x.csv"),
+                    *_fmus(fmu_dir))
+    assert run.returncode == 0, run.stderr
+    assert f"plot: {tmp_path / 'p.png'}" in run.stdout
+    assert (tmp_path / "p.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig.png", "p.png", "x.csv"]  # no temporary left
+
+
+@pytest.mark.parametrize("command,needles", [
+    (lambda tmp, f: ["paper", "--out", str(f)], ["--out", "is a file, not a folder"]),
+    (lambda tmp, f: ["sweep", "--vary", "Kr=0.9:1.1", "--out", "/proc/s.csv"], ["cannot write in /proc"]),
+    (lambda tmp, f: ["build", "--out", str(f)], ["--out", "is a file, not a folder"]),
+    (lambda tmp, f: ["bench", "--out", str(f)], ["--out", "is a file, not a folder"]),
+    (lambda tmp, f: ["sweep", "--vary", "Kr=0.9:1.1", "--out", str(tmp / "s.csv"), "--plot", str(f / "s.png")],
+     ["--plot", "is a file, so the folder"]),
+])
+def test_other_commands_refuse_bad_outputs_first(fmu_dir, tmp_path, a_file, command, needles):
+    args = command(tmp_path, a_file)
+    run = ballscrew(*args, *(_fmus(fmu_dir) if args[0] in ("paper", "sweep") else []))
+    one_line(run, *needles)
+    assert a_file.read_text() == "not a folder"
+
+
+# -- 7. Ctrl-C -----------------------------------------------------------------------------------------
+def _wait_for(predicate, seconds: float, what: str) -> None:
+    deadline = time.monotonic() + seconds
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.05)
+
+
+def test_sigint_mid_run_writes_the_rows_so_far(fmu_dir, tmp_path, child_env):
+    out = tmp_path / "r.csv"
+    child = start("run", "--stop-time", "100", "--out", str(out), *_fmus(fmu_dir), env=child_env)
+    time.sleep(6.0)  # imports and loading take ~2 s; the run takes ~15 s
+    assert child.poll() is None, child.communicate()
+    child.send_signal(signal.SIGINT)
+    _, stderr = child.communicate(timeout=60)
+    assert child.returncode == 130, stderr
+    assert "Traceback" not in stderr and "interrupted at t = " in stderr
+    last = out.read_text().splitlines()[-1]
+    assert last.startswith("# run interrupted at t = ")
+    rows = read_csv(out)
+    t = float(last.split("t = ")[1].split()[0])
+    assert 0.0 < t < 100.0 and rows["time"][-1] == pytest.approx(t, rel=1e-9)  # the marker has 9 digits
+    assert len(rows) == round(t / 1e-4) + 1 and np.all(np.diff(rows["time"]) > 0)
+    assert not any(Path(child_env["TMPDIR"]).iterdir())
+
+
+def test_sigint_during_the_write_keeps_the_whole_file(fmu_dir, tmp_path):
+    """The interrupt used to truncate the CSV without a marker; it now waits for the complete write."""
+    out = tmp_path / "r.csv"
+    child = start("run", "--stop-time", "30", "--out", str(out), *_fmus(fmu_dir))
+    _wait_for(lambda: any(tmp_path.glob(".r.csv.*")) or child.poll() is not None, 120, "the CSV write to start")
+    child.send_signal(signal.SIGINT)
+    _, stderr = child.communicate(timeout=60)
+    assert child.returncode == 130, stderr
+    assert "interrupted after the run had finished: every row written" in stderr
+    rows = read_csv(out)
+    assert len(rows) == 300_001 and rows["time"][-1] == 30.0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.csv"]
+
+
+def test_ctrl_c_on_a_sweep_writes_the_finished_samples(fmu_dir, tmp_path, child_env):
+    """Ctrl-C on a terminal signals the whole process group (client and workers); nothing is left in
+    the temporary folder."""
+    out = tmp_path / "s.csv"
+    child = start("sweep", "--vary", "Kr=0.7:1.3", "--samples", "400", "--stop-time", "1", "--workers", "2",
+                  "--out", str(out), *_fmus(fmu_dir), start_new_session=True, env=child_env)
+    time.sleep(15.0)  # cluster start ~5 s; ~0.3 s per sample and worker
+    assert child.poll() is None, child.communicate()
+    os.killpg(child.pid, signal.SIGINT)
+    _, stderr = child.communicate(timeout=120)
+    assert child.returncode == 130, stderr
+    assert "sweep interrupted:" in stderr and "of 400 samples finished" in stderr, stderr
+    rows = read_rows(out)
+    assert 0 < len(rows) < 400
+    assert [r["sample"] for r in rows] == sorted(r["sample"] for r in rows)
+    assert all(r["error"] == "" for r in rows), [r["error"] for r in rows if r["error"]][:3]
+    assert not any(Path(child_env["TMPDIR"]).iterdir())
+
+
+# -- 8. concurrent runs, atomic writes -----------------------------------------------------------------
+def test_two_runs_writing_one_file(fmu_dir, tmp_path):
+    out = tmp_path / "same.csv"
+    runs = [start("run", "--stop-time", "20", "--out", str(out), *_fmus(fmu_dir)) for _ in range(2)]
+    for child in runs:
+        _, stderr = child.communicate(timeout=300)
+        assert child.returncode == 0, stderr
+    rows = read_csv(out)  # parses: no malformed row
+    assert len(rows) == 200_001 and rows["time"][-1] == 20.0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["same.csv"]
+
+
+def test_a_failed_write_leaves_the_old_file(tmp_path, monkeypatch):
+    out = tmp_path / "r.csv"
+    out.write_text("previous results\n")
+    rows = np.zeros(5, dtype=[(name, "f8") for name, _ in scenario.COLUMNS])
+
+    def interrupted_savetxt(f, *args, **kwargs):
+        f.write("1,2,3")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(scenario.np, "savetxt", interrupted_savetxt)
+    with pytest.raises(KeyboardInterrupt):
+        write_csv(rows, out)
+    assert out.read_text() == "previous results\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["r.csv"]
+    monkeypatch.undo()
+    write_csv(rows, out, "note")
+    assert len(read_csv(out)) == 5 and out.read_text().endswith("# note\n")
+    assert oct(out.stat().st_mode & 0o777) == oct(0o666 & ~_umask())  # a normal file, not mkstemp's 0600
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def test_check_file_refusals(tmp_path):
+    (tmp_path / "f").write_text("")
+    with pytest.raises(ValueError, match="is a file, so the folder"):
+        atomic.check_file(tmp_path / "f" / "a" / "b.csv", "--out")
+    atomic.check_file(tmp_path / "new" / "deeper" / "x.csv", "--out")  # folders that can be created
+    assert not (tmp_path / "new").exists()  # the check creates nothing
+    with pytest.raises(ValueError, match="is also an input"):
+        atomic.check_file(tmp_path / "f", "--out", [tmp_path / "." / "f"])
+
+
+# -- 9. memory ---------------------------------------------------------------------------------------
+def test_run_too_long_for_the_memory_is_refused_up_front(fmu_dir, tmp_path):
+    """``--stop-time 1e6`` ended in numpy's ArrayMemoryError; 2e4 reserved 20.7 GB at once."""
+    t0 = time.monotonic()
+    child = start("run", "--stop-time", "1e6", "--out", str(tmp_path / "x.csv"), *_fmus(fmu_dir))
+    _, stderr = child.communicate(timeout=60)
+    assert child.returncode == 2 and len(stderr.strip().splitlines()) == 1, stderr
+    assert "--stop-time 1e+06 with --step 0.0001: 10000000001 recorded rows need" in stderr
+    assert "GB of memory, more than the limit of" in stderr and "% of the available memory" in stderr
+    assert time.monotonic() - t0 < 30 and not (tmp_path / "x.csv").exists()
+    run = ballscrew("sweep", "--vary", "Kr=0.9:1.1", "--stop-time", "1e6", "--workers", "2",
+                    "--out", str(tmp_path / "s.csv"), *_fmus(fmu_dir))
+    one_line(run, "recorded rows need", "(2 processes)")
+
+
+def test_check_memory_limit(monkeypatch):
+    monkeypatch.setattr(scenario, "available_memory", lambda: 1e9)
+    check_memory(int(0.5e9 / scenario.BYTES_PER_ROW), "small")
+    with pytest.raises(ValueError, match=r"big: 2000000 recorded rows need 0.64 GB .* limit of 0.5 GB"):
+        check_memory(2_000_000, "big")
+    monkeypatch.undo()
+    assert 0 < scenario.available_memory() < 2**50
+
+
+# -- 10. a stuck sweep worker ------------------------------------------------------------------------
+STUCK_WORKER = """
+    import math, os, signal, time
+    from distributed import Client
+    from ballscrew_cosim.cosim.scenario import Scenario
+    from ballscrew_cosim.cosim.sweep import METRICS, Range, local_cluster, run_sweep
+
+    cluster = local_cluster(2)
+    client = Client(cluster)
+    pids = client.run(os.getpid)
+    victim = sorted(pids.values())[1]
+    finished = []
+
+    def progress(n):
+        finished.append(n)
+        if len(finished) == 2:
+            os.kill(victim, signal.SIGSTOP)
+
+    t0 = time.monotonic()
+    rows = run_sweep(Scenario(stop_time=0.3, step=2e-4), ["aff"], [Range("Kr", 0.7, 1.3)], 12, 0,
+                     {"plant": PLANT, "controller": CONTROLLER}, client=client, progress=progress,
+                     sample_timeout=8.0)
+    elapsed = time.monotonic() - t0
+    os.kill(victim, signal.SIGCONT)
+    failed = [r for r in rows if r["error"]]
+    assert len(rows) == 12 and [r["sample"] for r in rows] == list(range(12)), rows
+    assert 1 <= len(failed) <= 2, [r["error"] for r in rows]
+    for r in failed:
+        assert "no result within the sample timeout of 8 s" in r["error"], r["error"]
+        assert all(math.isnan(r[m]) for m in METRICS)
+    assert all(not math.isnan(r["rms_error"]) for r in rows if not r["error"])
+    assert elapsed < 90, elapsed
+    client.close()
+    cluster.close()
+    print("ok", len(failed), round(elapsed, 1))
+"""
+
+
+def test_a_stopped_worker_does_not_hang_the_sweep(fmu_dir, child_env):
+    script = (f"PLANT = {str(fmu_dir / 'BallScrewPlant.fmu')!r}\n"
+              f"CONTROLLER = {str(fmu_dir / 'BallScrewController.fmu')!r}\n")
+    run = subprocess.run([sys.executable, "-c", script + textwrap.dedent(STUCK_WORKER)], capture_output=True,
+                         text=True, timeout=240, cwd=ROOT, env=child_env, preexec_fn=_limit_memory)
+    assert run.returncode == 0 and run.stdout.startswith("ok"), run.stdout + run.stderr[-3000:]
+
+
+# -- 12. one-line errors ------------------------------------------------------------------------------
+def test_sweep_plot_only_on_a_run_csv_or_a_missing_file(fmu_dir, tmp_path):
+    run_csv = tmp_path / "run.csv"
+    write_csv(np.zeros(3, dtype=[(name, "f8") for name, _ in scenario.COLUMNS]), run_csv)
+    run = ballscrew("sweep", "--plot-only", "--out", str(run_csv))
+    one_line(run, f"--plot-only: {run_csv}: not a sweep result (no column 'controller', 'sample', 'rms_error', "
+                  "'error'")  # it said "error: error"
+    run = ballscrew("sweep", "--plot-only", "--out", str(tmp_path / "none.csv"))
+    one_line(run, str(tmp_path / "none.csv"), "No such file")
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["sweep", "--vary", "Kr=0.9:1.1", "--seed", "-1"], "argument --seed: '-1' must be an integer >= 0"),
+    (["sweep", "--vary", "Kr=0.9:1.1", "--seed", "1.5"], "argument --seed: '1.5' is not an integer"),
+    (["run", "--amplitude-nm", "1e-300"], "argument --amplitude-nm: '1e-300' must be a finite number with "
+                                          "|value| >= 0.001 nm"),
+    (["sweep", "--vary", "Kr=0.9:1.1", "--amplitude-nm=-1e-4"], "argument --amplitude-nm: '-1e-4' must be"),
+    (["sweep", "--vary", "Kr=0.9:1.1", "--sample-timeout", "0"], "argument --sample-timeout: '0' must be a finite"),
+])
+def test_option_values_named(fmu_dir, tmp_path, args, needle):
+    run = ballscrew(*args, "--out", str(tmp_path / ("x.csv")), *_fmus(fmu_dir))
+    one_line(run, needle)
+
+
+def test_negative_amplitude_still_runs(fmu_dir, tmp_path):
+    run = ballscrew("run", "--amplitude-nm", "-25", "--stop-time", "0.01", "--out", str(tmp_path / "x.csv"),
+                    *_fmus(fmu_dir))
+    assert run.returncode == 0, run.stderr
+
+
+def test_unreachable_scheduler_one_line_quickly(fmu_dir, tmp_path):
+    """It waited 30 s and ended in an OSError traceback."""
+    t0 = time.monotonic()
+    run = ballscrew("sweep", "--vary", "Kr=0.9:1.1", "--scheduler", "tcp://127.0.0.1:9", "--out",
+                    str(tmp_path / "s.csv"), *_fmus(fmu_dir))
+    one_line(run, "--scheduler 'tcp://127.0.0.1:9': no Dask scheduler answered within 5 s")
+    assert time.monotonic() - t0 < 25
+    run = ballscrew("sweep", "--vary", "Kr=0.9:1.1", "--scheduler", "nonsense", "--out", str(tmp_path / "s.csv"),
+                    *_fmus(fmu_dir))
+    one_line(run, "--scheduler 'nonsense': not a scheduler address (missing port number")
+    assert not (tmp_path / "s.csv").exists()
