@@ -24,12 +24,13 @@ class UsageError(Exception):
 def refused(what: str = ""):
     """Turn the ``ValueError`` of a check applied to the user's values (a scenario, a range, a file
     read, an output path) into a :class:`UsageError`; only code that validates user input runs inside
-    it, so that a ``ValueError`` anywhere else stays an internal error with its traceback (exit 1)."""
+    it, so that a ``ValueError`` anywhere else stays an internal error with its traceback (exit 1).
+    A ``KeyError`` is never a refusal (an unknown preset is a ``ValueError``): one raised in
+    ``Scenario(...)``, ``plant_params()`` or ``_overrides`` is a bug and keeps its traceback."""
     try:
         yield
-    except (ValueError, KeyError) as exc:
-        message = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
-        raise UsageError(f"{what}{message}") from None
+    except ValueError as exc:
+        raise UsageError(f"{what}{exc}") from None
     except OSError as exc:
         raise UsageError(f"{what}{exc.filename or ''}: {exc.strerror or exc}") from None
 

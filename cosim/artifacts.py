@@ -1,14 +1,18 @@
 """The built FMUs as the runtime sees them: each checked against ``manifest.json``, the record that
 ``ballscrew build`` writes beside them (project version, source fingerprint and, per FMU, file name,
-model identifier and GUID).
+model identifier, GUID and the sha256 of the archive).
 
-Reading the manifest is all the check costs: no build machinery, no pythonfmu, no hashing of sources.
-An FMU is refused, in one line, when the manifest is missing or unreadable, when it was written by
-another project version, or when the FMU's model identifier or GUID is not the one recorded there (a
-stale or foreign FMU).
+The check needs no build machinery, no pythonfmu and no hashing of sources: it reads the manifest and
+hashes the FMU archive itself (about a millisecond for ours). An FMU is refused, in one line, when the
+manifest is missing or unreadable, when it was written by another project version, when the archive
+is not byte for byte the one recorded (a tampered or damaged FMU with the recorded GUID: without its
+``resources/slavemodule.txt`` pythonfmu's binary crashes the host, with a changed modelDescription it
+runs garbage; both measured), or when its model identifier or GUID is not the one recorded (a stale
+or foreign FMU).
 """
 from __future__ import annotations
 
+import hashlib
 import json
 from importlib import metadata
 from pathlib import Path
@@ -17,6 +21,7 @@ from .fmu import FmuError, FmuFile
 
 MANIFEST = "manifest.json"  # written by fmu_build.build.write_manifest
 PROJECT = "ballscrew-cosim"
+ENTRY_KEYS = ("file", "model_identifier", "guid", "sha256")  # the ones checked here (see fmu_build.build)
 MAX_MANIFEST_BYTES = 64 * 1024  # a few hundred bytes per FMU; anything larger is not ours
 _REBUILD = "stale FMU? run `ballscrew build`"
 
@@ -40,13 +45,21 @@ def read_manifest(folder: Path) -> dict:
         raise FmuError(f"{path}: not valid JSON ({exc}); run `ballscrew build`") from None
     if not (isinstance(manifest, dict) and manifest.get("project") == PROJECT
             and isinstance(manifest.get("version"), str) and isinstance(manifest.get("fmus"), dict)
-            and all(isinstance(e, dict) and all(isinstance(e.get(k), str) for k in ("file", "model_identifier", "guid"))
+            and all(isinstance(e, dict) and all(isinstance(e.get(k), str) for k in ENTRY_KEYS)
                     for e in manifest["fmus"].values())):
         raise FmuError(f"{path}: not a {PROJECT} build manifest (run `ballscrew build`)")
     version = metadata.version(PROJECT)
     if manifest["version"] != version:
         raise FmuError(f"{path}: written by {PROJECT} {manifest['version']}, this is {version} ({_REBUILD})")
     return manifest
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def load_fmu(path: Path, which: str) -> FmuFile:
@@ -62,6 +75,14 @@ def load_fmu(path: Path, which: str) -> FmuFile:
         if fmu.model_identifier != entry["model_identifier"]:
             raise FmuError(f"{fmu.path}: model identifier {fmu.model_identifier} differs from "
                            f"{entry['model_identifier']}, the {which} FMU of {fmu.path.parent / MANIFEST}")
+        digest = _sha256(fmu.path)
+        if digest != entry["sha256"]:
+            # a rebuilt, tampered or damaged archive with the recorded GUID (a missing resource or a
+            # changed modelDescription crashes pythonfmu's binary or runs garbage): refused before any
+            # instance is made
+            raise FmuError(f"{fmu.path}: the archive differs from the {which} FMU recorded in "
+                           f"{fmu.path.parent / MANIFEST} (sha256 {digest[:16]}..., recorded "
+                           f"{entry['sha256'][:16]}...; {_REBUILD})")
         if fmu.guid != entry["guid"]:
             raise FmuError(f"{fmu.path}: GUID {fmu.guid} differs from {entry['guid']}, the GUID of the "
                            f"{entry['model_identifier']} in {fmu.path.parent / MANIFEST} ({_REBUILD})")

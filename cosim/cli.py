@@ -8,44 +8,22 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import statistics
 import sys
-import threading
-from contextlib import contextmanager
+from dataclasses import replace
 from pathlib import Path
-from typing import Iterator
 
-from ..model.params import PRESETS, preset
+from ..model.params import PARAMETER_NAMES, PRESETS, preset
 from ..model.system import CONTROLLERS
 
 from .argtypes import UsageError, amplitude_nm, count, natural, output_path, positive, refused
 from .artifacts import load_fmu
 from .atomic import check_file, check_folder
 from .fmu import FmuError
+from .interrupt import INTERRUPTED, interrupt_flag
 from .master import CosimError
 
 DIST = Path("dist")
-INTERRUPTED = 130  # exit status after Ctrl-C (128 + SIGINT), as a shell reports it
-
-
-@contextmanager
-def _sigint_flag() -> Iterator[threading.Event]:
-    """While inside, Ctrl-C (SIGINT) sets the yielded event instead of raising ``KeyboardInterrupt``.
-    Raised in the loop, the interrupt lost every row computed (and raised inside an FMU's Python code,
-    which pythonfmu runs in this interpreter, it would turn into an fmi2Fatal status); with the event
-    the run stops at its next look (:func:`~.scenario.run_scenario`'s ``stop``) and the results are
-    written whole. A SIGINT ignored by the parent (``nohup``, a background job of a script) stays
-    ignored."""
-    event = threading.Event()
-    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
-        yield event
-        return
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: event.set())
-    try:
-        yield event
-    finally:
-        signal.signal(signal.SIGINT, previous)
 
 
 def _cmd_build(args) -> int:
@@ -103,13 +81,20 @@ def _cmd_run(args) -> int:
             check_file(args.plot, "--plot", [*inputs, args.out], (".png",))
     with load_fmu(args.plant, "plant") as plant, load_fmu(args.controller_fmu, "controller") as controller:
         with refused():
+            scales = _scales(args.scale)
+            overrides = _overrides(args.set, {"plant": plant, "controller": controller})
+            both = sorted(name for name in scales if f"plant.{name}" in overrides)
+            if both:
+                raise UsageError(f"--scale {both[0]} and --set plant.{both[0]} both change {both[0]}: give one")
             scenario = Scenario(preset=args.preset, controller=args.controller, amplitude=args.amplitude_nm * 1e-9,
                                 profile=args.profile, time_scale=args.time_scale, stop_time=args.stop_time,
-                                step=args.step, algorithm=args.algorithm, plant_scale=_scales(args.scale),
-                                overrides=_overrides(args.set, {"plant": plant, "controller": controller}))
-            params = scenario.plant_params()
+                                step=args.step, algorithm=args.algorithm, plant_scale=scales, overrides=overrides)
+            # the plant parameters the run uses (the summary's breakaway torque and travel follow --set)
+            params = replace(scenario.plant_params(), **{name.split(".", 1)[1]: value for name, value
+                                                        in overrides.items() if name.startswith("plant.")
+                                                        and name.split(".", 1)[1] in PARAMETER_NAMES})
             check_memory(total_steps(scenario) + 1, f"--stop-time {args.stop_time:g} with --step {args.step:g}")
-        with _sigint_flag() as interrupted:
+        with interrupt_flag() as interrupted:
             with progress_bar(total_steps(scenario), "co-simulation") as advance:
                 rows, result = run_scenario(scenario, plant, controller, advance, stop=interrupted.is_set)
             stopped = interrupted.is_set()
@@ -138,7 +123,7 @@ def _cmd_run(args) -> int:
     if interrupted.is_set():
         what = f"at {t_end}: {len(rows)} rows" if stopped else "after the run had finished: every row"
         print(f"ballscrew: interrupted {what} written to {args.out}", file=sys.stderr)
-        return INTERRUPTED
+        return interrupted.status
     return 0
 
 
@@ -161,6 +146,11 @@ def _overrides(items: list[str], fmus: dict) -> dict[str, float | bool]:
             if not owners:
                 raise UsageError(f"--set {item!r}: no parameter {name!r} in the plant or the controller FMU")
             name = owners[0]
+        if name in _OWN_OPTIONS:
+            raise UsageError(f"--set {item!r}: {name} is set by {_OWN_OPTIONS[name]}; use that option "
+                             "(the summary and the file names follow it)")
+        if name in out:
+            raise UsageError(f"--set {item!r}: {name} is set twice")
         try:
             out[name] = float(text) if text.lower() not in ("true", "false") else text.lower() == "true"
         except ValueError:
@@ -168,15 +158,21 @@ def _overrides(items: list[str], fmus: dict) -> dict[str, float | bool]:
     return out
 
 
+#: Controller variables that ``ballscrew run`` sets from its own options (a ``--set`` of one would run
+#: something other than what the summary reports).
+_OWN_OPTIONS = {"controller.mode": "--controller", "controller.trajectory": "--profile",
+                "controller.amplitude": "--amplitude-nm", "controller.time_scale": "--time-scale"}
+
+
 def _scales(items: list[str]) -> dict[str, float]:
     """``NAME=FACTOR`` pairs scaling plant parameters relative to the preset (e.g. ``Kr=0.7``)."""
-    from ..model.params import PARAMETER_NAMES
-
     out = {}
     for item in items:
         name, sep, text = item.partition("=")
         if not sep or name not in PARAMETER_NAMES:
             raise UsageError(f"--scale {item!r}: expected NAME=FACTOR with NAME one of {', '.join(PARAMETER_NAMES)}")
+        if name in out:
+            raise UsageError(f"--scale {item!r}: {name} is scaled twice")
         try:
             out[name] = positive(text)
         except argparse.ArgumentTypeError as exc:
@@ -187,8 +183,8 @@ def _scales(items: list[str]) -> dict[str, float]:
 def _cmd_sweep(args) -> int:
     from .progress import progress_bar
     from .scenario import Scenario, check_memory, total_steps
-    from .sweep import (Range, SchedulerUnreachable, SweepInterrupted, plot_rows, read_rows, run_sweep,
-                        write_rows)
+    from .sweep import (Range, SchedulerUnreachable, SweepInterrupted, check_sweep_size, plot_rows, read_rows,
+                        run_sweep, sweep_size, write_rows)
 
     inputs = [args.plant, args.controller_fmu]
     if args.plot_only:
@@ -208,19 +204,25 @@ def _cmd_sweep(args) -> int:
     if not ranges:
         raise UsageError("give at least one --vary NAME=LOW:HIGH")
     controllers = args.controller.split(",")
+    if len(set(controllers)) < len(controllers):
+        raise UsageError(f"--controller {args.controller!r}: a controller is named twice")
+    if len({r.name for r in ranges}) < len(ranges):
+        raise UsageError(f"--vary: a parameter is varied twice ({', '.join(args.vary)})")
     unknown = [c for c in controllers if c not in CONTROLLERS]
     if unknown:
         raise UsageError(f"--controller {args.controller!r}: {unknown[0]!r} is unknown (known: {', '.join(CONTROLLERS)})")
+    total = sweep_size(len(controllers), len(ranges), args.samples, args.method)
+    workers = (args.workers or os.cpu_count() or 1) if args.scheduler is None else 0  # 0: a remote cluster's own
     with refused():
+        check_sweep_size(total, workers, f"--samples {args.samples} --method {args.method} with {len(ranges)} "
+                                         f"--vary and {len(controllers)} controller(s)")
         base = Scenario(preset=args.preset, amplitude=args.amplitude_nm * 1e-9, stop_time=args.stop_time,
                         step=args.step)
-        if args.scheduler is None:  # one sample's rows in each local worker; a remote cluster's memory is its own
-            check_memory(total_steps(base) + 1, f"--stop-time {args.stop_time:g} with --step {args.step:g}",
-                         args.workers or os.cpu_count() or 1)
+        if workers:  # one sample's rows in each local worker; a remote cluster's memory is its own
+            check_memory(total_steps(base) + 1, f"--stop-time {args.stop_time:g} with --step {args.step:g}", workers)
     fmus = {"plant": args.plant, "controller": args.controller_fmu}
     for which, path in fmus.items():
         load_fmu(path, which).close()  # refuse missing, corrupted or stale FMUs before starting workers
-    total = len(controllers) * (args.samples if args.method == "random" else args.samples ** len(ranges))
     names = [r.name for r in ranges]
     try:
         with progress_bar(total, "sweep") as advance:

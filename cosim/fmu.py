@@ -56,22 +56,20 @@ class LogRecord:
 class FmuFile:
     """``path`` read (modelDescription) and extracted once; ``instantiate`` makes instances."""
 
-    def __init__(self, path: str | Path, expected_guid: str | None = None) -> None:
+    def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         if not self.path.is_file():
             raise FmuError(f"FMU file {str(self.path)!r} does not exist")
         _check_archive(self.path)
         try:
             self.model_description: ModelDescription = read_model_description(str(self.path))
-        except Exception as exc:  # fmpy raises plain Exceptions for bad archives and XML
-            raise FmuError(f"{self.path}: not a valid FMU ({exc})") from None
+        except Exception as exc:  # fmpy raises plain Exceptions for bad archives and XML (its schema
+            # validation lists every problem on its own line: the first ones, on one line)
+            raise FmuError(f"{self.path}: not a valid FMU ({_shortened(one_line(str(exc)))})") from None
         if self.model_description.coSimulation is None:
             raise FmuError(f"{self.path}: not a Co-Simulation FMU")
         self.model_identifier = self.model_description.coSimulation.modelIdentifier
         self.guid = self.model_description.guid
-        if expected_guid is not None and self.guid != expected_guid:
-            raise FmuError(f"{self.path}: GUID {self.guid} differs from {expected_guid}, the GUID of the "
-                           f"{self.model_identifier} built from these sources (stale FMU? run `ballscrew build`)")
         self.variables: dict[str, ScalarVariable] = {v.name: v for v in self.model_description.modelVariables}
         self.unzip_dir = Path(tempfile.mkdtemp(prefix="bscosim_fmu_"))
         self._remove_extraction = weakref.finalize(self, shutil.rmtree, self.unzip_dir, ignore_errors=True)
@@ -191,6 +189,10 @@ _LOG_TARGETS: "weakref.WeakValueDictionary[int, Instance]" = weakref.WeakValueDi
 _LOGGER = fmi2CallbackLoggerTYPE(_dispatch)  # kept for the life of the process
 
 _PYTHONFMU_FATAL = re.compile(r"^Fatal py exception encountered: \[[^\]]*\][^\n]*\n(\w+)\((.*)\)$", re.S)
+
+
+def _shortened(message: str, limit: int = 300) -> str:
+    return message if len(message) <= limit else message[:limit - 3] + "..."
 
 
 def one_line(message: str) -> str:

@@ -203,9 +203,20 @@ class Snapshot:
 
 
 class _Failure(Exception):
-    def __init__(self, port: _Port, call: str, status: int) -> None:
-        super().__init__(port.name, call, status)
-        self.port, self.call, self.status = port, call, status
+    """A failed FMI call: the instance, the call and the status it returned."""
+
+    def __init__(self, inst: Instance, call: str, status: int) -> None:
+        super().__init__(inst.name, call, status)
+        self.inst, self.call, self.status = inst, call, status
+
+
+def _fmi(inst: Instance, call: str, method: Callable, *args):
+    """``method(*args)``, an fmpy call of ``inst`` named ``call``; its ``FMICallException`` as :class:`_Failure`
+    (fmpy raises it for every status above fmi2Warning)."""
+    try:
+        return method(*args)
+    except FMICallException as exc:
+        raise _Failure(inst, call, exc.status) from None
 
 
 class Session:
@@ -228,9 +239,9 @@ class Session:
                 if reuse is None:
                     self.instances[c.name] = c.fmu.instantiate(c.name)
                 else:
-                    self.instances[c.name] = reuse[c.name]
-                    reuse[c.name].log.clear()
-                    reuse[c.name].slave.reset()
+                    inst = self.instances[c.name] = reuse[c.name]
+                    inst.log.clear()
+                    _fmi(inst, "fmi2Reset", inst.slave.reset)
             self._initialize(stop_time)
             self._build_ports()
             self._exchange_initial()
@@ -248,8 +259,8 @@ class Session:
         """setupExperiment, enterInitializationMode, start values, exitInitializationMode."""
         m, t0 = self.master, self.start_time
         for inst in self.instances.values():
-            inst.slave.setupExperiment(startTime=t0, stopTime=stop_time)
-            inst.slave.enterInitializationMode()
+            _fmi(inst, "fmi2SetupExperiment", inst.slave.setupExperiment, None, t0, stop_time)
+            _fmi(inst, "fmi2EnterInitializationMode", inst.slave.enterInitializationMode)
         for (instance, variable), value in m.start_values.items():
             inst, vtype = self.instances[instance], m._type(instance, variable)
             setter = {"Real": inst.slave.setReal, "Integer": inst.slave.setInteger,
@@ -347,23 +358,23 @@ class Session:
                         for j, buffer, index in copies:
                             val_in[j] = buffer[index]
                         if set_in is not None and (status := set_in()) > 1:
-                            raise _Failure(port, "fmi2SetReal", status)
+                            raise _Failure(port.inst, "fmi2SetReal", status)
                         if (status := step(t, hk, 1)) > 1:
-                            raise _Failure(port, "fmi2DoStep", status)
+                            raise _Failure(port.inst, "fmi2DoStep", status)
                         if get_out is not None and (status := get_out()) > 1:
-                            raise _Failure(port, "fmi2GetReal", status)
+                            raise _Failure(port.inst, "fmi2GetReal", status)
                 else:
                     for port, copies, val_in, set_in, step, get_out in plan:
                         for j, buffer, index in copies:
                             val_in[j] = buffer[index]
                         if set_in is not None and (status := set_in()) > 1:
-                            raise _Failure(port, "fmi2SetReal", status)
+                            raise _Failure(port.inst, "fmi2SetReal", status)
                     for port, copies, val_in, set_in, step, get_out in plan:
                         if (status := step(t, hk, 1)) > 1:
-                            raise _Failure(port, "fmi2DoStep", status)
+                            raise _Failure(port.inst, "fmi2DoStep", status)
                     for port, copies, val_in, set_in, step, get_out in plan:
                         if get_out is not None and (status := get_out()) > 1:
-                            raise _Failure(port, "fmi2GetReal", status)
+                            raise _Failure(port.inst, "fmi2GetReal", status)
                 k += 1
                 if k % every == 0 or k == final:
                     row_steps[rows] = k
@@ -379,57 +390,110 @@ class Session:
             self.k, self.rows = k, rows
         return True
 
-    def _describe(self, exc: _Failure, t: float) -> str:
-        inst = exc.port.inst
+    @staticmethod
+    def _describe(exc: _Failure, t: float) -> str:
+        inst = exc.inst
         detail = f"; log: {inst.last_message()}" if inst.log else ""
         status = STATUS[exc.status] if 0 <= exc.status < len(STATUS) else exc.status
-        return f"{exc.port.name}: {exc.call} failed at t = {t:.9g} s (status {status}){detail}"
+        return f"{inst.name}: {exc.call} failed at t = {t:.9g} s (status {status}){detail}"
 
     # -- rollback ------------------------------------------------------------------------------------
+    # fmpy raises FMICallException for a refused call; each becomes one CosimError naming the FMU, the
+    # call and the time, and no FMU state taken on the way is left allocated (a later fmi2GetFMUstate
+    # that failed leaked the earlier ones, a failed set-back in restore let FMICallException out).
     def save(self) -> Snapshot:
         """The FMU state of every instance (fmi2GetFMUstate) and the master's buffers."""
         self._live("save")
-        return Snapshot(self.k, self.rows, {p.name: p.inst.slave.getFMUstate() for p in self.order},
-                        {p.name: list(p.val_out) for p in self.order})
+        return Snapshot(self.k, self.rows, self._take_states(), {p.name: list(p.val_out) for p in self.order})
 
     def restore(self, snapshot: Snapshot) -> None:
         """Roll every FMU and the recorded rows back to ``snapshot`` (fmi2SetFMUstate), all or nothing:
         an FMU may refuse its state only here (ours accept any bytes at fmi2DeSerializeFMUstate and
         check them when set), so the FMUs set before a refusal are set back to their current state;
-        then ``CosimError`` (one line) and the session is unchanged."""
+        then ``CosimError`` (one line) and the session is unchanged. If setting one back fails too, the
+        FMUs are at different times: the session keeps that as its ``error`` and takes no more steps."""
         self._live("restore")
         try:
             self._check_fits(snapshot.step, snapshot.rows)
         except ValueError as exc:
             raise CosimError(f"snapshot refused: {exc}") from None
-        current = {p.name: p.inst.slave.getFMUstate() for p in self.order}
+        current = self._take_states()
+        refusal = None
         try:
             for j, port in enumerate(self.order):
                 try:
-                    port.inst.slave.setFMUstate(snapshot.states[port.name])
-                except FMICallException as exc:
-                    for done in self.order[:j]:
-                        done.inst.slave.setFMUstate(current[done.name])
-                    raise CosimError(f"snapshot refused: {port.name}: fmi2SetFMUstate failed (status "
-                                     f"{STATUS[exc.status]}); log: {port.inst.last_message()}") from None
+                    _fmi(port.inst, "fmi2SetFMUstate", port.inst.slave.setFMUstate, snapshot.states[port.name])
+                except _Failure as exc:
+                    refusal = (f"snapshot refused: {self._describe(exc, self.time)}"
+                               + self._set_back(self.order[:j], current))
+                    break
         finally:
-            for port in self.order:
-                port.inst.slave.freeFMUstate(current[port.name])
+            unfreed = self._free_states(current)
+        if refusal is not None:
+            raise CosimError(refusal + unfreed)
         for port in self.order:
             port.val_out[:] = snapshot.outputs[port.name]
         self.k, self.rows, self.error = snapshot.step, snapshot.rows, None
+        if unfreed:
+            raise CosimError(f"snapshot restored at t = {self.time:.9g} s, but the states it replaced were not all "
+                             f"freed{unfreed}")
+
+    def _take_states(self) -> dict[str, object]:
+        """fmi2GetFMUstate of every instance, all or none: if one fails, the states already taken are
+        freed and ``CosimError`` names the FMU, the call and the time."""
+        states: dict[str, object] = {}
+        try:
+            for port in self.order:
+                states[port.name] = _fmi(port.inst, "fmi2GetFMUstate", port.inst.slave.getFMUstate)
+        except BaseException as exc:
+            unfreed = self._free_states(states)
+            if isinstance(exc, _Failure):
+                raise CosimError(self._describe(exc, self.time) + unfreed) from None
+            raise
+        return states
+
+    def _set_back(self, ports: list[_Port], current: dict[str, object]) -> str:
+        """Set ``ports`` back to their ``current`` states after a refusal: ``""``, or the failures
+        described (then the FMUs are at different times: kept as the session's ``error``)."""
+        failed = ""
+        for port in ports:
+            try:
+                _fmi(port.inst, "fmi2SetFMUstate", port.inst.slave.setFMUstate, current[port.name])
+            except _Failure as exc:
+                failed += f"; then setting it back failed: {self._describe(exc, self.time)}"
+        if failed:
+            self.error = f"the FMUs are at different times after a failed restore{failed}"
+        return failed
+
+    def _free_states(self, states: dict[str, object]) -> str:
+        """fmi2FreeFMUstate of each of ``states`` (by instance name), every one even after a failure:
+        ``""``, or the failures described, to be reported with the error at hand."""
+        failed = ""
+        for port in self.order:
+            if port.name in states:
+                try:
+                    _fmi(port.inst, "fmi2FreeFMUstate", port.inst.slave.freeFMUstate, states[port.name])
+                except _Failure as exc:
+                    failed += f"; then {self._describe(exc, self.time)}"
+        return failed
 
     def free(self, snapshot: Snapshot) -> None:
+        """fmi2FreeFMUstate of every state of ``snapshot`` (all are tried); ``CosimError`` if one fails."""
         self._live("free")
-        for port in self.order:
-            port.inst.slave.freeFMUstate(snapshot.states[port.name])
+        unfreed = self._free_states(snapshot.states)
+        if unfreed:
+            raise CosimError(f"snapshot not wholly freed{unfreed}")
 
     def serialize(self, snapshot: Snapshot) -> bytes:
         """``snapshot`` as bytes (fmi2SerializeFMUstate per FMU), to restore in another session."""
         self._live("serialize")
-        return saved_state.encode(saved_state.SavedState(
-            snapshot.step, self.grid.time(snapshot.step), self.h, snapshot.outputs,
-            {p.name: bytes(p.inst.slave.serializeFMUstate(snapshot.states[p.name])) for p in self.order}))
+        try:
+            blobs = {p.name: bytes(_fmi(p.inst, "fmi2SerializeFMUstate", p.inst.slave.serializeFMUstate,
+                                        snapshot.states[p.name])) for p in self.order}
+        except _Failure as exc:
+            raise CosimError(self._describe(exc, self.time)) from None
+        return saved_state.encode(saved_state.SavedState(snapshot.step, self.grid.time(snapshot.step), self.h,
+                                                         snapshot.outputs, blobs))
 
     def deserialize(self, data: bytes) -> Snapshot:
         """A snapshot of this session's FMUs from :meth:`serialize`'s bytes (any session of the same
@@ -447,12 +511,11 @@ class Session:
         states: dict[str, object] = {}
         for port in self.order:
             try:
-                states[port.name] = port.inst.slave.deSerializeFMUstate(saved.blobs[port.name])
-            except FMICallException as exc:
-                for name, state in states.items():
-                    self.instances[name].slave.freeFMUstate(state)
-                raise CosimError(f"serialized master state refused: {port.name}: fmi2DeSerializeFMUstate failed "
-                                 f"(status {STATUS[exc.status]}); log: {port.inst.last_message()}") from None
+                states[port.name] = _fmi(port.inst, "fmi2DeSerializeFMUstate", port.inst.slave.deSerializeFMUstate,
+                                         saved.blobs[port.name])
+            except _Failure as exc:
+                raise CosimError(f"serialized master state refused: {self._describe(exc, self.time)}"
+                                 + self._free_states(states)) from None
         return Snapshot(saved.step, self.rows, states, saved.outputs)
 
     def _check_matches(self, saved: saved_state.SavedState) -> None:
@@ -478,7 +541,10 @@ class Session:
         n, every, room = self.total_steps, self.master.record_every, len(self._row_steps)
         if isinstance(step, bool) or not isinstance(step, int) or not 0 <= step <= n:
             raise ValueError(f"step = {step!r} is out of range (must be an integer from 0 to {n}, the steps of this run)")
-        more = n // every - step // every + (n % every != 0)  # rows recorded after step (the last always)
+        # the rows advance records after step: one at each multiple of every up to n, and one at n itself
+        # unless n is such a multiple or the step is n already (its row is recorded; counting it again
+        # refused restoring a snapshot saved at the end)
+        more = n // every - step // every + (n % every != 0 and step < n)
         if not isinstance(rows, int) or not 1 <= rows <= room - more:
             raise ValueError(f"{rows!r} recorded rows and {more} more from step {step} exceed the "
                              f"{room} rows of this run")
@@ -516,7 +582,7 @@ class Session:
 
 def _ok(port: _Port, call: str, status: int) -> None:
     if status > 1:  # above fmi2Warning
-        raise _Failure(port, call, status)
+        raise _Failure(port.inst, call, status)
 
 
 def _as(vtype: str, instance: str, variable: str, value):

@@ -16,9 +16,10 @@ removed when the worker closes (:class:`ReleaseWorkerFmus`) or else when its pro
 """
 from __future__ import annotations
 
+import csv
 import hashlib
-import itertools
 import math
+import os
 import shutil
 import signal
 import tempfile
@@ -38,7 +39,7 @@ from ..model.system import COMPONENTS, CONTROLLER, PLANT, SIGNAL
 from .atomic import replacing
 from .fmu import FmuFile
 from .master import CosimError
-from .scenario import Scenario, closed_loop, metrics, table, total_steps
+from .scenario import MEMORY_SHARE, Scenario, available_memory, closed_loop, metrics, table, total_steps
 
 
 @dataclass(frozen=True)
@@ -64,14 +65,44 @@ class Range:
 
 def samples(ranges: list[Range], n: int, seed: int, method: str = "random") -> np.ndarray:
     """``(n_samples, len(ranges))`` factors: uniform Monte-Carlo from ``seed``, or a grid of ``n`` points
-    per range (``n**len(ranges)`` samples)."""
+    per range (``n**len(ranges)`` samples, the last range varying fastest)."""
     if method == "random":
         rng = np.random.Generator(np.random.PCG64(seed))
         return rng.uniform([r.low for r in ranges], [r.high for r in ranges], size=(n, len(ranges)))
     if method == "grid":
         axes = [np.linspace(r.low, r.high, n) for r in ranges]
-        return np.array(list(itertools.product(*axes)), dtype=float).reshape(-1, len(ranges))
+        return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(ranges))
     raise ValueError(f"sampling method {method!r} is unknown (known: random, grid)")
+
+
+def sweep_size(controllers: int, ranges: int, n: int, method: str) -> int:
+    """The runs of a sweep: ``n`` samples (random) or ``n**ranges`` grid points, per controller."""
+    return controllers * (n ** ranges if method == "grid" else n)
+
+
+#: [B] Memory of the client per run of a sweep: its job (scenario and factors), its finished row and
+#: its row of the ordered result table; 1.84 kB measured (tracemalloc, 4 varied parameters, 20,000
+#: samples), about twice that for the columns of the Parquet write and a failed run's message.
+BYTES_PER_RUN = 4096
+#: [B] Memory of one local worker process: 80 MB measured (RSS after its first sample, the FMUs loaded
+#: and extracted), twice that as margin; the rows of its run are :func:`~.scenario.check_memory`'s.
+BYTES_PER_WORKER = 160 * 2**20
+
+
+def check_sweep_size(runs: int, workers: int, what: str) -> None:
+    """Refuse (``ValueError``, one line) a sweep whose result table (``runs`` x :data:`BYTES_PER_RUN`)
+    or whose ``workers`` local processes (x :data:`BYTES_PER_WORKER`) need more than
+    :data:`~.scenario.MEMORY_SHARE` of the available memory, before anything is built: a grid of
+    100,000 points on two ranges (1e10 runs) ended in a MemoryError building its samples, and
+    ``--workers 100000`` started processes until the machine ran out."""
+    budget = MEMORY_SHARE * available_memory()
+    share = f"{budget / 1e9:.3g} GB, {100 * MEMORY_SHARE:g} % of the available memory"
+    if workers * BYTES_PER_WORKER > budget:
+        raise ValueError(f"--workers {workers}: {workers} local worker processes are more than the limit of "
+                         f"{int(budget // BYTES_PER_WORKER)} ({share}, at {BYTES_PER_WORKER / 2**20:g} MiB a worker)")
+    if runs * BYTES_PER_RUN > budget:
+        raise ValueError(f"{what}: {runs} runs are more than the limit of {int(budget // BYTES_PER_RUN)} "
+                         f"({share}, at {BYTES_PER_RUN} B a run of the result table)")
 
 
 METRICS = ("rms_error", "max_error", "stick_fraction", "switches", "w0", "w1", "w2", "w3")
@@ -146,8 +177,6 @@ def local_cluster(workers: int | None = None):
     The workers start with SIGINT ignored (inherited): Ctrl-C on a terminal signals the whole process
     group, and a ``KeyboardInterrupt`` raised inside an FMU's Python code on a worker fails its sample
     (fmi2Fatal); the client alone handles Ctrl-C (:class:`SweepInterrupted`)."""
-    import os
-
     from distributed import LocalCluster
 
     scratch = tempfile.mkdtemp(prefix="bscosim_dask_")  # for the dask-scratch-space of the scheduler and workers
@@ -196,12 +225,15 @@ def run_sweep(base: Scenario, controllers: list[str], ranges: list[Range], n: in
     """Rows (one per controller and sample, ordered) with the factors, the metrics and any error.
 
     Runs on ``client`` if given, else on the cluster at ``scheduler``, else on a new local cluster of
-    ``workers`` processes (default: one per core). A sample without a result after ``sample_timeout``
-    seconds (default :func:`default_sample_timeout`) is a failed row, and its worker gets no more
-    samples (a stopped worker used to hang the sweep for ever). Ctrl-C raises
+    ``workers`` processes (default: one per core), after :func:`check_sweep_size`. A sample without a
+    result after ``sample_timeout`` seconds (default :func:`default_sample_timeout`) is a failed row,
+    and its worker gets no more samples (a stopped worker used to hang the sweep for ever). Ctrl-C raises
     :class:`SweepInterrupted` with the rows finished so far."""
     from distributed import Client
 
+    check_sweep_size(sweep_size(len(controllers), len(ranges), n, method),
+                     (workers or os.cpu_count() or 1) if client is None and scheduler is None else 0,
+                     f"{n} samples ({method}) on {len(ranges)} ranges for {len(controllers)} controller(s)")
     factors = samples(ranges, n, seed, method)
     jobs = []
     for controller in controllers:
@@ -359,28 +391,50 @@ def _cell(value) -> str:
     return '"' + text.replace('"', '""') + '"' if ("," in text or '"' in text) else text
 
 
+#: The text columns of a sweep's rows; ``sample`` is an integer, every other column a number.
+TEXT_COLUMNS = ("controller", "error")
+
+
 def read_rows(path: Path) -> list[dict]:
-    """The rows of a sweep file (CSV or Parquet); ``ValueError`` if it is not one (a run's CSV, say)."""
+    """The rows of a sweep file (CSV or Parquet); ``ValueError`` (one line) if it is not one (a run's
+    CSV, say) or a cell has the wrong type, naming the file, the row (1 = the first after the header)
+    and the column: ``rms_error=abc`` went on to a TypeError in the plot."""
     if path.suffix == ".parquet":
         import pyarrow.parquet as pq
 
         tbl = pq.read_table(path)  # pyarrow's ArrowInvalid (a ValueError) for a file that is not Parquet
         rows, present = tbl.to_pylist(), tbl.column_names
     else:
-        import csv
-
         with open(path, newline="") as f:
-            reader = csv.DictReader(f)
-            rows = [{k: _parse(v) for k, v in r.items()} for r in reader]
+            reader, rows = csv.DictReader(f), []
+            try:
+                for row in reader:
+                    rows.append(_parsed(path, len(rows) + 1, row))
+            except csv.Error as exc:  # a field over the size limit, say
+                raise ValueError(f"{path}: row {len(rows) + 1}: not CSV ({exc})") from None
             present = reader.fieldnames or []
     missing = [c for c in ("controller", "sample", "rms_error", "error") if c not in present]
     if missing:
         raise ValueError(f"{path}: not a sweep result (no column {', '.join(repr(c) for c in missing)}; "
                          f"columns: {', '.join(present[:6]) or 'none'})")
+    for i, row in enumerate(rows, 1):
+        for column, value in row.items():
+            _check_cell(path, i, column, value)
     return rows
 
 
-def _parse(text: str):
+def _parsed(path: Path, i: int, row: dict) -> dict:
+    """Row ``i`` of a CSV sweep file: text columns as they are, numbers as ``int`` where they are
+    integers (``sample``, ``switches``), else ``float`` (``nan`` of a failed run); a cell that is not a
+    number stays text for :func:`_check_cell` to name."""
+    extra = row.pop(None, [])  # csv.DictReader: the fields beyond the header's, None for those missing
+    if extra or None in row.values():
+        fields = len(row) + len(extra) if extra else sum(v is not None for v in row.values())
+        raise ValueError(f"{path}: row {i} has {fields} fields (the header has {len(row)})")
+    return {k: v if k in TEXT_COLUMNS else _number(v) for k, v in row.items()}
+
+
+def _number(text: str):
     try:
         return int(text)
     except ValueError:
@@ -388,6 +442,18 @@ def _parse(text: str):
             return float(text)
         except ValueError:
             return text
+
+
+def _check_cell(path: Path, i: int, column: str, value) -> None:
+    """``ValueError`` naming the file, row ``i`` and ``column`` unless ``value`` has the column's type."""
+    if column in TEXT_COLUMNS:
+        ok, kind = isinstance(value, str), "text"
+    elif column == "sample":
+        ok, kind = isinstance(value, int) and not isinstance(value, bool), "an integer"
+    else:
+        ok, kind = isinstance(value, (int, float)) and not isinstance(value, bool), "a number"
+    if not ok:
+        raise ValueError(f"{path}: row {i}, column {column!r}: {value!r} is not {kind}")
 
 
 def plot_rows(rows: list[dict], path: Path) -> None:

@@ -7,9 +7,13 @@ module imports, transitively (relative imports read with ``ast``: the slave fram
 and the ``model`` modules), with the ``__init__.py`` of their packages. The pythonfmu script is a short
 module of the same unique stem that names the class. The GUID is derived from the bundled files.
 
-``manifest.json`` (written atomically by :func:`build_all`) records the project version, a source
+``manifest.json`` (written by :func:`build_all`) records the project version, a source
 fingerprint and, per FMU, its file name, model identifier, GUID and fingerprint: what the runtime
 (``cosim/artifacts.py``) checks an FMU against, without this module or pythonfmu's builder.
+
+Every output is built in a stage folder inside the output folder and published with ``os.replace``
+only when the whole build has succeeded, the manifest last (:mod:`.staging`): a reader never sees a
+partial archive, and a failed build leaves the previous files and manifest as they were.
 """
 from __future__ import annotations
 
@@ -17,7 +21,6 @@ import argparse
 import ast
 import hashlib
 import json
-import os
 import sys
 import tempfile
 import uuid
@@ -28,10 +31,14 @@ from pathlib import Path
 
 from pythonfmu.builder import FmuBuilder
 
+from .staging import publish, staged
+
 PACKAGE = Path(__file__).resolve().parent.parent  # ballscrew_cosim: the repository root, or site-packages/ballscrew_cosim
 SLAVES = Path(__file__).resolve().parent / "slaves"
 MANIFEST = "manifest.json"
 PROJECT = "ballscrew-cosim"
+#: The keys of a manifest entry (read by cosim/artifacts.py, which checks the archive's sha256 first).
+ENTRY_KEYS = frozenset({"file", "model_identifier", "guid", "fingerprint", "sha256"})
 
 # The entry module pythonfmu loads: the FMU class is the deepest Fmi2Slave subclass defined in it. Its
 # top level runs once per fmi2Instantiate (pythonfmu re-executes it), see pythonfmu_fixes.balance_find_class.
@@ -151,15 +158,17 @@ def guid(spec: FmuSpec, version: str, source_fingerprint: str) -> str:
 
 
 def build_fmu(spec: FmuSpec, out_dir: Path, version: str | None = None) -> Path:
-    """Build ``out_dir/<model_identifier>.fmu`` and return its path."""
-    return _build(spec, out_dir, version or project_version())[0]
+    """Build ``out_dir/<model_identifier>.fmu`` (published whole) and return its path."""
+    with staged(out_dir) as stage:
+        fmu, _ = _build(spec, stage, version or project_version())
+        return publish(stage, out_dir, [fmu.name])[0]
 
 
 def _build(spec: FmuSpec, out_dir: Path, version: str) -> tuple[Path, dict[str, str]]:
-    """The FMU built, and its manifest entry."""
+    """The FMU built in the existing folder ``out_dir`` (a stage: the archive is written in place), and
+    its manifest entry."""
     package = spec.package(version)
     files = bundle(spec, version)
-    out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="fmu_build_") as tmp:
         stage = Path(tmp)
         for name, data in files.items():
@@ -180,6 +189,7 @@ def _build(spec: FmuSpec, out_dir: Path, version: str) -> tuple[Path, dict[str, 
     entry = {"file": fmu.name, "model_identifier": spec.model_identifier, "guid": guid(spec, version, source),
              "fingerprint": source}
     _set_guid(fmu, entry["guid"])
+    entry["sha256"] = hashlib.sha256(fmu.read_bytes()).hexdigest()  # of the final archive: any change refused
     return fmu, entry
 
 
@@ -197,43 +207,40 @@ def _set_guid(fmu: Path, new_guid: str) -> None:
             zout.writestr(info, data)
 
 
-def write_manifest(out_dir: Path, version: str, entries: dict[str, dict[str, str]]) -> Path:
-    """``out_dir/manifest.json`` for ``entries`` (name -> entry), merged with the entries of FMUs not
-    rebuilt if the manifest there is of the same version; written atomically (a reader sees the old or
-    the new manifest, never a part)."""
-    path = out_dir / MANIFEST
+def write_manifest(stage: Path, out_dir: Path, version: str, entries: dict[str, dict[str, str]]) -> Path:
+    """``stage/manifest.json`` for ``entries`` (name -> entry), merged with the entries of FMUs not
+    rebuilt if the manifest in ``out_dir`` is of the same version (published by the caller)."""
     fmus = {}
     try:
-        old = json.loads(path.read_text(encoding="utf-8"))
+        old = json.loads((out_dir / MANIFEST).read_text(encoding="utf-8"))
         if old.get("version") == version and isinstance(old.get("fmus"), dict):
-            fmus.update(old["fmus"])
+            fmus.update({n: e for n, e in old["fmus"].items() if isinstance(e, dict) and ENTRY_KEYS <= e.keys()})
     except (OSError, ValueError, AttributeError):
         pass  # no manifest, or not one of ours: written anew
     fmus.update(entries)
     combined = hashlib.sha256("".join(fmus[n]["fingerprint"] for n in sorted(fmus)).encode()).hexdigest()
     text = json.dumps({"project": PROJECT, "version": version, "source_fingerprint": combined, "fmus": fmus},
                       indent=2, sort_keys=True) + "\n"
-    with tempfile.NamedTemporaryFile("w", encoding="utf-8", dir=out_dir, prefix=".manifest_", suffix=".tmp",
-                                     delete=False) as tmp:
-        tmp.write(text)
-        tmp.flush()
-        os.fsync(tmp.fileno())
-    os.replace(tmp.name, path)
+    path = stage / MANIFEST
+    path.write_text(text, encoding="utf-8")
     return path
 
 
 def build_all(out_dir: Path, names: list[str] | None = None) -> list[Path]:
     """Build the named FMUs (default: both, and then the SSP system of both) into ``out_dir``, with
-    ``manifest.json``."""
+    ``manifest.json``: all in a stage first, then each moved onto its target, the manifest last."""
     version = project_version()
-    built = {name: _build(FMUS[name], out_dir, version) for name in (names or list(FMUS))}
-    write_manifest(out_dir, version, {name: entry for name, (_, entry) in built.items()})
-    paths = [path for path, _ in built.values()]
-    if not names:
-        from .ssp import build_ssp
+    out_dir = Path(out_dir)
+    with staged(out_dir) as stage:
+        built = {name: _build(FMUS[name], stage, version) for name in (names or list(FMUS))}
+        staged_files = [path for path, _ in built.values()]
+        if not names:
+            from .ssp import write_ssp
 
-        paths.append(build_ssp(out_dir, *paths))
-    return paths
+            staged_files.append(write_ssp(stage, *staged_files))
+        manifest = write_manifest(stage, out_dir, version, {name: entry for name, (_, entry) in built.items()})
+        published = publish(stage, out_dir, [path.name for path in (*staged_files, manifest)])
+    return published[:-1]  # the FMUs and the SSP, not the manifest
 
 
 def main(argv: list[str] | None = None) -> int:

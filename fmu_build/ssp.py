@@ -40,6 +40,7 @@ from xml.dom import minidom
 
 from ..model import checks
 from ..model.system import COMPONENTS as INSTANCES, CONNECTIONS, CONTROLLER, PLANT, LoopSetup
+from .staging import publish, staged
 
 SCHEMAS = Path(__file__).resolve().parent / "schemas" / "ssp"
 
@@ -224,11 +225,16 @@ def _serialize(root: ET.Element) -> bytes:
 
 
 def build_ssp(out_dir: Path, plant_fmu: Path, controller_fmu: Path) -> Path:
-    """Write ``out_dir/BallScrewSystem.ssp`` with both FMUs, one SSD per preset and its SSV files."""
+    """Write ``out_dir/BallScrewSystem.ssp`` with both FMUs, one SSD per preset and its SSV files,
+    published whole (:mod:`.staging`: a reader sees the old archive or the new one, never a part)."""
+    with staged(out_dir) as stage:
+        return publish(stage, out_dir, [write_ssp(stage, plant_fmu, controller_fmu).name])[0]
+
+
+def write_ssp(folder: Path, plant_fmu: Path, controller_fmu: Path) -> Path:
+    """Write ``folder/BallScrewSystem.ssp`` in place (``folder`` is a stage: see :func:`build_ssp`)."""
     from ..model.params import PRESETS
 
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     fmus = {"plant": Path(plant_fmu), "controller": Path(controller_fmu)}
     interfaces = {name: read_interface(path) for name, path in fmus.items()}
     for name, model in COMPONENTS:
@@ -245,7 +251,7 @@ def build_ssp(out_dir: Path, plant_fmu: Path, controller_fmu: Path) -> Path:
         values = preset_parameters(preset)
         for name, _ in COMPONENTS:
             entries.append((ssv_path(preset, name), parameter_set_xml(preset, name, values[name], interfaces[name])))
-    path = out_dir / SSP_NAME
+    path = Path(folder) / SSP_NAME
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as z:
         for name, data in entries:

@@ -117,8 +117,8 @@ PRESETS: dict[str, PlantParams] = {
 
 
 def preset(name: str) -> PlantParams:
-    """Return the preset ``name``; ``KeyError`` lists the known names."""
-    try:
-        return PRESETS[name]
-    except KeyError:
-        raise KeyError(f"unknown preset {name!r} (known: {', '.join(PRESETS)})") from None
+    """Return the preset ``name``; ``ValueError`` naming the known ones (like every refused value: a
+    ``KeyError`` made callers that refuse input catch it too, and with it every internal one)."""
+    if name not in PRESETS:
+        raise ValueError(f"preset {name!r} is unknown (known: {', '.join(PRESETS)})")
+    return PRESETS[name]

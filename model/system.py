@@ -132,7 +132,7 @@ class LoopSetup:
 
     def gains(self) -> tuple[float, float, float, float]:
         """Diagonal Gamma of the PI+AFF controller for this preset and amplitude."""
-        design = self.design()  # an unknown preset: the KeyError of preset() naming the known ones
+        design = self.design()  # an unknown preset: the ValueError of preset() naming the known ones
         rate = ADAPTATION_RATES[self.preset] if self.adaptation_rate is None else self.adaptation_rate
         return adaptation_gains(design, self.amplitude, rate)
 

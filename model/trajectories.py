@@ -145,7 +145,7 @@ class Quintic:
         A = self.amplitude
         x = A * s ** 3 * (10.0 - 15.0 * s + 6.0 * s * s)
         v = A * 30.0 * s * s * (1.0 - s) ** 2 / T
-        a = A * 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / (T * T)
+        a = A * 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / T / T  # not / (T*T): 0 for T < 1.6e-162
         return x, v, a
 
 

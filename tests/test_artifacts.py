@@ -81,3 +81,49 @@ def test_run_imports_no_build_machinery(fmu_dir, tmp_path):
     assert run.returncode == 0 and "status 0" in run.stdout, run.stderr[-2000:]
     loaded = [line.split()[1:] for line in run.stdout.splitlines() if line.startswith("loaded ")]
     assert all(name == "pythonfmu.builder" and "/resources/pythonfmu/" in path for name, path in loaded), loaded
+
+
+def _rezip(src, dest, change):
+    """``src`` rewritten to ``dest`` with ``change(name, data)`` -> new data, or None to drop the entry."""
+    import zipfile
+
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
+        for info in zin.infolist():
+            data = change(info.filename, zin.read(info))
+            if data is not None:
+                zout.writestr(info, data)
+
+
+@pytest.mark.parametrize("change, what", [
+    (lambda name, data: None if name == "resources/slavemodule.txt" else data, "without slavemodule.txt"),
+    (lambda name, data: data.replace(b'name="theta"', b'name="theta_"') if name == "modelDescription.xml" else data,
+     "a renamed variable"),
+])
+def test_tampered_fmu_with_the_recorded_guid_refused_before_instantiation(fmu_dir, tmp_path, change, what):
+    """The GUID and the manifest kept, the archive changed: refused in one line, exit 2, no crash
+    (without ``slavemodule.txt`` pythonfmu's binary segfaulted the host at instantiation, exit 139)."""
+    shutil.copy(fmu_dir / MANIFEST, tmp_path)
+    shutil.copy(fmu_dir / "BallScrewController.fmu", tmp_path)
+    _rezip(fmu_dir / "BallScrewPlant.fmu", tmp_path / "BallScrewPlant.fmu", change)
+    run = subprocess.run([sys.executable, "-m", "ballscrew_cosim.cosim", "run", "--stop-time", "0.01",
+                          "--plant", str(tmp_path / "BallScrewPlant.fmu"),
+                          "--controller-fmu", str(tmp_path / "BallScrewController.fmu"),
+                          "--out", str(tmp_path / "r.csv")], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2, (what, run.returncode, run.stderr[-1500:])
+    line = run.stderr.strip()
+    assert len(line.splitlines()) == 1 and "the archive differs from the plant FMU recorded in" in line, line
+    assert not (tmp_path / "r.csv").exists()
+
+
+def test_invalid_model_description_refused_in_one_line(fmu_dir, tmp_path):
+    """fmpy's schema validation lists every problem on its own line (five for ``fmiVersion="3.0"``);
+    the refusal is one line."""
+    from ballscrew_cosim.cosim.fmu import FmuFile
+
+    _rezip(fmu_dir / "BallScrewPlant.fmu", tmp_path / "p.fmu",
+           lambda name, data: data.replace(b'fmiVersion="2.0"', b'fmiVersion="3.0"') if name == "modelDescription.xml"
+           else data)
+    with pytest.raises(FmuError) as info:
+        FmuFile(tmp_path / "p.fmu")
+    message = str(info.value)
+    assert "\n" not in message and message.startswith(f"{tmp_path / 'p.fmu'}: not a valid FMU (") and len(message) < 500

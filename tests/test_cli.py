@@ -6,7 +6,9 @@ import sys
 
 import pytest
 
-from ballscrew_cosim.cosim.scenario import COLUMNS, read_csv
+from ballscrew_cosim.cosim.argtypes import UsageError, refused
+from ballscrew_cosim.cosim.scenario import COLUMNS, Scenario, read_csv
+from ballscrew_cosim.model.params import preset
 
 
 def ballscrew(*args, cwd=None):
@@ -120,6 +122,33 @@ def test_internal_error_keeps_its_traceback_and_exits_1(fmu_dir, tmp_path):
                           str(tmp_path / "x.csv"), *_fmus(fmu_dir)], capture_output=True, text=True, timeout=120)
     assert run.returncode == 1
     assert "Traceback" in run.stderr and "ValueError: internal bug" in run.stderr, run.stderr
+
+
+@pytest.mark.parametrize("target", ["scenario.Scenario.plant_params", "cli._overrides"])
+def test_internal_key_error_keeps_its_traceback_and_exits_1(fmu_dir, tmp_path, target):
+    """A ``KeyError`` inside the checks of the user's input (``plant_params()``, ``_overrides``) is a
+    bug, not a refusal: ``refused`` turned it into a one-line usage error with exit status 2."""
+    module, _, attribute = target.rpartition(".")
+    script = (
+        "import sys\n"
+        "from ballscrew_cosim.cosim import cli, scenario\n"
+        "def broken(*args, **kwargs):\n"
+        "    raise KeyError('internal bug')\n"
+        f"setattr({module}, {attribute!r}, broken)\n"
+        "sys.exit(cli.main(sys.argv[1:]))\n")
+    run = subprocess.run([sys.executable, "-c", script, "run", "--stop-time", "0.01", "--out",
+                          str(tmp_path / "x.csv"), *_fmus(fmu_dir)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 1
+    assert "Traceback" in run.stderr and "KeyError: 'internal bug'" in run.stderr, run.stderr
+
+
+def test_an_unknown_preset_is_a_value_error_naming_the_known_ones():
+    with pytest.raises(ValueError, match=r"^preset 'table2' is unknown \(known: table1, dual-mode\)$"):
+        preset("table2")
+    with pytest.raises(ValueError, match=r"^preset 'table2' is unknown"):
+        Scenario(preset="table2").plant_params()
+    with pytest.raises(UsageError, match=r"^preset 'table2' is unknown"), refused():
+        preset("table2")
 
 
 def test_sweep_bad_range_and_missing_plot_file_one_line_exit_2(fmu_dir, tmp_path):

@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 import sys
 
-import pytest
 from hypothesis import example, given
 from hypothesis import strategies as st
 

@@ -349,3 +349,109 @@ def test_unreachable_scheduler_one_line_quickly(fmu_dir, tmp_path):
                     *_fmus(fmu_dir))
     one_line(run, "--scheduler 'nonsense': not a scheduler address (missing port number")
     assert not (tmp_path / "s.csv").exists()
+
+
+#: ``ballscrew sweep`` whose local cluster, if it were started, ends the child at once (a sweep that is
+#: not refused up front would start 100,000 worker processes).
+SWEEP_WITHOUT_CLUSTER = (
+    "import sys\n"
+    "from ballscrew_cosim.cosim import cli, sweep\n"
+    "def no_cluster(*args, **kwargs):\n"
+    "    raise SystemExit('a local cluster was started')\n"
+    "sweep.local_cluster = no_cluster\n"
+    "sys.exit(cli.main(sys.argv[1:]))\n")
+
+
+@pytest.mark.parametrize("args,needles", [
+    (["--method", "grid", "--samples", "100000", "--vary", "Kr=1:2", "--vary", "B=1:2"],
+     ["--samples 100000 --method grid with 2 --vary and 1 controller(s): 10000000000 runs are more than the limit of",
+      "% of the available memory, at 4096 B a run of the result table)"]),
+    (["--samples", "100000000", "--vary", "Kr=1:2", "--controller", "pi,aff"],
+     ["--samples 100000000 --method random with 1 --vary and 2 controller(s): 200000000 runs are more than"]),
+    (["--workers", "100000", "--stop-time", "0.01", "--vary", "Kr=1:2"],
+     ["--workers 100000: 100000 local worker processes are more than the limit of", "at 160 MiB a worker)"]),
+], ids=["grid", "random", "workers"])
+def test_sweep_too_large_refused_before_building_it(fmu_dir, tmp_path, args, needles):
+    """The grid built a list of 1e10 points (MemoryError, exit 1); a huge random sweep or ``--workers
+    100000`` went on until the memory ran out."""
+    t0 = time.monotonic()
+    run = subprocess.run([sys.executable, "-c", SWEEP_WITHOUT_CLUSTER, "sweep", *args, "--out", str(tmp_path / "s.csv"),
+                          *_fmus(fmu_dir)], capture_output=True, text=True, timeout=120, cwd=ROOT,
+                         preexec_fn=_limit_memory)
+    one_line(run, *needles)
+    assert time.monotonic() - t0 < 30 and not (tmp_path / "s.csv").exists()
+
+
+def test_sweep_plot_only_on_a_cell_of_the_wrong_type(tmp_path):
+    """``rms_error=abc`` with the right columns went on to a TypeError traceback in the plot (exit 1)."""
+    path = tmp_path / "s.csv"
+    path.write_text("controller,sample,Kr,rms_error,max_error,error\naff,0,1.0,1e-9,2e-9,\naff,1,1.1,abc,2e-9,\n")
+    run = ballscrew("sweep", "--plot-only", "--out", str(path))
+    one_line(run, f"--plot-only: {path}: row 2, column 'rms_error': 'abc' is not a number")
+    assert not path.with_suffix(".png").exists()
+
+
+@pytest.mark.parametrize("delay", [1.5, 4.0])
+def test_sigint_during_paper_exits_130_without_a_crash(fmu_dir, tmp_path, child_env, delay):
+    """Ctrl-C during ``ballscrew paper`` used to land inside ``fmi2Instantiate`` (the FMU's Python code)
+    and kill the process with SIGSEGV, leaving its extractions behind; it now stops at the next safe
+    point, exit 130, one line, the temporary folder empty."""
+    child = start("paper", "--preset", "table1", "--step", "1e-4", "--out", str(tmp_path / "paper"),
+                  *_fmus(fmu_dir), env=child_env)
+    time.sleep(delay)
+    assert child.poll() is None, child.communicate()
+    child.send_signal(signal.SIGINT)
+    _, stderr = child.communicate(timeout=120)
+    assert child.returncode == 130, stderr[-2000:]
+    assert "Traceback" not in stderr and "ballscrew: paper interrupted after" in stderr, stderr[-2000:]
+    assert not any(Path(child_env["TMPDIR"]).iterdir())
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--set", "controller.mode=0"], "controller.mode is set by --controller; use that option"),
+    (["--set", "mode=0"], "controller.mode is set by --controller; use that option"),
+    (["--set", "controller.trajectory=2"], "controller.trajectory is set by --profile"),
+    (["--set", "controller.amplitude=0"], "controller.amplitude is set by --amplitude-nm"),
+    (["--set", "controller.time_scale=2"], "controller.time_scale is set by --time-scale"),
+    (["--set", "Kc=100", "--set", "controller.Kc=200"], "controller.Kc is set twice"),
+    (["--scale", "Kr=0.5", "--scale", "Kr=2"], "Kr is scaled twice"),
+    (["--scale", "Kr=0.5", "--set", "plant.Kr=100"], "--scale Kr and --set plant.Kr both change Kr: give one"),
+])
+def test_conflicting_run_options_refused(fmu_dir, tmp_path, args, needle):
+    """Each of these ran something other than what the summary reported (or silently took the last
+    of two values)."""
+    run = ballscrew("run", *args, "--stop-time", "0.01", "--out", str(tmp_path / "r.csv"), *_fmus(fmu_dir))
+    assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1 and needle in run.stderr, run.stderr
+    assert not (tmp_path / "r.csv").exists()
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--controller", "pi,pi"], "a controller is named twice"),
+    (["--vary", "Kr=0.5:1", "--vary", "Kr=1:2"], "a parameter is varied twice"),
+])
+def test_conflicting_sweep_options_refused(fmu_dir, tmp_path, args, needle):
+    argv = args if "--vary" in args else [*args, "--vary", "Kr=0.9:1.1"]
+    run = ballscrew("sweep", *argv, "--samples", "2", "--out", str(tmp_path / "s.csv"), *_fmus(fmu_dir))
+    assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1 and needle in run.stderr, run.stderr
+
+
+def test_summary_breakaway_follows_set(fmu_dir, tmp_path):
+    """``--set plant.theta0`` changes the breakaway torque and travel the summary prints."""
+    run = ballscrew("run", "--set", "plant.theta0=5e-5", "--stop-time", "0.01", "--out", str(tmp_path / "r.csv"),
+                    *_fmus(fmu_dir))
+    assert run.returncode == 0, run.stderr
+    assert "breakaway torque Kr*(1+A)*theta0 = 0.0084 N.m, breakaway travel lead*theta0 = 50 nm" in run.stdout, run.stdout
+
+
+def test_sigterm_mid_run_keeps_the_rows_and_the_temporary_folder_clean(fmu_dir, tmp_path, child_env):
+    """SIGTERM used to kill the run outright (no CSV, its FMU extractions left in the temporary
+    folder); it is now handled like Ctrl-C, with exit status 143 (128 + SIGTERM)."""
+    out = tmp_path / "r.csv"
+    child = start("run", "--stop-time", "100", "--out", str(out), *_fmus(fmu_dir), env=child_env)
+    time.sleep(6.0)
+    assert child.poll() is None, child.communicate()
+    child.send_signal(signal.SIGTERM)
+    _, stderr = child.communicate(timeout=60)
+    assert child.returncode == 143, stderr
+    assert out.read_text().splitlines()[-1].startswith("# run interrupted at t = ")
+    assert not any(Path(child_env["TMPDIR"]).iterdir())

@@ -293,7 +293,7 @@ def test_malformed_fmu_blobs_refused_in_a_child(plant_fmu, controller_fmu, child
     assert lines[-1] == "done" and len(lines) == 7, lines
     for line in lines[:-1]:
         assert re.search(r"\| (serialized master state|snapshot) refused: controller: fmi2(DeSerialize|Set)"
-                         r"FMUstate failed \(status (error|fatal)\); log: \S", line), line
+                         r"FMUstate failed at t = 0 s \(status (error|fatal)\); log: \S", line), line
 
 
 # -- item 12: the wrapper after free, a session after close ---------------------------------------------------

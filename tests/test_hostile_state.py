@@ -236,22 +236,30 @@ def test_plant_step_with_non_finite_result_discarded(plant_file):
     _end(inst)
 
 
-@pytest.mark.parametrize("name,value", [("J", 1e-200), ("J", 1e-300), ("B", 1e200), ("Br", 1e200),
-                                        ("B", 1e300), ("Kr", 1e300)])
-def test_extreme_parameters_never_give_non_finite_outputs_with_ok(plant_file, name, value):
-    """Either the parameter limits refuse the value at initialization (fmi2Fatal naming it), or every
-    step is OK with finite outputs or discarded: never NaN with fmi2OK."""
+_RATE = "stick-mode rate (B+Br)/J + sqrt(Kr*(1+A)/J) = {} is out of range (must be <= 1.16497e+09 1/s)"
+
+
+@pytest.mark.parametrize("name,value,refusal", [
+    ("J", 1e-200, _RATE.format("1.46e+201")), ("J", 1e-300, _RATE.format("1.46e+301")),
+    ("B", 1e200, _RATE.format("4e+203")), ("Br", 1e200, _RATE.format("4e+203")),
+    ("B", 1e300, _RATE.format("4e+303")), ("Kr", 1e300, _RATE.format("6.48074069840786e+151")),
+    ("B", 2e5, None),  # rate 8.0e8 1/s: accepted, just below the limit
+])
+def test_extreme_parameters_never_give_non_finite_outputs_with_ok(plant_file, name, value, refusal):
+    """Either the parameter limits refuse the value at initialization (fmi2Fatal with the limit's exact
+    message, the rate of the other parameters at Table 1), or every step is OK with finite outputs or
+    discarded: never NaN with fmi2OK."""
     inst = plant_file.instantiate("extreme")
     s = inst.slave
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
     s.setReal([inst.vr(name)], [value])
-    try:
-        s.exitInitializationMode()
-    except FMICallException:
-        assert name in inst.last_message() or "J" in inst.last_message(), inst.last_message()
+    if refusal is not None:
+        refused(s.exitInitializationMode, status="fatal")
+        assert inst.last_message() == refusal, inst.last_message()
         inst.free()
         return
+    s.exitInitializationMode()
     _assert_steps_finite_or_discarded(inst)
     _end(inst)
 
@@ -322,17 +330,21 @@ def test_controller_step_with_non_finite_state_discarded(controller_file):
     _end(inst)
 
 
-@pytest.mark.parametrize("t", [math.nan, math.inf, -math.inf, 0.0, 1e-3, -1.0])
-def test_communication_point_not_finite_or_going_back_discarded(fmu, t):
+@pytest.mark.parametrize("t", [math.nan, math.inf, -math.inf, 0.0, 1e-3, -1.0, 4e-3, 3e-3 * (1 + 2e-12), 1e300])
+def test_communication_point_not_the_fmus_time_discarded(fmu, t):
+    """Before the FMU's time, or after it (a crafted master state jumping the FMU forward: FMI 2.0 wants
+    the end of the previous step), beyond the slack of 1e-12 relative: fmi2Discard, state unchanged."""
     inst = initialized(fmu, "time")
     for k in range(3):
         inst.slave.doStep(k * 1e-3, 1e-3)
     before = _state(inst)
     refused(inst.slave.doStep, t, 1e-3, status="discard")
-    assert f"doStep at t = {t!r} refused: the communication point must be a finite number, not before the " \
-           "FMU's time 0.003" in inst.last_message(), inst.last_message()
+    assert inst.last_message() == (f"doStep at t = {t!r} refused: the communication point must be the FMU's time "
+                                   "0.003, the end of the previous step (FMI 2.0), to within 1e-12 of it (restore "
+                                   "an FMU state to go back or forward)"), inst.last_message()
     assert _state(inst) == before
-    inst.slave.doStep(math.nextafter(3e-3, 0.0), 1e-3)  # rounding of the host's t0 + k*h is accepted
+    inst.slave.doStep(math.nextafter(3e-3, 0.0), 1e-3)  # rounding of the host's t0 + k*h is accepted,
+    inst.slave.doStep(math.nextafter(4e-3, 1.0), 1e-3)  # on either side
     _end(inst)
 
 
@@ -405,3 +417,118 @@ def test_setting_an_output_refused_naming_it(plant_file, controller_file, which,
     assert _state(inst) == before
     inst.slave.doStep(1e-3, 1e-3)
     _end(inst)
+
+
+# -- 13. a model constructor's arithmetic, and the owner of an in-process FMU state ------------------------
+def test_quintic_with_a_tiny_time_scale_runs_as_a_step_reference(controller_file):
+    """``ballscrew run --profile quintic --time-scale 1e-200`` was fmi2Fatal "ZeroDivisionError"
+    (``/(T*T)`` with ``T*T`` underflowing to 0): now the move is over before the first communication
+    point, so the reference is a step to the amplitude, and every step is OK with finite outputs."""
+    inst = controller_file.instantiate("tiny_time_scale")
+    s = inst.slave
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.setInteger([inst.vr("trajectory")], [1])
+    s.setReal([inst.vr("time_scale"), inst.vr("amplitude")], [1e-200, 400e-9])
+    s.exitInitializationMode()
+    for k in range(3):
+        s.doStep(k * 1e-3, 1e-3)
+        values = s.getReal([inst.vr(n) for n in ("x_ref", "torque", "w2")])
+        assert values[0] == 400e-9 and all(map(math.isfinite, values)), values
+    _end(inst)
+
+
+@pytest.mark.parametrize("amplitude,T", [(400e-9, 1e-200), (0.0, 1e-170), (1e-300, 1e-160)])
+def test_quintic_arithmetic_never_raises(amplitude, T):
+    """``Quintic.evaluate`` for any ``move_time > 0``: the acceleration ``60*A*s*(1-s)*(1-2s)/T/T`` is
+    exact to rounding where it is representable, an honest overflow to inf where it is not (400 nm in
+    1e-200 s), never a ZeroDivisionError (``T*T`` is 0 for ``T`` below 1.6e-162)."""
+    from ballscrew_cosim.model.trajectories import Quintic
+
+    q = Quintic(amplitude, T)
+    s = 0.25
+    expected = amplitude * 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / T / T
+    assert q.evaluate(s * T)[2] == expected
+    assert q.evaluate(T) == (amplitude, 0.0, 0.0) and q.evaluate(0.0) == (0.0, 0.0, 0.0)
+    if amplitude == 1e-300:  # representable: the hand value 60*(1/4)*(3/4)*(1/2)*A/T**2
+        assert math.isclose(q.evaluate(s * T)[2], 5.625e20, rel_tol=1e-15)
+
+
+def _slave(kind: str):
+    """A slave of the source tree in this process (no FMU binary), through initialization mode."""
+    from ballscrew_cosim.fmu_build.slaves.controller import BallScrewControllerSlave
+    from ballscrew_cosim.fmu_build.slaves.plant import BallScrewPlantSlave
+
+    slave = {"plant": BallScrewPlantSlave, "controller": BallScrewControllerSlave}[kind](instance_name=kind)
+    slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
+    return slave
+
+
+def _vr(slave, name: str) -> int:
+    return next(v.value_reference for v in slave.vars.values() if v.name == name)
+
+
+def test_arithmetic_error_of_a_model_constructor_is_the_usual_refusal(monkeypatch):
+    """Any ArithmeticError of a model constructor (here a ZeroDivisionError forced into the profile)
+    is, like an invalid value, accepted by the setter (the outputs keep their last valid preview) and
+    refused at exitInitializationMode in one line naming the values set; it used to escape the setter
+    as fmi2Fatal "ZeroDivisionError: float division by zero" with the value applied."""
+    from ballscrew_cosim.fmu_build.slaves import controller
+
+    def divide_by_zero(*args):
+        return 1.0 / 0.0
+
+    slave = _slave("controller")
+    slave.set_integer([_vr(slave, "trajectory")], [1])
+    monkeypatch.setattr(controller, "make_profile", divide_by_zero)
+    slave.set_real([_vr(slave, "time_scale")], [1e-200])  # no exception: kept for exitInitializationMode
+    with pytest.raises(ValueError) as info:
+        slave.exit_initialization_mode()
+    assert str(info.value) == ("the parameters (trajectory = 1, time_scale = 1e-200) give no model: "
+                               "ZeroDivisionError: float division by zero")
+    assert slave.phase == "initialization"
+    monkeypatch.undo()
+    slave.set_real([_vr(slave, "time_scale")], [2.0])
+    slave.exit_initialization_mode()
+    assert slave.do_step(0.0, 1e-3) and slave.time == 1e-3
+
+
+@pytest.mark.parametrize("kind", ["plant", "controller"])
+def test_state_of_a_freed_instance_is_refused_even_with_the_same_id(kind):
+    """An in-process state names its owner by a per-instance token, not by ``id(self)``: after an
+    instance is freed its id can be reused, so a stale state (here: one whose owner is the new
+    instance's id, what the old scheme stored) must not pass as the new instance's own."""
+    import gc
+
+    old = _slave(kind)
+    old.exit_initialization_mode()
+    stale = old._get_fmu_state()
+    del old
+    gc.collect()
+    new = _slave(kind)
+    new.exit_initialization_mode()
+    for owner in (stale["_owner"], id(new)):
+        with pytest.raises(ValueError, match="FMU state refused: it was taken from another instance"):
+            new._set_fmu_state({**stale, "_owner": owner})
+    assert new._get_fmu_state()["_owner"] is not stale["_owner"]
+    new._set_fmu_state(new._get_fmu_state())  # its own state is accepted
+    new._set_fmu_state({**stale, "_owner": None})  # and a deserialized one (no owner)
+
+
+def test_arithmetic_error_of_a_tuned_model_discards_the_step(monkeypatch):
+    """The same for a tunable set between steps: fmi2Discard naming the values, the old ones kept."""
+    from ballscrew_cosim.fmu_build.slaves import plant
+
+    slave = _slave("plant")
+    slave.exit_initialization_mode()
+    assert slave.do_step(0.0, 1e-3)
+    monkeypatch.setattr(plant, "PlantParams", lambda **values: 1.0 / 0.0)
+    slave.set_real([_vr(slave, "Kr")], [2.0])
+    messages = []
+    monkeypatch.setattr(slave, "log", lambda message, status: messages.append(message))
+    assert not slave.do_step(1e-3, 1e-3)
+    assert messages == ["the parameters (Kr = 2.0) give no model: ZeroDivisionError: float division by zero; "
+                        "the new value is rejected, the step refused and the previous parameter values are kept"]
+    monkeypatch.undo()
+    assert slave.Kr == 1.6 and slave.do_step(1e-3, 1e-3) and slave.time == 2e-3

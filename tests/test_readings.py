@@ -10,9 +10,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim.direct import run_direct
+from ballscrew_cosim.cosim.direct import Diverged, run_direct
 from ballscrew_cosim.cosim.fmu import FmuFile
-from ballscrew_cosim.cosim.paper import readings_criteria as rc
+from ballscrew_cosim.cosim.paper import readings, readings_criteria as rc
 from ballscrew_cosim.cosim.paper.readings import SCREEN_STEP, Job, Reading, run_job, screen
 from ballscrew_cosim.cosim.paper.readings_report import never_together, parse_csv, render_csv
 from ballscrew_cosim.cosim.scenario import run_scenario
@@ -230,3 +230,27 @@ def test_best_reading_verdicts():
     values = {v.number: v.value for v in s.verdicts}
     assert values[1] == "Kc 64.9: rise 2.16 s, overshoot 0.943 %"
     assert values[5].startswith("R5 1.12,") and values[7] == "nRMS 3.53 vs 0.254 %"
+
+
+#: A PI gain and step at which the loop is unstable: the torque overflows within the run.
+UNSTABLE = Job(Reading(1.6, 1e-7, "written", "rise-return", 0.1, "micro"), "pi_25", 1e4, 1e-2)
+
+
+def test_a_diverging_run_is_refused_at_its_first_non_finite_torque():
+    """run_direct fed the plant a NaN torque and ran on with NaN states (the plant takes finite torques
+    only; with complex stick-mode eigenvalues its velocity-zero search raised ValueError on them)."""
+    with pytest.raises(Diverged, match=r"^torque = (nan|-?inf) at t = \S+ s is not finite: the closed loop diverged$"):
+        run_direct(UNSTABLE.scenario())
+    assert run_job(UNSTABLE) == R(math.inf, math.inf, math.inf, None, None, True)
+
+
+@pytest.mark.parametrize("bug", [ValueError("a bug in a reading"), ZeroDivisionError("float division by zero")])
+def test_a_bug_in_a_run_is_not_a_diverged_response(monkeypatch, bug):
+    """Only :class:`Diverged` means "diverged": every ValueError and ArithmeticError used to become a
+    diverged response, so a bug in a reading was a silently failed statement."""
+    def broken(scenario):
+        raise bug
+
+    monkeypatch.setattr(readings, "run_direct", broken)
+    with pytest.raises(type(bug), match=str(bug)):
+        run_job(UNSTABLE)

@@ -1,11 +1,12 @@
 """Sweeps on Dask: reproducible for a seed whatever the number of workers, reused instances equal
-fresh runs, failed samples recorded."""
+fresh runs, failed samples recorded; the size limits; a sweep file's cells checked on reading."""
 from __future__ import annotations
 
 import math
 
 import pytest
 
+from ballscrew_cosim.cosim import sweep
 from ballscrew_cosim.cosim.scenario import Scenario, metrics, run_scenario
 from ballscrew_cosim.cosim.sweep import METRICS, Range, local_cluster, read_rows, run_sweep, samples, write_rows
 
@@ -69,3 +70,47 @@ def test_grid_and_bad_ranges():
         Range.parse("Kr=0.7")
     with pytest.raises(ValueError, match="0 < LOW <= HIGH"):
         Range.parse("Kr=1.3:0.7")
+
+
+def test_sweep_size_limits(monkeypatch, fmus):
+    """The limits of :func:`check_sweep_size`, exactly, for 1 GB available (0.5 GB usable); a grid too
+    large for them is refused by ``run_sweep`` before any sample or cluster exists."""
+    monkeypatch.setattr(sweep, "available_memory", lambda: 1e9)
+    runs, workers = int(0.5e9 // sweep.BYTES_PER_RUN), int(0.5e9 // sweep.BYTES_PER_WORKER)
+    assert (runs, workers) == (122070, 2)
+    sweep.check_sweep_size(runs, workers, "x")
+    with pytest.raises(ValueError, match=r"^x: 122071 runs are more than the limit of 122070 \(0.5 GB, 50 % of the "
+                                         r"available memory, at 4096 B a run of the result table\)$"):
+        sweep.check_sweep_size(runs + 1, workers, "x")
+    with pytest.raises(ValueError, match=r"^--workers 3: 3 local worker processes are more than the limit of 2 "):
+        sweep.check_sweep_size(1, workers + 1, "x")
+    assert sweep.sweep_size(2, 3, 10, "grid") == 2000 and sweep.sweep_size(2, 3, 10, "random") == 20
+    monkeypatch.setattr(sweep, "samples", None)  # building the samples would fail with a TypeError
+    monkeypatch.setattr(sweep, "local_cluster", None)
+    with pytest.raises(ValueError, match=r"^100000 samples \(grid\) on 2 ranges for 1 controller\(s\): 10000000000 runs"):
+        run_sweep(BASE, ["aff"], RANGES[:2], 100000, 0, fmus, method="grid", workers=1)
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("aff,0.5,1.0,1e-9,\n", "row 2, column 'sample': 0.5 is not an integer"),
+    ("aff,1,1.0,abc,\n", "row 2, column 'rms_error': 'abc' is not a number"),
+    ("aff,1,x,1e-9,\n", "row 2, column 'Kr': 'x' is not a number"),
+    ("aff,1,1.0,1e-9,,extra\n", "row 2 has 6 fields (the header has 5)"),
+    ("aff,1,1.0\n", "row 2 has 3 fields (the header has 5)"),
+    ("aff,1,1.0,1e-9," + "x" * 200_000 + "\n", "row 2: not CSV (field larger than field limit (131072))"),
+])
+def test_read_rows_names_the_file_row_and_column_of_a_bad_cell(tmp_path, text, needle):
+    path = tmp_path / "s.csv"
+    path.write_text("controller,sample,Kr,rms_error,error\npi,0,1.0,2e-9,\n" + text)
+    with pytest.raises(ValueError) as info:
+        read_rows(path)
+    assert str(info.value) == f"{path}: {needle}"
+
+
+def test_read_rows_checks_parquet_cells_and_keeps_text_columns_text(tmp_path):
+    rows = [{"controller": "aff", "sample": 0, "Kr": 1.0, "rms_error": 1e-9, "error": "7"}]
+    write_rows(rows, tmp_path / "s.csv")
+    assert read_rows(tmp_path / "s.csv") == rows  # an error message of digits stays text
+    write_rows([{**rows[0], "controller": 3}], tmp_path / "s.parquet")
+    with pytest.raises(ValueError, match=r"s.parquet: row 1, column 'controller': 3 is not text$"):
+        read_rows(tmp_path / "s.parquet")

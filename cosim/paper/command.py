@@ -1,15 +1,21 @@
 """Command line: the ``ballscrew paper`` subcommand (registered by :mod:`cosim.cli`)."""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from ...model.params import PRESETS, preset as get_preset
 
 from ..argtypes import output_path, positive, refused
+from ..interrupt import interrupt_flag
 from ..atomic import check_folder
 from ..scenario import check_memory
 from .report import claim_numbers
 from .runs import DIST, reproduce, runs_per_preset, total_steps
+
+
+class _Interrupted(Exception):
+    """Ctrl-C seen at a safe point of the reproduction (raised from the progress callback, in our code)."""
 
 
 def add_arguments(parser) -> None:
@@ -36,13 +42,28 @@ def command(args) -> int:
 
         return readings_report.command(args)
     presets = list(dict.fromkeys(args.preset or ["table1", "dual-mode"]))
-    for name in presets:
-        get_preset(name)
     with refused():
+        for name in presets:
+            get_preset(name)
         check_memory(total_steps(presets, args.step) + len(presets) * runs_per_preset(), f"--step {args.step:g}")
-    with load_fmu(args.plant, "plant") as plant, load_fmu(args.controller_fmu, "controller") as controller:
-        with progress_bar(total_steps(presets, args.step), "paper") as advance:
-            paper = reproduce(presets, args.out, args.step, advance, plant=plant, controller=controller)
+    total = total_steps(presets, args.step)
+    done = 0
+    with interrupt_flag() as interrupted:
+        try:
+            with load_fmu(args.plant, "plant") as plant, load_fmu(args.controller_fmu, "controller") as controller:
+                with progress_bar(total, "paper") as advance:
+                    def step(n: int) -> None:  # called by the master loop between steps: a safe point
+                        nonlocal done
+                        if interrupted.is_set():
+                            raise _Interrupted
+                        done += n
+                        advance(n)
+
+                    paper = reproduce(presets, args.out, args.step, step, plant=plant, controller=controller)
+        except _Interrupted:
+            print(f"ballscrew: paper interrupted after {done} of {total} steps; nothing written (the report "
+                  f"and its CSVs need every run)", file=sys.stderr)
+            return interrupted.status
     for c in paper.claims():
         print(f"{c.preset}: claim {c.number} {'holds' if c.holds else 'does not hold'}: {claim_numbers(c)}")
     print(f"report: {paper.report} ({paper.seconds:.0f} s)")

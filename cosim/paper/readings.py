@@ -30,7 +30,7 @@ from ...model.control import Controller, ControllerParams, FFCoefficients, model
 from ...model.params import PlantParams, preset
 from ...model.trajectories import make_profile
 
-from ..direct import run_direct
+from ..direct import Diverged, run_direct
 from ..scenario import Scenario, run_scenario
 from . import readings_criteria as rc
 
@@ -144,11 +144,13 @@ class Job:
 
 
 def run_job(job: Job) -> rc.Response:
-    """The job on the ``model`` classes (:func:`run_direct`); a run that raises is a diverged response."""
+    """The job on the ``model`` classes (:func:`run_direct`); a run whose torque stops being finite
+    (:class:`~..direct.Diverged`) is a diverged response. Any other exception is a bug and goes on (every
+    ``ValueError`` and ``ArithmeticError`` used to become a silent "diverged")."""
     scenario = job.scenario()
     try:
         out = run_direct(scenario)
-    except (ValueError, ArithmeticError):  # a non-finite torque refused by the plant's checks
+    except Diverged:
         return rc.Response(math.inf, math.inf, math.inf, None, None, True)
     return rc.response(out[:, 0], out[:, 2], out[:, 1], scenario.amplitude)
 

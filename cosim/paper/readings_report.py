@@ -8,12 +8,14 @@ import csv
 import io
 import itertools
 import math
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
 from ..atomic import replacing
+from ..interrupt import INTERRUPTED, interrupt_flag
 from . import readings_criteria as rc
 from .readings import (AFF_RATE, COMMANDS, CONFIRM_STEPS, FF_COEFFICIENTS, INTEGRAL_FORMS, KR_VALUES, SCREEN_STEP,
                        THETA0_VALUES, Job, Reading, Screened, confirm, deviation, grid, run_job, screen)
@@ -59,7 +61,12 @@ def run_readings(out: Path, plant, controller, workers: int | None = None,
     finally:
         cluster.close()
     t_screen = time.perf_counter() - t0
-    confirmed = {s.reading: confirm(s, plant, controller) for s in screened[:CONFIRM_TOP]}
+    with interrupt_flag() as interrupted:  # the FMUs run in this process: Ctrl-C waits for a safe point
+        confirmed = {}
+        for s in screened[:CONFIRM_TOP]:
+            confirmed[s.reading] = confirm(s, plant, controller)
+            if interrupted.is_set():
+                raise KeyboardInterrupt
     best = screened[0]
     h = CONFIRM_STEPS[-1]
     dual = {key: _rows(run_direct(Job(DUAL_MODE, key, DUAL_MODE_KC if key.startswith("pi_") else rc.RUNS[key][2], h)
@@ -224,8 +231,13 @@ def command(args) -> int:
 
     with refused():  # before the runs: a bad folder fails now, not after them
         check_folder(args.out, "--out")
-    with load_fmu(args.plant, "plant") as plant, load_fmu(args.controller_fmu, "controller") as controller:
-        res = run_readings(args.out, plant, controller)
+    try:
+        with load_fmu(args.plant, "plant") as plant, load_fmu(args.controller_fmu, "controller") as controller:
+            res = run_readings(args.out, plant, controller)
+    except KeyboardInterrupt:  # screening on the workers, or seen after a confirmation: nothing half-written
+        print("ballscrew: paper --readings interrupted; nothing written (the table needs every reading)",
+              file=sys.stderr)
+        return INTERRUPTED
     best = res.screened[0]
     print(f"best reading: {best.reading.name}: {best.met} of 7 statements "
           f"({', '.join(f'S{v.number}' for v in best.verdicts if v.holds) or 'none'})")

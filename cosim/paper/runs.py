@@ -123,7 +123,7 @@ def reproduce(presets: list[str], out: Path, step: float = 1e-4, progress: Calla
     """Run every experiment for ``presets``; write figures, CSVs and ``report.md`` into ``out`` (unless
     ``write`` is false). ``plant`` and ``controller`` are FMU paths (opened once here) or open files."""
     for name in presets:
-        get_preset(name)  # KeyError naming the known presets
+        get_preset(name)  # ValueError naming the known presets
     out = Path(out)
     t0 = time.perf_counter()
     opened = []

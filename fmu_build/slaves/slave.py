@@ -9,8 +9,8 @@ Statuses (stock pythonfmu 0.7 cannot return fmi2Error):
   output set, a life-cycle call the phase does not accept, a corrupted, malformed or foreign FMU state:
   a ``ValueError`` naming the variable, the value and the limit, which pythonfmu reports as fmi2Fatal
   with the message in the log; the instance stays usable and unchanged;
-* a refused step (non-finite input, step size <= 0, a communication point that is not finite or lies
-  before the FMU's time, a tunable parameter set to an invalid value, a result that is not finite, a
+* a refused step (non-finite input, step size <= 0, a communication point that is not the FMU's time,
+  a tunable parameter set to an invalid value, a result that is not finite, a
   step outside the stepping phase): the message is logged with status error and ``do_step`` returns
   False, which is fmi2Discard; the state (and the parameters) are unchanged.
 Every entry point the binary calls is wrapped by :func:`~.pythonfmu_fixes.entry` (reference balance
@@ -18,7 +18,6 @@ on exceptions, see that module).
 """
 from __future__ import annotations
 
-import json
 import math
 import operator
 from typing import Any, Callable
@@ -56,8 +55,17 @@ _NOT_INITIALIZED = ", not initialized (call exitInitializationMode first)"
 _WHY = {"instantiated": _NOT_INITIALIZED, "initialization": _NOT_INITIALIZED, "stepping": "", "terminated": ""}
 _META = ("_phase", "_time", "_pending", "_model", "_owner")  # the FMU state's keys besides the variables
 _INF = math.inf
-# How far before the FMU's time a communication point may lie, relative to that time: rounding only.
-# A host computing t0 + k*h differs from the FMU's t + h by a few ulps; 1e-12 is about 4500 ulps.
+# How far a communication point may lie from the FMU's time, relative to that time: rounding only.
+# FMI 2.0 (fmi2DoStep): currentCommunicationPoint is the end of the previous step, which the FMU holds
+# as t + h of that step (the host's own t and h, so nothing accumulates in the FMU). Measured over
+# 1e6 steps of h = 1e-6, 3e-5, 1e-4, 1e-3 and 0.1 s: a host computing t_k = t0 + k*h (our master and
+# direct loop, libcosim's integer nanoseconds) differs from t_(k-1) + h by at most 1.0 eps (2.2e-16)
+# relative; a host accumulating time += h (fmpy.ssp) passes exactly t + h (difference 0), although
+# its time drifts from k*h by up to 2.2e-11 relative over those 1e6 steps: what counts is the
+# previous point plus the step, not k*h; fmpy.simulate_fmu passes h = t_next - t, for which
+# t + h == t_next exactly (Sterbenz; the plant FMU run 1e6 steps of 1e-5 s in it, all accepted).
+# 1e-12 is about 4500 eps: rounding passes, any real jump (a crafted state or host going back or
+# forward) is refused.
 _TIME_SLACK = 1e-12
 _MESSAGE_CHARS = 300  # a refused state's message is cut there (its values come from untrusted bytes)
 
@@ -90,6 +98,10 @@ class ModelSlave(Fmi2Slave):
         self.default_experiment = self.DEFAULT_EXPERIMENT
         self._enter("instantiated")
         self.time = 0.0
+        # The owner of the FMU states this instance gives: a fresh object, held by every such state, so
+        # no later instance can have it (id(self) could be reused once this instance is freed, and a
+        # stale state of a freed instance would then pass as the new instance's own).
+        self._token = object()
         self._by_name = {v.name: v for v in self.VARIABLES}
         self._saved = tuple(v.name for v in self.VARIABLES if v.saved)
         self._pending: dict[str, Any] = {}  # tunables set between steps, applied at the next step
@@ -165,11 +177,27 @@ class ModelSlave(Fmi2Slave):
             pass
 
     def _start(self) -> None:
-        """Check every parameter (``ValueError`` naming the first bad one), then initialize."""
+        """Check every parameter (``ValueError`` naming the first bad one), then initialize; an
+        ``ArithmeticError`` of a model constructor (an overflow or a division by zero that the checks
+        did not foresee: ``0/(T*T)`` with ``T*T`` underflowing made ``time_scale = 1e-200`` of the
+        quintic an fmi2Fatal "ZeroDivisionError" of the setter, with the value applied) becomes the
+        ``ValueError`` of :meth:`_no_model`, so ``_preview`` keeps it for exitInitializationMode like any
+        invalid parameter."""
         for var in self.VARIABLES:
             if var.causality == "parameter" and var.check is not None:
                 var.check(getattr(self, var.name))
-        self._initialize()
+        try:
+            self._initialize()
+        except ArithmeticError as exc:
+            raise self._no_model(exc, self.__dict__) from None
+
+    def _no_model(self, exc: ArithmeticError, values: dict[str, Any]) -> ValueError:
+        """The one-line refusal of parameter ``values`` for which a model constructor raised ``exc``:
+        it names the parameters that differ from their start values (those the host set)."""
+        changed = ", ".join(f"{v.name} = {values[v.name]!r}" for v in self.VARIABLES
+                            if v.causality == "parameter" and values[v.name] != v.start)
+        return ValueError(f"the parameters ({changed or 'all at their start values'}) give no model: "
+                          f"{type(exc).__name__}: {exc}")
 
     # -- value access ------------------------------------------------------------------------------
     # A host asks for the same value references at every step, so each list of references is checked
@@ -300,10 +328,10 @@ class ModelSlave(Fmi2Slave):
         if not 0.0 < step_size < _INF:  # also refuses NaN
             return self._refuse(f"step size = {step_size!r} at t = {current_time!r} refused "
                                 "(must be a finite number > 0)")
-        if not self.time - _TIME_SLACK * abs(self.time) <= current_time < _INF:  # also refuses NaN
-            return self._refuse(f"doStep at t = {current_time!r} refused: the communication point must be a "
-                                f"finite number, not before the FMU's time {self.time!r} (restore an FMU "
-                                "state to go back)")
+        if not abs(current_time - self.time) <= _TIME_SLACK * abs(self.time):  # also refuses NaN and inf
+            return self._refuse(f"doStep at t = {current_time!r} refused: the communication point must be the "
+                                f"FMU's time {self.time!r}, the end of the previous step (FMI 2.0), to within "
+                                f"{_TIME_SLACK:g} of it (restore an FMU state to go back or forward)")
         if self._nonfinite:
             name = min(self._nonfinite)
             value = getattr(self, name)
@@ -322,9 +350,11 @@ class ModelSlave(Fmi2Slave):
         pending, self._pending = self._pending, {}
         try:
             derived = self._tuned(pending)
-        except ValueError as exc:
-            return self._refuse(f"parameter {exc}; the new value is rejected, the step refused and the "
-                                "previous parameter values are kept")
+        except (ValueError, ArithmeticError) as exc:
+            reason = (f"parameter {exc}" if isinstance(exc, ValueError)
+                      else str(self._no_model(exc, {**self.__dict__, **pending})))
+            return self._refuse(f"{reason}; the new value is rejected, the step refused and the previous "
+                                "parameter values are kept")
         kept = {name: self.__dict__[name] for name in (*pending, *derived)}
         self.__dict__.update(pending)
         self.__dict__.update(derived)
@@ -346,7 +376,7 @@ class ModelSlave(Fmi2Slave):
         state = {name: getattr(self, name) for name in self._saved}
         state.update({k: getattr(self, k) for k in self.STATE_KEYS})
         state["_phase"], state["_time"], state["_pending"] = self.phase, self.time, dict(self._pending)
-        state["_model"], state["_owner"] = self.modelName, id(self)
+        state["_model"], state["_owner"] = self.modelName, self._token
         return state
 
     @entry
@@ -374,7 +404,8 @@ class ModelSlave(Fmi2Slave):
             raise ValueError(state["_invalid"])
         if state.get("_model") != self.modelName:
             raise ValueError(f"not a {self.modelName} state")
-        if state.get("_owner") not in (None, id(self)):
+        owner = state.get("_owner")
+        if not (owner is None or owner is self._token):
             raise ValueError("it was taken from another instance "
                              "(serialize and deserialize it to move a state between instances)")
         expected = {*self._saved, *self.STATE_KEYS, *_META}
@@ -394,7 +425,10 @@ class ModelSlave(Fmi2Slave):
             if initialized and var.causality == "parameter" and var.check is not None:
                 var.check(values[name])  # before initialization fmi2Set* accepts any value of the type too
         pending = self._checked_pending(state["_pending"], phase)
-        derived = self._check_state({k: state[k] for k in self.STATE_KEYS}, values, initialized, float(time))
+        try:
+            derived = self._check_state({k: state[k] for k in self.STATE_KEYS}, values, initialized, float(time))
+        except ArithmeticError as exc:
+            raise self._no_model(exc, values) from None
         return phase, float(time), values, pending, derived
 
     def _checked_pending(self, pending: Any, phase: str) -> dict[str, Any]:
