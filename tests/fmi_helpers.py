@@ -14,12 +14,15 @@ from fmpy.fmi1 import FMICallException
 from ballscrew_cosim.cosim.fmu import Instance
 
 
-def initialized(fmu_file, name: str, **params) -> Instance:
-    """An instance through setupExperiment / initialization with ``params`` set by name."""
+def initialized(fmu_file, name: str, integers: dict[str, int] | None = None, **params) -> Instance:
+    """An instance through setupExperiment / initialization with the Integer ``integers`` and the Real
+    ``params`` set by name."""
     inst = fmu_file.instantiate(name)
     s = inst.slave
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
+    if integers:
+        s.setInteger([inst.vr(k) for k in integers], list(integers.values()))
     if params:
         s.setReal([inst.vr(k) for k in params], [float(v) for v in params.values()])
     s.exitInitializationMode()
@@ -57,6 +60,14 @@ def bundled_modules(fmu_path) -> dict[str, bytes]:
                 inner = name.split("/", 2)[2] if name.count("/") >= 2 else "<entry>"
                 out[inner] = z.read(name)
         return out
+
+
+def assert_bundles(fmu_path, required: set[str], excluded: tuple[str, ...]) -> None:
+    """The FMU bundles every module of ``required`` and none of ``excluded`` (paths inside its package)."""
+    modules = set(bundled_modules(fmu_path))
+    assert required <= modules, f"missing: {sorted(required - modules)}"
+    for other in excluded:
+        assert other not in modules, f"{fmu_path.name} bundles {other}"
 
 
 def assert_imports_only_stdlib_and_own_package(fmu_path) -> None:

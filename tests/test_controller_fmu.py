@@ -13,7 +13,7 @@ from ballscrew_cosim.model.control import (Controller, ControllerMode, Controlle
                            model_coefficients)
 from ballscrew_cosim.model.params import PRESETS
 from ballscrew_cosim.model.trajectories import RiseAndReturn
-from tests.fmi_helpers import assert_imports_only_stdlib_and_own_package, bundled_modules, initialized, refused
+from tests.fmi_helpers import assert_bundles, assert_imports_only_stdlib_and_own_package, initialized, refused
 
 DUAL = PRESETS["dual-mode"]
 MODEL = {f"{n}_model": getattr(DUAL, n) for n in ("J", "B", "Br", "Kr", "A")}
@@ -29,13 +29,11 @@ def test_bundled_code_imports_only_stdlib_and_its_own_package(controller_fmu):
 
 
 def test_bundles_only_the_controller_and_what_it_imports(controller_fmu):
-    modules = set(bundled_modules(controller_fmu))
-    assert {"fmu_build/slaves/controller.py", "fmu_build/slaves/pythonfmu_fixes.py", "model/control.py",
-            "model/trajectories.py", "model/params.py", "model/checks.py"} <= modules
     # model/linear.py comes along with model/params.py, whose limit on the stick-mode rate is the
     # closed-form solver's range (linear.MAX_RATE); the plant's stepper itself stays out.
-    for other in ("fmu_build/slaves/plant.py", "fmu_build/slaves/passthrough.py", "model/plant.py"):
-        assert other not in modules, f"the controller FMU bundles {other}"
+    assert_bundles(controller_fmu, {"fmu_build/slaves/controller.py", "fmu_build/slaves/pythonfmu_fixes.py",
+                                    "model/control.py", "model/trajectories.py", "model/params.py", "model/checks.py"},
+                   ("fmu_build/slaves/plant.py", "fmu_build/slaves/passthrough.py", "model/plant.py"))
 
 
 def test_interface_units_dependencies(controller_fmu):

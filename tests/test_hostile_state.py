@@ -424,13 +424,9 @@ def test_quintic_with_a_tiny_time_scale_runs_as_a_step_reference(controller_file
     """``ballscrew run --profile quintic --time-scale 1e-200`` was fmi2Fatal "ZeroDivisionError"
     (``/(T*T)`` with ``T*T`` underflowing to 0): now the move is over before the first communication
     point, so the reference is a step to the amplitude, and every step is OK with finite outputs."""
-    inst = controller_file.instantiate("tiny_time_scale")
+    inst = initialized(controller_file, "tiny_time_scale", integers={"trajectory": 1}, time_scale=1e-200,
+                       amplitude=400e-9)
     s = inst.slave
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    s.setInteger([inst.vr("trajectory")], [1])
-    s.setReal([inst.vr("time_scale"), inst.vr("amplitude")], [1e-200, 400e-9])
-    s.exitInitializationMode()
     for k in range(3):
         s.doStep(k * 1e-3, 1e-3)
         values = s.getReal([inst.vr(n) for n in ("x_ref", "torque", "w2")])

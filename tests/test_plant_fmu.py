@@ -14,7 +14,7 @@ from fmpy.validation import validate_fmu
 
 from ballscrew_cosim.model.params import PRESETS, PlantParams
 from ballscrew_cosim.model.plant import Mode, Plant, PlantState
-from tests.fmi_helpers import assert_imports_only_stdlib_and_own_package, bundled_modules, initialized, refused
+from tests.fmi_helpers import assert_bundles, assert_imports_only_stdlib_and_own_package, initialized, refused
 
 OUTPUTS = ("theta", "omega", "x", "friction_torque", "p")
 DUAL = PRESETS["dual-mode"]
@@ -238,12 +238,10 @@ def test_bundled_code_imports_only_stdlib_and_its_own_package(plant_fmu):
 
 
 def test_bundles_only_the_plant_and_what_it_imports(plant_fmu):
-    modules = set(bundled_modules(plant_fmu))
-    assert {"fmu_build/slaves/plant.py", "fmu_build/slaves/pythonfmu_fixes.py", "model/plant.py",
-            "model/linear.py", "model/params.py", "model/checks.py"} <= modules
-    for other in ("fmu_build/slaves/controller.py", "fmu_build/slaves/passthrough.py", "model/control.py",
-                  "model/trajectories.py"):
-        assert other not in modules, f"the plant FMU bundles {other}"
+    assert_bundles(plant_fmu, {"fmu_build/slaves/plant.py", "fmu_build/slaves/pythonfmu_fixes.py", "model/plant.py",
+                               "model/linear.py", "model/params.py", "model/checks.py"},
+                   ("fmu_build/slaves/controller.py", "fmu_build/slaves/passthrough.py", "model/control.py",
+                    "model/trajectories.py"))
 
 
 def test_runs_with_only_fmpy_on_an_isolated_path(plant_fmu, tmp_path, child_env):

@@ -222,16 +222,26 @@ def choose_kc(retune: list[tuple[float, RunMetrics]]) -> float:
     return min(ok)[1] if ok else KC_PAPER
 
 
-def _same(a: float, b: float) -> bool:
+def same(a: float, b: float) -> bool:
+    """Two normalized errors equal within :data:`EQUAL_FLOOR` (0.1 % of the amplitude)."""
     return abs(a - b) < EQUAL_FLOOR
 
 
-def _log_ratio(a400: float, a25: float) -> float:
-    if _same(a400, a25):
+def log_ratio(a400: float, a25: float) -> float:
+    """``|ln(a400/a25)|``: 0 for errors equal within the floor, inf for a zero or non-finite one."""
+    if same(a400, a25):
         return 0.0
-    if a25 <= 0.0 or a400 <= 0.0:
+    if a25 <= 0.0 or a400 <= 0.0 or not (math.isfinite(a400) and math.isfinite(a25)):
         return math.inf
     return abs(math.log(a400 / a25))
+
+
+def not_degraded(poor, nominal, limit: float) -> tuple[float, bool]:
+    """The relative change of a poor-model run's nRMS from the nominal one, and whether it stays below
+    ``limit`` (or within the floor) without diverging (claim 4, statement S6)."""
+    change = abs(poor.nrms - nominal.nrms)
+    rel = change / nominal.nrms if nominal.nrms > 0 else math.inf
+    return rel, not poor.diverged and (rel < limit or change < EQUAL_FLOOR)
 
 
 def judge_claims(name: str, runs: dict[str, Run]) -> list[Claim]:
@@ -242,7 +252,7 @@ def judge_claims(name: str, runs: dict[str, Run]) -> list[Claim]:
     # 1. PI with the same gains at 25 and 400 nm.
     p25, p400 = m["pi_25"], m["pi125_400"]
     r1 = p400.nrms / p25.nrms if p25.nrms > 0 else math.inf
-    different = (r1 > RATIO_DIFFERENT or r1 < 1 / RATIO_DIFFERENT) and not _same(p400.nrms, p25.nrms)
+    different = (r1 > RATIO_DIFFERENT or r1 < 1 / RATIO_DIFFERENT) and not same(p400.nrms, p25.nrms)
     claims.append(Claim(1, CLAIM_TEXT[1], name, bool(different and not (p25.diverged or p400.diverged)),
                         {"nrms_pi_25": p25.nrms, "nrms_pi_400": p400.nrms, "R1": r1,
                          "nmax_pi_25": p25.nmax, "nmax_pi_400": p400.nmax, "peak_pi_25": p25.peak,
@@ -272,8 +282,8 @@ def judge_claims(name: str, runs: dict[str, Run]) -> list[Claim]:
     # 3. PI+AFF consistency.
     a25, a400 = m["aff_25"], m["aff_400"]
     r3 = a400.nrms / a25.nrms if a25.nrms > 0 else math.inf
-    within = (1 / RATIO_CONSISTENT <= r3 <= RATIO_CONSISTENT) or _same(a400.nrms, a25.nrms)
-    l3, l1 = _log_ratio(a400.nrms, a25.nrms), _log_ratio(p400.nrms, p25.nrms)
+    within = (1 / RATIO_CONSISTENT <= r3 <= RATIO_CONSISTENT) or same(a400.nrms, a25.nrms)
+    l3, l1 = log_ratio(a400.nrms, a25.nrms), log_ratio(p400.nrms, p25.nrms)
     better = l3 < l1
     claims.append(Claim(3, CLAIM_TEXT[3], name, bool(within and better and not (a25.diverged or a400.diverged)),
                         {"nrms_aff_25": a25.nrms, "nrms_aff_400": a400.nrms, "R3": r3, "abs_ln_R3": l3,
@@ -286,9 +296,7 @@ def judge_claims(name: str, runs: dict[str, Run]) -> list[Claim]:
     for amp_nm, nominal in ((25, a25), (400, a400)):
         for p in POOR:
             poor = m[f"aff_{p}70_{amp_nm}"]
-            change = abs(poor.nrms - nominal.nrms)
-            rel = change / nominal.nrms if nominal.nrms > 0 else math.inf
-            ok = not poor.diverged and (rel < POOR_CHANGE or change < EQUAL_FLOOR)
+            rel, ok = not_degraded(poor, nominal, POOR_CHANGE)
             passes.append(ok)
             numbers.update({f"nrms_{p}70_{amp_nm}": poor.nrms, f"rel_change_{p}_{amp_nm}": rel,
                             f"ok_{p}_{amp_nm}": float(ok)})

@@ -15,15 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .criteria import first_time
+from .criteria import (AMPLITUDES, DIVERGENCE_FACTOR, EQUAL_FLOOR, POOR, POOR_FACTOR, first_time, log_ratio,
+                       not_degraded, same)
 
-#: [m] the paper's two trajectories.
-AMPLITUDES = (25e-9, 400e-9)
 KC_FF_25, KC_FF_400 = 125.0, 1800.0  # [N.m/rad] PI+FF gains of the paper (S3, S7)
 KC_AFF = 125.0  # [N.m/rad] PI+AFF gain at both amplitudes (S5, S6)
 TAU = 0.05  # [s] the "integral time" of the paper
-POOR_FACTOR = 0.7
-POOR = ("Kr", "theta0", "Br")
 
 RISE_PI = 3.0  # [s] S1: the PI's rise time
 RISE_FF = 0.1  # [s] S3: the PI+FF rise time
@@ -32,9 +29,9 @@ NO_OVERSHOOT = 0.01  # S1: "no overshoot" = overshoot at most 1 % of the amplitu
 RATIO = 2.0  # S2: "varies significantly", S5: "consistent" (factor 2 on nRMS), S7: "clearly worse"
 SHAPE_DIFFERENT = 0.1  # S2: the normalized responses differ by more than 10 % of the amplitude (RMS)
 NOT_DEGRADED = 0.25  # S6: nRMS changes by less than 25 %
-#: Normalized errors closer than this are "the same" (0.1 % of the amplitude), as in the paper report.
-EQUAL_FLOOR = 1e-3
-DIVERGENCE_FACTOR = 10.0  # a run diverged: not finite, stopped, or |error| > 10 x amplitude
+# AMPLITUDES, POOR, POOR_FACTOR, EQUAL_FLOOR (errors closer than 0.1 % of the amplitude are "the same")
+# and DIVERGENCE_FACTOR (a run diverged: not finite, stopped, or |error| > 10 x amplitude) are the paper
+# report's (criteria.py).
 SHAPE_SPACING = 0.01  # [s] sampling of the normalized response kept for S2's shape difference
 
 #: The PI gain of S1 ("adjusted to provide a slightly overdamped response to a 25 nm command"),
@@ -160,18 +157,6 @@ def bisect_gain(a: float, b: float) -> float:
     return math.sqrt(a * b)
 
 
-def _same(a: float, b: float) -> bool:
-    return abs(a - b) < EQUAL_FLOOR
-
-
-def _log_ratio(a400: float, a25: float) -> float:
-    if _same(a400, a25):
-        return 0.0
-    if a25 <= 0.0 or a400 <= 0.0 or not (math.isfinite(a400) and math.isfinite(a25)):
-        return math.inf
-    return abs(math.log(a400 / a25))
-
-
 def shape_difference(a: tuple[float, ...], b: tuple[float, ...]) -> float:
     """RMS of the difference of two normalized responses (``x / amplitude``) over their common samples."""
     n = min(len(a), len(b))
@@ -218,9 +203,9 @@ def judge(runs: dict[str, Response], kc_pi: float) -> list[Verdict]:
                         "lead_ff_25": f25.lead, "lead_ff_400": f400.lead}))
 
     r5 = a400.nrms / a25.nrms if a25.nrms > 0 else math.inf
-    l5 = _log_ratio(a400.nrms, a25.nrms)
-    l_pi, l_ff = _log_ratio(p400.nrms, p25.nrms), _log_ratio(f125.nrms, f25.nrms)
-    within = (1 / RATIO <= r5 <= RATIO) or _same(a400.nrms, a25.nrms)
+    l5 = log_ratio(a400.nrms, a25.nrms)
+    l_pi, l_ff = log_ratio(p400.nrms, p25.nrms), log_ratio(f125.nrms, f25.nrms)
+    within = (1 / RATIO <= r5 <= RATIO) or same(a400.nrms, a25.nrms)
     s5 = not (a25.diverged or a400.diverged) and within and l5 < l_pi and l5 < l_ff
     out.append(Verdict(5, s5, f"R5 {r5:.3g}, |ln R| AFF {l5:.3g} / PI {l_pi:.3g} / FF {l_ff:.3g}",
                        {"R5": r5, "ln_aff": l5, "ln_pi": l_pi, "ln_ff": l_ff}))
@@ -228,10 +213,7 @@ def judge(runs: dict[str, Response], kc_pi: float) -> list[Verdict]:
     worst, numbers, s6 = 0.0, {}, True
     for amp, nominal in ((25, a25), (400, a400)):
         for p in POOR:
-            poor = runs[f"aff_{p}70_{amp}"]
-            change = abs(poor.nrms - nominal.nrms)
-            rel = change / nominal.nrms if nominal.nrms > 0 else math.inf
-            ok = not poor.diverged and (rel < NOT_DEGRADED or change < EQUAL_FLOOR)
+            rel, ok = not_degraded(runs[f"aff_{p}70_{amp}"], nominal, NOT_DEGRADED)
             s6 = s6 and ok
             numbers[f"rel_{p}_{amp}"] = rel
             if not ok:
@@ -239,7 +221,7 @@ def judge(runs: dict[str, Response], kc_pi: float) -> list[Verdict]:
     out.append(Verdict(6, s6, "all within" if s6 else f"worst change {100 * worst:.3g} %", numbers))
 
     r7 = f125.nrms / f400.nrms if f400.nrms > 0 else math.inf
-    s7 = not f400.diverged and r7 > RATIO and not _same(f125.nrms, f400.nrms)
+    s7 = not f400.diverged and r7 > RATIO and not same(f125.nrms, f400.nrms)
     out.append(Verdict(7, s7, f"nRMS {100 * f125.nrms:.3g} vs {100 * f400.nrms:.3g} %",
                        {"nrms_ff125_400": f125.nrms, "nrms_ff_400": f400.nrms, "R7": r7}))
     return out
