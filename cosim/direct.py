@@ -57,10 +57,10 @@ def run_direct(scenario: Scenario) -> np.ndarray:
             theta_in = state.theta
         ref = ref_at(t + h)
         controller.advance(ref, theta_in, h)
-        u = _finite(controller.torque(ref, theta_in), grid.time(k))
+        t = grid.time(k)
+        u = _finite(controller.torque(ref, theta_in), t)
         if not gauss_seidel:
             theta_in = state.theta
-        t = grid.time(k)
         out[k] = (t, lead * ref.theta, lead * state.theta, u, float(state.mode == Mode.STICK),
                   *controller.state.psi)
     return out
