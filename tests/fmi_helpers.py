@@ -14,19 +14,25 @@ from fmpy.fmi1 import FMICallException
 from ballscrew_cosim.cosim.fmu import Instance
 
 
-def initialized(fmu_file, name: str, integers: dict[str, int] | None = None, **params) -> Instance:
-    """An instance through setupExperiment / initialization with the Integer ``integers`` and the Real
-    ``params`` set by name."""
-    inst = fmu_file.instantiate(name)
+def initialize(inst: Instance, reals: dict | None = None, integers: dict | None = None,
+               booleans: dict | None = None) -> Instance:
+    """``inst`` through setupExperiment / initialization with the values set by name and type."""
     s = inst.slave
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
     if integers:
         s.setInteger([inst.vr(k) for k in integers], list(integers.values()))
-    if params:
-        s.setReal([inst.vr(k) for k in params], [float(v) for v in params.values()])
+    if reals:
+        s.setReal([inst.vr(k) for k in reals], [float(v) for v in reals.values()])
+    if booleans:
+        s.setBoolean([inst.vr(k) for k in booleans], list(booleans.values()))
     s.exitInitializationMode()
     return inst
+
+
+def initialized(fmu_file, name: str, integers: dict[str, int] | None = None, **params) -> Instance:
+    """A new instance through initialization with the Integer ``integers`` and the Real ``params``."""
+    return initialize(fmu_file.instantiate(name), params, integers)
 
 
 def refused(call, *args, status: str) -> FMICallException:

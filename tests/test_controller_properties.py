@@ -15,7 +15,7 @@ import sys
 from hypothesis import example, given
 from hypothesis import strategies as st
 
-from tests.fmi_helpers import initialized
+from tests.fmi_helpers import initialize, initialized
 from tests.properties import examples
 
 MAX = sys.float_info.max
@@ -28,16 +28,7 @@ OUTPUTS = ["torque", "w0", "w1", "w2", "w3", "error", "theta_ref", "x_ref"]
 
 
 def _start(controller_file, name, integers: dict, reals: dict, booleans: dict | None = None):
-    inst = controller_file.instantiate(name)
-    s = inst.slave
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    s.setInteger([inst.vr(k) for k in integers], list(integers.values()))
-    s.setReal([inst.vr(k) for k in reals], list(reals.values()))
-    if booleans:
-        s.setBoolean([inst.vr(k) for k in booleans], list(booleans.values()))
-    s.exitInitializationMode()
-    return inst
+    return initialize(controller_file.instantiate(name), reals, integers, booleans)
 
 
 @examples(60)

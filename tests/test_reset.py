@@ -14,6 +14,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 from ballscrew_cosim.model.params import preset
+from tests.fmi_helpers import initialize
 
 H, STEPS = 1e-3, 400
 DUAL = preset("dual-mode")
@@ -36,19 +37,6 @@ PLANT = ("BallScrewPlant", PLANT_OUTPUTS, "torque", _plant_input,
 CONTROLLER = ("BallScrewController", CONTROLLER_OUTPUTS, "theta", _controller_input,
               {"amplitude": 400e-9, "Kc": 300.0, "gamma0": 1e5, "gamma1": 1e3, "gamma2": 0.1, "gamma3": 1e2,
                "Kr_model": DUAL.Kr}, {"mode": 2, "trajectory": 1}, {"w_from_model": False})
-
-
-def _start(inst, reals: dict, integers: dict, booleans: dict) -> None:
-    s = inst.slave
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    if reals:
-        s.setReal([inst.vr(k) for k in reals], list(reals.values()))
-    if integers:
-        s.setInteger([inst.vr(k) for k in integers], list(integers.values()))
-    if booleans:
-        s.setBoolean([inst.vr(k) for k in booleans], list(booleans.values()))
-    s.exitInitializationMode()
 
 
 def _run(inst, outputs, input_name, signal, boolean_outputs=()) -> list:
@@ -75,19 +63,19 @@ def test_reset_instance_equals_a_fresh_one(request, case, second_with_defaults):
     target = ({}, {}, {}) if second_with_defaults else (reals, integers, booleans)
     fmu = request.getfixturevalue("plant_file" if name == "BallScrewPlant" else "controller_file")
     fresh = fmu.instantiate("fresh")
-    _start(fresh, *target)
+    initialize(fresh, *target)
     expected = _run(fresh, outputs, input_name, signal, booleans_out)
     fresh.slave.terminate()
     fresh.free()
 
     used = fmu.instantiate("used")
-    _start(used, reals, integers, booleans)
+    initialize(used, reals, integers, booleans)
     _run(used, outputs, input_name, lambda k: 3.0 * signal(k), booleans_out)
     used.slave.setReal([used.vr(input_name)], [math.nan])
     with pytest.raises(FMICallException):  # a refused step (fmi2Discard) before the reset
         used.slave.doStep(STEPS * H, H)
     used.slave.reset()
-    _start(used, *target)
+    initialize(used, *target)
     got = _run(used, outputs, input_name, signal, booleans_out)
     used.slave.terminate()
     used.free()
