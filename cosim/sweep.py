@@ -16,6 +16,7 @@ removed when the worker closes (:class:`ReleaseWorkerFmus`) or else when its pro
 """
 from __future__ import annotations
 
+import atexit
 import csv
 import hashlib
 import math
@@ -190,6 +191,10 @@ def local_cluster(workers: int | None = None):
         if main:
             signal.signal(signal.SIGINT, previous)
     weakref.finalize(cluster, shutil.rmtree, scratch, ignore_errors=True)
+    # and again at exit: a worker the nanny restarts while the cluster closes (after a killed or
+    # stopped worker) re-creates its workspace lock files there after the first removal (seen once in
+    # a full test session: dask-scratch-space/global.lock and purge.lock left behind)
+    atexit.register(shutil.rmtree, scratch, ignore_errors=True)
     return cluster
 
 
