@@ -59,6 +59,11 @@ def positive(text: str) -> float:
     return _checked(text, checks.positive, "a finite number > 0")
 
 
+def finite(text: str) -> float:
+    """A finite number (either sign)."""
+    return _checked(text, checks.finite, "a finite number")
+
+
 def amplitude_nm(text: str) -> float:
     """A finite amplitude [nm] of at least :data:`MIN_AMPLITUDE_NM` in magnitude (either sign)."""
     return _checked(text, _amplitude, f"a finite number with |value| >= {MIN_AMPLITUDE_NM:g} nm "

@@ -9,6 +9,8 @@ FMUs share one interpreter per process):
 * floor, master: the same pair through the project's master;
 * project: plant + controller through the master (Gauss-Seidel, Jacobi), the default scenario and one
   with many stick/slip switches, recording every step as ``ballscrew run`` does;
+* ``ballscrew run`` end to end: the default scenario's run and its CSV written (issue 12: at most 1.8x
+  the direct floor per step);
 * libcosim: the same plant + controller pair and step, run by libcosim;
 * physics alone: the same loop on the ``model`` classes (``cosim.direct``), no FMI;
 * worst single step: the slowest ``Plant.advance`` and its peak extra traced memory over the grid of
@@ -36,11 +38,12 @@ from .atomic import replacing
 from .direct import run_direct
 from .fmu import FmuFile
 from .master import Component, Master
-from .scenario import Scenario, closed_loop, metrics, run_scenario
+from .scenario import Scenario, closed_loop, metrics, run_scenario, write_csv
 from .step_cost import PARAMETER_SETS, measure_steps
 
 DEFAULT = Scenario(stop_time=2.0)  # PI+AFF, 400 nm, dual-mode, step 1e-4
 SWITCHING = Scenario(controller="ff", stop_time=2.0)  # PI+FF at 400 nm: a stick/slip switch every ~25 ms
+END_TO_END = "ballscrew run end to end: 13 outputs recorded and the CSV written"
 
 
 @dataclass
@@ -104,6 +107,13 @@ def _connections_only(plant: FmuFile, controller: FmuFile, algorithm: str) -> No
     session = master.start(DEFAULT.stop_time)
     session.advance(session.total_steps)
     session.close()
+
+
+def _run_end_to_end(plant: FmuFile, controller: FmuFile, out: Path) -> None:
+    """What ``ballscrew run`` does once the FMUs are loaded: the default scenario with its 13 outputs
+    recorded, and the CSV of its table written to ``out``."""
+    rows, _ = run_scenario(DEFAULT, plant, controller)
+    write_csv(rows, out)
 
 
 _LIBCOSIM = '''
@@ -208,6 +218,8 @@ def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
                               f"{metrics(rows).switches} stick/slip switches"))
             cases.append((f"physics alone (model/ classes, no FMI), {label}",
                           lambda sc=scenario: run_direct(sc), n, ""))
+        cases.append((END_TO_END, lambda: _run_end_to_end(plant, controller, tmp / "run.csv"), n,
+                      "run_scenario and write_csv of its table (default scenario, gauss-seidel)"))
         times: dict[str, list[float]] = {name: [] for name, _, _, _ in cases}
         for _ in range(repeats):
             for name, fn, count, _ in cases:
@@ -245,11 +257,14 @@ def _ratios(figures: list[Figure]) -> dict[str, dict]:
     project = _by_name(figures, "project: plant + controller, default scenario, connections only (gauss-seidel)")
     recorded = _by_name(figures, "project: plant + controller, default scenario, 13 outputs recorded (gauss-seidel)")
     physics = _by_name(figures, "physics alone (model/ classes, no FMI), default")
+    end_to_end = _by_name(figures, END_TO_END)
     libcosim = _by_name(figures, "libcosim")
     return {
         "master over trivial pair / direct floor": {"value": master / floor, "target": "<= 1.15"},
         "plant + controller step / direct floor": {"value": project / floor, "target": "<= 1.6"},
         "plant + controller step, 13 outputs recorded / direct floor": {"value": recorded / floor, "target": ""},
+        "ballscrew run end to end (13 outputs recorded, CSV written) / direct floor":
+            {"value": end_to_end / floor, "target": "<= 1.8"},
         "libcosim / project (same pair, same step)": {"value": libcosim / project, "target": ">= 2.5"},
         "physics share of a project step": {"value": physics / project, "target": ""},
     }

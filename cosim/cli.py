@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import statistics
 import sys
 from dataclasses import replace
@@ -16,7 +17,7 @@ from pathlib import Path
 from ..model.params import PARAMETER_NAMES, PRESETS, preset
 from ..model.system import CONTROLLERS
 
-from .argtypes import UsageError, amplitude_nm, count, natural, output_path, positive, refused
+from .argtypes import UsageError, amplitude_nm, count, finite, natural, output_path, positive, refused
 from .artifacts import load_fmu
 from .atomic import check_file, check_folder
 from .fmu import FmuError
@@ -37,7 +38,8 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_ssp(args) -> int:
-    from ..fmu_build.ssp import build_ssp, validate_ssp
+    from ..fmu_build.ssp import build_ssp
+    from .ssp_schema import validate_ssp
 
     plant, controller = (args.out / f"{name}.fmu" for name in ("BallScrewPlant", "BallScrewController"))
     for path, which in ((plant, "plant"), (controller, "controller")):
@@ -258,6 +260,129 @@ def _cmd_bench(args) -> int:
     return 0 if data else 1
 
 
+def _cmd_simulate(args) -> int:
+    """``ballscrew simulate``: any FMI 2.0 CS system from ``--fmu``/``--connect``/``--set`` or an SSP
+    archive, whose components, connections, start values and start and stop times the options extend
+    and override (:func:`_system`)."""
+    from contextlib import ExitStack
+
+    from .fmu import FmuFile
+    from .plots import plot_table
+    from .results import write_table
+    from .simulate import run_system
+    from .ssp_run import read_ssp
+
+    if args.system is None and not args.fmu:
+        raise UsageError("give a system: SYSTEM.ssp or at least one --fmu NAME=PATH")
+    if args.parameter_set is not None and args.system is None:
+        raise UsageError(f"--parameter-set {args.parameter_set!r}: needs SYSTEM.ssp")
+    with refused():
+        fmu_paths = _fmu_options(args.fmu)
+        inputs = [p for p in (args.system, args.input, *fmu_paths.values()) if p is not None]
+        check_file(args.out, "--out", inputs, (".csv", ".parquet"))
+        if args.plot is not None:
+            check_file(args.plot, "--plot", [*inputs, args.out], (".png",))
+    with ExitStack() as stack:
+        ssp = None
+        if args.system is not None:
+            with refused():  # an unknown parameter set is a ValueError
+                ssp = stack.enter_context(read_ssp(args.system, args.parameter_set))
+        paths = {**(ssp.fmus if ssp else {}), **fmu_paths}
+        files = {name: stack.enter_context(FmuFile(path)) for name, path in paths.items()}
+        with refused():
+            connections, start_values = _system(ssp, files, args.connect, args.set)
+        start = args.start_time if args.start_time is not None or ssp is None else ssp.start_time
+        stop = args.stop_time if args.stop_time is not None or ssp is None else ssp.stop_time
+        with interrupt_flag() as interrupted:
+            with refused():  # run_system's ValueError is a refused argument (the input table's)
+                result = run_system(files, connections, start_values, args.input, args.interpolation, start, stop,
+                                    args.step, args.algorithm, args.record, args.loop_iterations,
+                                    args.loop_tolerance, args.integer_to_real, stop=interrupted.is_set)
+            data = result.data
+            t_end = f"t = {data['time'][-1]:.9g} s"
+            stopped = (f"stopped by FMU {result.stopped_by} at {t_end}" if result.stopped_by
+                       else f"run interrupted at {t_end}" if interrupted.is_set() and not result.error else None)
+            note = f"run stopped: {result.error}" if result.error else stopped
+            write_table(data, args.out, note)
+            if args.plot is not None and not interrupted.is_set():
+                plot_table(data, args.plot, f"{', '.join(files)}: {args.algorithm}, {result.steps} steps")
+    components = ", ".join(f"{n} = {f.model_identifier}" for n, f in files.items())
+    print(f"simulate: {len(files)} component{'s' if len(files) > 1 else ''} ({components}), "
+          f"{len(connections)} connection{'' if len(connections) == 1 else 's'}, {args.algorithm}")
+    print(f"  {result.steps} steps from t = {data['time'][0]:.9g} s to {t_end}, {len(data)} rows of "
+          f"{len(data.dtype.names) - 1} recorded variables" + (f"; {stopped}" if stopped else ""))
+    print(f"  results: {args.out}" + (f", plot: {args.plot}" if args.plot is not None else ""))
+    if result.error:
+        print(f"ballscrew: error: {result.error}", file=sys.stderr)
+        return 1
+    if interrupted.is_set():
+        print(f"ballscrew: interrupted at {t_end}: {len(data)} rows written to {args.out}", file=sys.stderr)
+        return interrupted.status
+    return 0
+
+
+def _fmu_options(items: list[str]) -> dict[str, Path]:
+    """``--fmu NAME=PATH`` values: instance name -> path, in the order given (the Gauss-Seidel order).
+    A name has no ``.`` (``NAME.VAR`` names a variable) and is given once."""
+    out = {}
+    for item in items:
+        name, sep, path = item.partition("=")
+        if not sep or not name or not path or "." in name:
+            raise UsageError(f"--fmu {item!r}: expected NAME=PATH with a NAME without '.', "
+                             "e.g. plant=dist/BallScrewPlant.fmu")
+        if name in out:
+            raise UsageError(f"--fmu {item!r}: the instance {name!r} is given twice")
+        out[name] = Path(path)
+    return out
+
+
+def _system(ssp, files: dict, connect: list[list[str]], items: list[str]) -> tuple[list, dict]:
+    """The connections and start values of the run: the SSP's (if any), then ``--connect`` (one that
+    feeds an input the SSP already connects replaces that connection) and ``--set`` (overriding the
+    SSP's start value of the same variable). ``--fmu`` with an SSP's instance name replaced its FMU, a
+    new name was appended to its components (:func:`_cmd_simulate`)."""
+    connections = {dst: (src, dst) for src, dst in (ssp.connections if ssp else ())}
+    given = set()
+    for src, dst in connect:
+        if dst in given:
+            raise UsageError(f"--connect {src} {dst}: {dst} is connected twice")
+        given.add(dst)
+        connections[dst] = (src, dst)
+    start_values = dict(ssp.start_values) if ssp else {}
+    set_here = set()
+    for item in items:
+        name, sep, text = item.partition("=")
+        instance, dot, variable = name.partition(".")
+        if not sep or not dot or not instance or not variable:
+            raise UsageError(f"--set {item!r}: expected NAME.VAR=VALUE, e.g. controller.Kc=1800")
+        if instance not in files:
+            raise UsageError(f"--set {item!r}: no component {instance!r} (known: {', '.join(files)})")
+        if name in set_here:
+            raise UsageError(f"--set {item!r}: {name} is set twice")
+        set_here.add(name)
+        start_values[name] = _typed(files[instance].variable(variable), item, text)
+    return list(connections.values()), start_values
+
+
+_INTEGER_TEXT = re.compile(r"[+-]?[0-9]+")
+
+
+def _typed(var, item: str, text: str):
+    """The text of ``--set`` as a value of ``var``'s FMI type: Real a number, Integer an integer,
+    Enumeration an integer (the item's value) or else the item's name, Boolean and String the text
+    (the master checks every value against its type's limits: int32, true/false/1/0, the items)."""
+    if var.type == "Real":
+        try:
+            return float(text)
+        except ValueError:
+            raise UsageError(f"--set {item!r}: {text!r} is not a number ({var.name} is Real)") from None
+    if var.type == "Integer" or var.type == "Enumeration" and _INTEGER_TEXT.fullmatch(text.strip()):
+        if not _INTEGER_TEXT.fullmatch(text.strip()):
+            raise UsageError(f"--set {item!r}: {text!r} is not an integer ({var.name} is Integer)")
+        return int(text)
+    return text
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, exit status 2
         print(f"{self.prog}: error: {message}", file=sys.stderr)
@@ -343,6 +468,44 @@ def parser() -> argparse.ArgumentParser:
     bench.add_argument("--repeats", type=count, default=5)
     bench.add_argument("--steps", type=count, default=20000)
     bench.set_defaults(func=_cmd_bench)
+
+    simulate = sub.add_parser("simulate", help="co-simulate any FMI 2.0 CS FMUs, or an SSP file (fixed step)")
+    simulate.add_argument("system", nargs="?", type=Path, default=None, metavar="SYSTEM.ssp",
+                          help="an SSP 1.0 archive: components, connections, parameter bindings, start and stop "
+                               "time; --fmu, --connect, --set, --start-time and --stop-time extend or override it")
+    simulate.add_argument("--fmu", action="append", default=[], metavar="NAME=PATH",
+                          help="an FMU instance (repeatable; the order is the Gauss-Seidel order; with an SSP: "
+                               "replaces the FMU of an instance of that name, else is added after its components)")
+    simulate.add_argument("--connect", action="append", nargs=2, default=[], metavar=("SRC", "DST"),
+                          help="connect output SRC to input DST, as NAME.VAR (repeatable; replaces an SSP's "
+                               "connection to DST)")
+    simulate.add_argument("--set", action="append", default=[], metavar="NAME.VAR=VALUE",
+                          help="a start value (repeatable): Real a number, Integer an integer, Boolean "
+                               "true/false/1/0, String the text, Enumeration an item name or value; overrides an SSP's")
+    simulate.add_argument("--input", type=Path, default=None, metavar="TABLE.csv",
+                          help="a time table of inputs: a time column and NAME.VAR columns")
+    simulate.add_argument("--interpolation", choices=["linear", "hold"], default="linear",
+                          help="of the table's Real inputs (others always hold; default linear)")
+    simulate.add_argument("--parameter-set", default=None, metavar="NAME", help="the SSP's parameter set to apply")
+    simulate.add_argument("--start-time", type=finite, default=None, metavar="T0",
+                          help="[s] (default: the SSP's, else the FMUs' DefaultExperiment, else 0)")
+    simulate.add_argument("--stop-time", type=finite, default=None, metavar="T",
+                          help="[s] (default: the SSP's, else the earliest DefaultExperiment stop time, else T0 + 1)")
+    simulate.add_argument("--step", type=positive, default=None, metavar="H",
+                          help="communication step [s] (default: the smallest DefaultExperiment step size)")
+    simulate.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel")
+    simulate.add_argument("--loop-iterations", type=natural, default=0, metavar="N",
+                          help="iterate algebraic loops (Gauss-Seidel) at most N times per step "
+                               "(default 0: refuse them)")
+    simulate.add_argument("--loop-tolerance", type=positive, default=1e-10, metavar="TOL",
+                          help="of the loop iteration, relative to max(1, |value|) (default 1e-10)")
+    simulate.add_argument("--integer-to-real", action="store_true", help="let Integer outputs feed Real inputs")
+    simulate.add_argument("--record", action="append", default=None, metavar="NAME.VAR",
+                          help="a variable to record (repeatable; default: every output)")
+    simulate.add_argument("--out", type=output_path, required=True, metavar="FILE", help=".csv or .parquet")
+    simulate.add_argument("--plot", type=output_path, default=None, metavar="FILE.png",
+                          help="PNG of every recorded numeric variable against time")
+    simulate.set_defaults(func=_cmd_simulate)
     return top
 
 

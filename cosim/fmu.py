@@ -60,7 +60,7 @@ class FmuFile:
         self.path = Path(path)
         if not self.path.is_file():
             raise FmuError(f"FMU file {str(self.path)!r} does not exist")
-        _check_archive(self.path)
+        check_archive(self.path)
         try:
             self.model_description: ModelDescription = read_model_description(str(self.path))
         except Exception as exc:  # fmpy raises plain Exceptions for bad archives and XML (its schema
@@ -103,14 +103,15 @@ class FmuFile:
         self.close()
 
 
-def _check_archive(path: Path) -> None:
+def check_archive(path: Path, kind: str = "FMU") -> None:
     """``FmuError`` unless ``path`` is a zip archive whose central directory lists at most
-    :data:`MAX_ENTRIES` entries and :data:`MAX_UNCOMPRESSED` bytes uncompressed (read before extracting)."""
+    :data:`MAX_ENTRIES` entries and :data:`MAX_UNCOMPRESSED` bytes uncompressed (read before extracting;
+    ``kind`` names what it should be: an FMU, or the SSP of :mod:`.ssp_run`)."""
     try:
         with zipfile.ZipFile(path) as archive:
             entries = archive.infolist()
     except (zipfile.BadZipFile, OSError, ValueError) as exc:
-        raise FmuError(f"{path}: not a valid FMU ({exc})") from None
+        raise FmuError(f"{path}: not a valid {kind} ({exc})") from None
     if len(entries) > MAX_ENTRIES:
         raise FmuError(f"{path}: the archive has {len(entries)} entries (must be at most {MAX_ENTRIES})")
     size = sum(e.file_size for e in entries)

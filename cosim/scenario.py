@@ -8,7 +8,6 @@ algorithm and start values overridden by name.
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable
@@ -17,10 +16,12 @@ import numpy as np
 
 from ..model.system import COLUMNS, COMPONENTS, CONNECTIONS, CONTROLLER, PLANT, RECORD, SIGNALS, LoopSetup
 
+from . import csv_table
 from .atomic import replacing
 from .fmu import FmuFile
 from .grid import Grid
 from .master import Algorithm, Component, Master, Result
+from .memory import available_memory, refusal
 
 
 @dataclass(frozen=True)
@@ -48,27 +49,12 @@ def closed_loop(scenario: Scenario, plant_fmu: FmuFile, controller_fmu: FmuFile,
                   Algorithm(scenario.algorithm), scenario.start_values(), record)
 
 
-#: Steps between two looks at ``stop`` in :func:`run_scenario` (about 20 ms of a run).
-CHUNK = 2000
-
-
 def run_scenario(scenario: Scenario, plant_fmu: FmuFile, controller_fmu: FmuFile,
                  progress: Callable[[int], None] | None = None,
                  stop: Callable[[], bool] | None = None) -> tuple[np.ndarray, Result]:
     """Run ``scenario``; return the table of :data:`COLUMNS` (a structured array) and the raw result.
-
-    ``stop()`` is asked every :data:`CHUNK` steps; when it says true the run ends there with the rows
-    recorded so far (``result.steps`` then falls short of the run's steps while ``result.error`` is
-    None). The command line stops on Ctrl-C this way (a ``KeyboardInterrupt`` raised in the loop
-    would lose the rows, and raised inside an FMU's Python code it becomes an fmi2Fatal status)."""
-    session = closed_loop(scenario, plant_fmu, controller_fmu).start(scenario.stop_time)
-    try:
-        while session.k < session.total_steps and not (stop is not None and stop()):
-            if not session.advance(CHUNK, progress):
-                break
-    finally:
-        session.close()
-    result = session.result()
+    ``stop()``: :meth:`.master.Master.run` (the command line stops on Ctrl-C with it)."""
+    result = closed_loop(scenario, plant_fmu, controller_fmu).run(scenario.stop_time, progress=progress, stop=stop)
     return table(result.data), result
 
 
@@ -109,47 +95,24 @@ def metrics(rows: np.ndarray) -> Metrics:
 #: the outputs) and the table of :data:`SIGNALS`, 8 B per field: 320 B, against 235 B measured (peak
 #: RSS of a 300,001-row run, divided by the rows).
 BYTES_PER_ROW = 2 * 8 * (len(RECORD) + 1) + 8 * len(SIGNALS)
-#: Share of the machine's available memory that one process's recorded rows may take.
-MEMORY_SHARE = 0.5
-
-
-def available_memory() -> int:
-    """Available memory [B]: ``MemAvailable`` of ``/proc/meminfo``, else the free physical pages."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-
-
 def check_memory(rows: int, what: str, processes: int = 1) -> None:
     """Refuse (``ValueError``, one line) recording ``rows`` rows in each of ``processes`` processes when
-    that needs more than :data:`MEMORY_SHARE` of the available memory. The master preallocates the
-    rows of the whole run: ``--stop-time 2e4`` reserved 20.7 GB at once and ran out after hours, and
-    ``--stop-time 1e6`` ended in numpy's ``ArrayMemoryError``."""
-    need = rows * BYTES_PER_ROW * processes
-    limit = MEMORY_SHARE * available_memory()
-    if need > limit:
-        raise ValueError(f"{what}: {rows} recorded rows need {need / 1e9:.3g} GB of memory"
-                         f"{f' ({processes} processes)' if processes > 1 else ''}, more than the limit of "
-                         f"{limit / 1e9:.3g} GB ({100 * MEMORY_SHARE:g} % of the available memory): shorten the "
-                         f"stop time or lengthen the step")
+    that needs more than :data:`~.memory.MEMORY_SHARE` of the available memory (:mod:`.memory`), before
+    the FMUs are loaded."""
+    problem = refusal(rows, BYTES_PER_ROW, what, available_memory(), processes)
+    if problem:
+        raise ValueError(problem)
 
 
 def write_csv(rows: np.ndarray, path: Path, note: str | None = None) -> None:
-    """CSV with a header line ``name [unit]``; ``note`` (e.g. where a failed run stopped) ends the file
-    as a comment line. Written whole or not at all (:func:`~.atomic.replacing`)."""
-    header = ",".join(f"{name} [{unit}]" for name, unit in COLUMNS)
-    fmt = ["%d" if s.integer else "%.17g" for s in SIGNALS]
-    with replacing(path) as temporary, open(temporary, "w") as f:
-        f.write(header + "\n")
-        np.savetxt(f, rows.view((np.float64, len(COLUMNS))) if len(rows) else np.empty((0, len(COLUMNS))),
-                   delimiter=",", fmt=fmt)
-        if note:
-            f.write(f"# {note}\n")
+    """CSV with a header line ``name [unit]``, the values as :mod:`.csv_table` writes them (floats as
+    the shortest text that reads back exactly, ``integer`` signals as integers; vectorized, about 2.5x
+    faster than the ``np.savetxt`` with ``%.17g`` it replaces, same values); ``note`` (e.g. where a
+    failed run stopped) ends the file as a comment line. Written whole or not at all
+    (:func:`~.atomic.replacing`)."""
+    columns = [rows[s.name].astype(np.int32) if s.integer else rows[s.name] for s in SIGNALS]
+    with replacing(path) as temporary, open(temporary, "wb") as f:
+        csv_table.write(f, [f"{name} [{unit}]" for name, unit in COLUMNS], columns, note or None)
 
 
 def read_csv(path: Path) -> np.ndarray:

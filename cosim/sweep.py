@@ -40,7 +40,8 @@ from ..model.system import COMPONENTS, CONTROLLER, PLANT, SIGNAL
 from .atomic import replacing
 from .fmu import FmuFile
 from .master import CosimError
-from .scenario import MEMORY_SHARE, Scenario, available_memory, closed_loop, metrics, table, total_steps
+from .memory import MEMORY_SHARE, available_memory
+from .scenario import Scenario, closed_loop, metrics, table, total_steps
 
 
 @dataclass(frozen=True)
@@ -93,7 +94,7 @@ BYTES_PER_WORKER = 160 * 2**20
 def check_sweep_size(runs: int, workers: int, what: str) -> None:
     """Refuse (``ValueError``, one line) a sweep whose result table (``runs`` x :data:`BYTES_PER_RUN`)
     or whose ``workers`` local processes (x :data:`BYTES_PER_WORKER`) need more than
-    :data:`~.scenario.MEMORY_SHARE` of the available memory, before anything is built: a grid of
+    :data:`~.memory.MEMORY_SHARE` of the available memory, before anything is built: a grid of
     100,000 points on two ranges (1e10 runs) ended in a MemoryError building its samples, and
     ``--workers 100000`` started processes until the machine ran out."""
     budget = MEMORY_SHARE * available_memory()

@@ -23,15 +23,13 @@ archive may instead hold several SSD files, ``SystemStructure.ssd`` being the de
 binds, per component, the SSV of its preset (component-level bindings with the FMU's variable names:
 that is what libcosim's SSP loader applies; it ignores system-level bindings).
 
-The SSP 1.0 schemas in ``schemas/ssp/`` are the Modelica Association Project SSP's normative XSDs
-(version 1.0, BSD 2-clause, the licence text is in each file), as distributed with FMPy 0.3.32
-(``fmpy/ssp/schema``). :func:`validate_ssp` validates every SSD and SSV of an archive against them.
+The archive is validated against the SSP 1.0 schemas by ``cosim.ssp_schema.validate_ssp`` (the engine
+owns the schemas: its SSP runner validates what it reads, and the engine does not import the build);
+``ballscrew ssp`` builds and validates.
 """
 from __future__ import annotations
 
-import argparse
 import io
-import sys
 import zipfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -41,8 +39,6 @@ from xml.dom import minidom
 from ..model import checks
 from ..model.system import COMPONENTS as INSTANCES, CONNECTIONS, CONTROLLER, PLANT, LoopSetup
 from .staging import publish, staged
-
-SCHEMAS = Path(__file__).resolve().parent / "schemas" / "ssp"
 
 SSP_NAME = "BallScrewSystem.ssp"
 SYSTEM_NAME = "BallScrewSystem"
@@ -261,62 +257,3 @@ def write_ssp(folder: Path, plant_fmu: Path, controller_fmu: Path) -> Path:
             z.writestr(info, data)
     path.write_bytes(buffer.getvalue())
     return path
-
-
-def validate_ssp(path: Path) -> list[str]:
-    """Problems found validating every ``*.ssd`` and ``*.ssv`` in the archive against the SSP 1.0
-    schemas (XML Schema 1.0 files, with xmlschema); an empty list means valid."""
-    import xmlschema
-
-    ssd_schema = xmlschema.XMLSchema10(str(SCHEMAS / "SystemStructureDescription.xsd"))
-    ssv_schema = xmlschema.XMLSchema10(str(SCHEMAS / "SystemStructureParameterValues.xsd"))
-    problems = []
-    with zipfile.ZipFile(path) as z:
-        names = z.namelist()
-        if "SystemStructure.ssd" not in names:
-            problems.append("SystemStructure.ssd is missing")
-        for name in names:
-            schema = ssd_schema if name.endswith(".ssd") else ssv_schema if name.endswith(".ssv") else None
-            if schema is None:
-                continue
-            try:
-                for error in schema.iter_errors(z.read(name).decode("utf-8")):
-                    problems.append(f"{name}: {error.reason} (at {error.path})")
-            except Exception as exc:  # not well-formed XML, not UTF-8
-                problems.append(f"{name}: cannot be read as XML ({exc})")
-        for name in [n for n in names if n.endswith(".ssd")]:
-            try:
-                root = ET.fromstring(z.read(name))
-            except ET.ParseError:
-                continue  # reported above
-            for ref in root.iter():
-                source = ref.get("source")
-                if source is not None and ref.tag in (_q("ssd", "Component"), _q("ssd", "ParameterBinding")):
-                    if source not in names:
-                        problems.append(f"{name}: {ref.tag.split('}')[1]} source {source!r} is not in the archive")
-    return problems
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m ballscrew_cosim.fmu_build.ssp", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("dist"), help="output folder (default: ./dist)")
-    parser.add_argument("--plant", type=Path, help="plant FMU (default: OUT/BallScrewPlant.fmu)")
-    parser.add_argument("--controller", type=Path, help="controller FMU (default: OUT/BallScrewController.fmu)")
-    args = parser.parse_args(argv)
-    plant = args.plant or args.out / "BallScrewPlant.fmu"
-    controller = args.controller or args.out / "BallScrewController.fmu"
-    for fmu in (plant, controller):
-        if not fmu.is_file():
-            print(f"{fmu} does not exist (build the FMUs first: python -m ballscrew_cosim.fmu_build --out {args.out})",
-                  file=sys.stderr)
-            return 2
-    path = build_ssp(args.out, plant, controller)
-    problems = validate_ssp(path)
-    for problem in problems:
-        print(problem, file=sys.stderr)
-    print(path)
-    return 1 if problems else 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -207,11 +207,11 @@ def test_a_failed_write_leaves_the_old_file(tmp_path, monkeypatch):
     out.write_text("previous results\n")
     rows = np.zeros(5, dtype=[(name, "f8") for name, _ in scenario.COLUMNS])
 
-    def interrupted_savetxt(f, *args, **kwargs):
-        f.write("1,2,3")
+    def interrupted_write(f, *args, **kwargs):
+        f.write(b"1,2,3")
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(scenario.np, "savetxt", interrupted_savetxt)
+    monkeypatch.setattr(scenario.csv_table, "write", interrupted_write)
     with pytest.raises(KeyboardInterrupt):
         write_csv(rows, out)
     assert out.read_text() == "previous results\n"

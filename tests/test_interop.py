@@ -28,7 +28,8 @@ from ballscrew_cosim.cosim.interop.reference import (PLANT_STEP, STEP, STEP_NS, 
                                                      relative_deviation, sine_torques)
 from ballscrew_cosim.cosim.interop.worker import run_worker
 from ballscrew_cosim.cosim.scenario import Scenario
-from ballscrew_cosim.fmu_build.ssp import NS, SCHEMAS, build_ssp, ssd_name, ssv_path, validate_ssp
+from ballscrew_cosim.cosim.ssp_schema import SCHEMAS, validate_ssp
+from ballscrew_cosim.fmu_build.ssp import NS, build_ssp, ssd_name, ssv_path
 from ballscrew_cosim.model.params import PRESETS
 from ballscrew_cosim.model.system import CONNECTIONS
 

@@ -21,7 +21,7 @@ def components(plant_file, controller_file):
     ([("plant.torque", "controller.theta")], "'plant.torque' is not an output (causality 'input')"),
     ([("motor.theta", "controller.theta")], "'motor.theta': no component 'motor'"),
     ([("plant.theta", "controller.theta"), ("plant.omega", "controller.theta")], "connected more than once"),
-    ([("plant.sticking", "controller.theta")], "only Real connections are supported"),
+    ([("plant.sticking", "controller.theta")], "the types differ (Boolean -> Real)"),
     ([("theta", "controller.theta")], "is not of the form instance.variable"),
 ])
 def test_bad_connections_refused_before_any_simulation(components, connections, needle):
@@ -34,7 +34,8 @@ def test_bad_connections_refused_before_any_simulation(components, connections, 
     ({"step": 0.0}, "communication step = 0.0 is out of range"),
     ({"step": 1e-3, "start_values": {"plant.theta": 1.0}}, "'plant.theta' cannot be set: causality 'output'"),
     ({"step": 1e-3, "start_values": {"plant.Jx": 1.0}}, "no variable 'Jx'"),
-    ({"step": 1e-3, "record": ["plant.torque"]}, "'plant.torque' is not an output"),
+    ({"step": 1e-3, "record": ["plant.x", "plant.x"]}, "a variable is recorded twice"),
+    ({"step": 1e-3, "record": ["plant.nope"]}, "no variable 'nope'"),
     ({"step": 1e-3, "record_every": 0}, "record_every = 0 is out of range"),
     ({"step": 1e-3, "start_values": {"plant.J": "x"}}, "plant.J = 'x' is not a number"),
     ({"step": 1e-3, "start_values": {"controller.mode": 1.5}}, "controller.mode = 1.5 is not an integer"),

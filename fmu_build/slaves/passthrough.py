@@ -1,6 +1,9 @@
-"""A trivial slave for the benchmark floor: one Real input ``u``, one Real output ``y = u``, no
-physics and none of the framework's checks: what any pythonfmu FMU costs per call."""
+"""A trivial slave for the benchmark floor: one Real input ``u``, one Real output ``y``, set to ``u``
+by each step (``y(t_k+1) = u(t_k)``), no physics and none of the framework's checks: what any
+pythonfmu FMU costs per call."""
 from __future__ import annotations
+
+from xml.etree.ElementTree import Element
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
@@ -18,3 +21,12 @@ class PassthroughSlave(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         self.y = self.u
         return True
+
+    def to_xml(self, model_options: dict[str, str] = dict()) -> Element:
+        """pythonfmu's modelDescription with ``dependencies=""`` on the output: ``y`` changes only in
+        ``do_step``, not when ``u`` is set. pythonfmu writes no ``dependencies``, which FMI 2.0 reads as
+        "depends on every input": two passthroughs wired in a ring counted as an algebraic loop."""
+        root = super().to_xml(model_options)
+        for unknown in root.find("ModelStructure").iter("Unknown"):
+            unknown.set("dependencies", "")
+        return root

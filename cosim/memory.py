@@ -1,0 +1,37 @@
+"""How much memory recorded rows may take: the one rule the master, the scenario and the sweep share.
+
+The master preallocates the rows of a whole run: ``--stop-time 2e4`` reserved 20.7 GB at once and ran
+out after hours, and ``--stop-time 1e6`` ended in numpy's ``ArrayMemoryError``; so a run whose rows need
+more than :data:`MEMORY_SHARE` of the available memory is refused before it starts.
+"""
+from __future__ import annotations
+
+import os
+
+#: Share of the machine's available memory that one process's recorded rows may take.
+MEMORY_SHARE = 0.5
+
+
+def available_memory() -> int:
+    """Available memory [B]: ``MemAvailable`` of ``/proc/meminfo``, else the free physical pages."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+
+
+def refusal(rows: int, bytes_per_row: int, what: str, available: int, processes: int = 1) -> str | None:
+    """``None`` if ``rows`` rows of ``bytes_per_row`` B in each of ``processes`` processes fit in
+    :data:`MEMORY_SHARE` of ``available`` B, else the one-line refusal (rows, GB needed, the limit)."""
+    need = rows * bytes_per_row * processes
+    limit = MEMORY_SHARE * available
+    if need <= limit:
+        return None
+    return (f"{what}: {rows} recorded rows need {need / 1e9:.3g} GB of memory"
+            f"{f' ({processes} processes)' if processes > 1 else ''}, more than the limit of "
+            f"{limit / 1e9:.3g} GB ({100 * MEMORY_SHARE:g} % of the available memory): shorten the "
+            f"stop time or lengthen the step")

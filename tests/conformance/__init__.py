@@ -1,0 +1,1 @@
+"""Test FMUs in C that the suite builds itself (README.md here)."""
