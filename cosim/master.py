@@ -93,6 +93,9 @@ class Result:
     error: str | None = None
     logs: dict[str, list] = field(default_factory=dict)
     stopped_by: str | None = None
+    #: the controlled mode's :class:`~.controlled.Summary` (steps, rejected steps, error estimate), set
+    #: by :func:`.simulate.run_system` with a tolerance; ``None`` in the fixed mode
+    summary: object | None = None
 
     @property
     def completed(self) -> bool:
@@ -336,6 +339,22 @@ class _Table:
                 buffer[j] = column[k]
 
 
+def _feed(port: Port, copies: list, sets: tuple) -> None:
+    """Fill ``port``'s inputs from their sources and set them (one ``fmi2Set<kind>`` per kind)."""
+    for dst, j, src, i in copies:
+        dst[j] = src[i]
+    for call, run in sets:
+        if (status := run()) > 1:
+            raise _Failure(port.inst, call, status)
+
+
+def _fetch(port: Port, gets: tuple) -> None:
+    """Read ``port``'s exchanged outputs (one ``fmi2Get<kind>`` per kind)."""
+    for call, run in gets:
+        if (status := run()) > 1:
+            raise _Failure(port.inst, call, status)
+
+
 class Session:
     """A running co-simulation: ``advance`` steps, ``save``/``restore`` roll every FMU back together."""
 
@@ -505,17 +524,11 @@ class Session:
 
     @staticmethod
     def _set(port: Port) -> None:
-        for dst, j, src, i in port.copies:
-            dst[j] = src[i]
-        for call, run in port.sets:
-            if (status := run()) > 1:
-                raise _Failure(port.inst, call, status)
+        _feed(port, port.copies, port.sets)
 
     @staticmethod
     def _get(port: Port) -> None:
-        for call, run in port.gets:
-            if (status := run()) > 1:
-                raise _Failure(port.inst, call, status)
+        _fetch(port, port.gets)
 
     def _agree(self, before: list, after: list) -> float | None:
         """``None`` if every fed-back value agrees within the loop tolerance, else the largest change."""
@@ -548,6 +561,7 @@ class Session:
         if self.error is not None or self.stopped_by is not None:
             return False
         plan = [(p, p.copies, p.sets, p.do_step, p.gets) for p in self.order]
+        feed, fetch = _feed, _fetch
         start, h, every = self.start_time, self.h, self.master.record_every
         final, last_h = self.total_steps, self.grid.last
         before_last = final - 1
@@ -566,30 +580,18 @@ class Session:
                     iterate(plan, t, hk)
                 elif gauss_seidel:
                     for port, copies, sets, step, gets in plan:
-                        for dst, j, src, i in copies:
-                            dst[j] = src[i]
-                        for call, run in sets:
-                            if (status := run()) > 1:
-                                raise _Failure(port.inst, call, status)
+                        feed(port, copies, sets)
                         if (status := step(t, hk, 1)) > 1:
                             raise _Failure(port.inst, "fmi2DoStep", status)
-                        for call, run in gets:
-                            if (status := run()) > 1:
-                                raise _Failure(port.inst, call, status)
+                        fetch(port, gets)
                 else:
                     for port, copies, sets, step, gets in plan:
-                        for dst, j, src, i in copies:
-                            dst[j] = src[i]
-                        for call, run in sets:
-                            if (status := run()) > 1:
-                                raise _Failure(port.inst, call, status)
+                        feed(port, copies, sets)
                     for port, copies, sets, step, gets in plan:
                         if (status := step(t, hk, 1)) > 1:
                             raise _Failure(port.inst, "fmi2DoStep", status)
                     for port, copies, sets, step, gets in plan:
-                        for call, run in gets:
-                            if (status := run()) > 1:
-                                raise _Failure(port.inst, call, status)
+                        fetch(port, gets)
                 k += 1
                 if k % every == 0 or k == final:
                     row_steps[rows] = k

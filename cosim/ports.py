@@ -83,6 +83,7 @@ class Port:
         self.outputs = {k: Buffer(inst, k, n, "Get") for k, n in exchanged.items() if n}
         self.recorded = {k: Buffer(inst, k, n, "Get") for k, n in recorded.items() if n}
         self.copies: list[tuple[ctypes.Array, int, ctypes.Array, int]] = []  # (dst, j, src, i)
+        self._bound()
 
     def output(self, kind: Kind, name: str) -> tuple[ctypes.Array, int]:
         """The buffer and index of an exchanged output."""
@@ -102,14 +103,12 @@ class Port:
                 buffer.bind(self.component)
             else:
                 self.copies += [(buffer.values, j, src, i) for j, (src, i) in enumerate(feed)]
+        self._bound()
 
-    @property
-    def sets(self) -> tuple[tuple[str, object], ...]:
-        return tuple((b.call, b.run) for b in self.inputs.values())
-
-    @property
-    def gets(self) -> tuple[tuple[str, object], ...]:
-        return tuple((b.call, b.run) for b in self.outputs.values())
+    def _bound(self) -> None:
+        """``sets`` and ``gets``: the ``(call name, bound call)`` of each input and exchanged-output buffer."""
+        self.sets = tuple((b.call, b.run) for b in self.inputs.values())
+        self.gets = tuple((b.call, b.run) for b in self.outputs.values())
 
     def terminated(self) -> tuple[bool, float | None]:
         """After a discarded step: whether the FMU asks to end the simulation

@@ -333,6 +333,18 @@ def test_a_stop_in_a_system_ends_every_fmu_at_that_time(fmus):
     assert result.data["i.y"][-2:].tolist() == [8.75, 8.75]
 
 
+def test_a_discard_without_terminated_is_a_failure(fmus):
+    """With ``terminates = false`` Stair discards the step into 9 s without asking to end the run: an
+    error naming the FMU, the call and the time, the rows before it kept (they end at 8.8 s)."""
+    result = run_system({"s": fmus["Stair"]}, start_values={"s.terminates": False}, step=0.2)
+    assert result.stopped_by is None
+    assert result.error.startswith("s: fmi2DoStep failed at t = 8.8 s (status discard)")
+    assert "no termination asked" in result.error
+    assert result.data["time"][-1] == pytest.approx(8.8, abs=1e-12) and result.data["s.counter"][-1] == 9
+    with pytest.raises(CosimError, match="fmi2DoStep failed at t = 8.8 s"):
+        simulate_system({"s": fmus["Stair"]}, start_values={"s.terminates": "false"}, step=0.2)
+
+
 def test_no_stop_before_the_stop_time(fmus):
     result = run_system({"s": fmus["Stair"]}, stop_time=5.0, step=0.5)
     assert (result.error, result.stopped_by) == (None, None)

@@ -473,6 +473,12 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
             log_message(inst, fmi2OK, "logEvents", "fmi2DoStep: the model asks to terminate at t = %.17g",
                         inst->d.time);
             return fmi2Discard;
+        case STEP_DISCARD:
+            inst->d.phase = PHASE_STEP_FAILED;
+            model_outputs(inst);
+            log_message(inst, fmi2Discard, "logStatusError",
+                        "fmi2DoStep: the model cannot go on from t = %.17g (no termination asked)", inst->d.time);
+            return fmi2Discard;
         default:
             inst->d.phase = PHASE_ERROR;
             return fmi2Error;

@@ -58,12 +58,13 @@ typedef struct {
     fmi2Boolean logging_on;
 } Instance;
 
-typedef enum { STEP_OK, STEP_TERMINATE, STEP_ERROR } StepResult;
+typedef enum { STEP_OK, STEP_TERMINATE, STEP_DISCARD, STEP_ERROR } StepResult;
 
 /* A model's functions (model.c). */
 void model_start(Instance *inst);       /* states from the parameters at d.time (before and in initialization) */
 void model_outputs(Instance *inst);     /* outputs from the inputs and states (after every set, step, start) */
-/* Advance from d.time to t_end; on STEP_TERMINATE set d.time to the time reached; on STEP_ERROR log why. */
+/* Advance from d.time to t_end; on STEP_TERMINATE (asks to end the simulation) and STEP_DISCARD (cannot
+ * go on, without asking to end it) set d.time to the time reached; on STEP_ERROR log why. */
 StepResult model_step(Instance *inst, fmi2Real t_end);
 
 /* For models: log a message (a status other than fmi2OK always, fmi2OK if logging is on). The text is

@@ -13,6 +13,7 @@
   <ModelVariables>
     <ScalarVariable name="counter" valueReference="0" description="counts the seconds" causality="output" variability="discrete"><Integer/></ScalarVariable>
     <ScalarVariable name="y" valueReference="1" description="counter as a Real" causality="output" variability="discrete"><Real/></ScalarVariable>
+    <ScalarVariable name="terminates" valueReference="2" description="at counter = 10: ask to terminate (true) or only discard the step (false)" causality="parameter" variability="fixed" initial="exact"><Boolean start="true"/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
