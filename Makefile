@@ -18,9 +18,12 @@ venv: $(STAMP)
 fmu: $(STAMP)
 	$(BIN)/python -m ballscrew_cosim.fmu_build --out dist
 
-# The default scenario: PI+AFF tracking 400 nm, dual-mode preset.
+# The default scenario: PI+AFF tracking 400 nm, dual-mode preset, accuracy-controlled (RMS deviation of
+# the nut position about 1e-3 of the amplitude), each metric with its estimated numerical error and its
+# change at a tenth of the tolerance.
 run: fmu
-	$(BIN)/ballscrew run --preset dual-mode --controller aff --amplitude-nm 400 \
+	$(BIN)/ballscrew run --preset dual-mode --controller aff --amplitude-nm 400 --tolerance 1e-3 \
+		--check-convergence --summary results/aff_400nm_dual-mode.json \
 		--out results/aff_400nm_dual-mode.csv --plot results/aff_400nm_dual-mode.png
 
 test: $(STAMP)

@@ -13,6 +13,8 @@ FMUs share one interpreter per process):
   the direct floor per step);
 * libcosim: the same plant + controller pair and step, run by libcosim;
 * physics alone: the same loop on the ``model`` classes (``cosim.direct``), no FMI;
+* accuracy against cost (:mod:`.accuracy_cost`): fixed and controlled stepping of the PI+AFF 400 nm
+  loop, RMS deviation from a converged reference against wall time, and ``accuracy_cost.png``;
 * worst single step: the slowest ``Plant.advance`` and its peak extra traced memory over the grid of
   extreme accepted parameters x steps 1e-6..1e6 s of ``cosim.step_cost`` (target: 10 ms, 50 MB).
 """
@@ -34,6 +36,7 @@ from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 from ..fmu_build.build import FMUS, PASSTHROUGH, build_fmu
 from ..model.system import COMPONENTS, CONNECTIONS, CONTROLLER, PLANT
 
+from . import accuracy_cost
 from .atomic import replacing
 from .direct import run_direct
 from .fmu import FmuFile
@@ -191,7 +194,8 @@ def _worst_step() -> Figure:
 
 
 def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
-    """Measure every figure, write ``bench.md`` and ``bench.json`` into ``out_dir``, return the data.
+    """Measure every figure, write ``bench.md``, ``bench.json`` and ``accuracy_cost.png`` into ``out_dir``,
+    return the data.
 
     The in-process cases are measured in rounds (each case once per round), so that a slow spell of
     the machine affects the floor and the project alike rather than one of them."""
@@ -233,6 +237,7 @@ def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
         else:
             figures.append(_figure("libcosim: plant + controller, default scenario", cosim, n))
         figures.append(_worst_step())
+        accuracy = accuracy_cost.measure(plant, controller)
         for f in (plant, controller, passthrough):
             f.close()
         fmus = {"plant": plant_path, "controller": controller_path}
@@ -240,7 +245,9 @@ def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
     data = {"machine": _machine(), "figures": [asdict(f) for f in figures], "ratios": _ratios(figures),
             "sweep": {"runs per second, 1 worker": {"value": throughput[1], "target": ""},
                       "runs per second, 2 workers": {"value": throughput[2], "target": ""},
-                      "2 workers / 1 worker": {"value": throughput[2] / throughput[1], "target": ">= 1.7"}}}
+                      "2 workers / 1 worker": {"value": throughput[2] / throughput[1], "target": ">= 1.7"}},
+            "accuracy_cost": accuracy}
+    accuracy_cost.plot(accuracy, out_dir / "accuracy_cost.png")
     for name, text in (("bench.json", json.dumps(data, indent=2)), ("bench.md", _markdown(data))):
         with replacing(out_dir / name) as temporary:  # whole or not at all (cosim.atomic)
             temporary.write_text(text)
@@ -294,4 +301,5 @@ def _markdown(data: dict) -> str:
               "| sweep | value | target |", "| --- | ---: | --- |"]
     for name, r in data["sweep"].items():
         lines.append(f"| {name} | {r['value']:.3f} | {r['target']} |")
+    lines += accuracy_cost.markdown(data["accuracy_cost"]) + ["", "![accuracy against cost](accuracy_cost.png)"]
     return "\n".join(lines) + "\n"

@@ -72,8 +72,12 @@ def _cmd_plant(args) -> int:
 
 
 def _cmd_run(args) -> int:
+    import json
+
+    from .atomic import replacing
     from .plots import plot_run
     from .progress import progress_bar
+    from .loop_accuracy import refined, rms_error_bound, run_controlled_loop, weighted_metrics
     from .scenario import Scenario, check_memory, metrics, run_scenario, total_steps, write_csv
 
     inputs = [args.plant, args.controller_fmu]
@@ -81,6 +85,9 @@ def _cmd_run(args) -> int:
         check_file(args.out, "--out", inputs, (".csv",))
         if args.plot is not None:
             check_file(args.plot, "--plot", [*inputs, args.out], (".png",))
+        if args.summary is not None:
+            check_file(args.summary, "--summary", [*inputs, args.out, *([args.plot] if args.plot else [])], (".json",))
+    error_scales = _controlled_options(args, {"plant.x": abs(args.amplitude_nm) * 1e-9})
     with load_fmu(args.plant, "plant") as plant, load_fmu(args.controller_fmu, "controller") as controller:
         with refused():
             scales = _scales(args.scale)
@@ -95,10 +102,20 @@ def _cmd_run(args) -> int:
             params = replace(scenario.plant_params(), **{name.split(".", 1)[1]: value for name, value
                                                         in overrides.items() if name.startswith("plant.")
                                                         and name.split(".", 1)[1] in PARAMETER_NAMES})
-            check_memory(total_steps(scenario) + 1, f"--stop-time {args.stop_time:g} with --step {args.step:g}")
+            if args.tolerance is None:  # the controlled mode's rows are not known in advance
+                rows = (total_steps(scenario) + 1) * (3 if args.check_convergence else 1)  # + the rerun at h/2
+                check_memory(rows, f"--stop-time {args.stop_time:g} with --step {args.step:g}")
+
+        def run(scenario: Scenario, tolerance: float | None, stop, divide: int = 1) -> tuple:
+            if tolerance is None:
+                with progress_bar(total_steps(scenario), "co-simulation") as advance:
+                    return run_scenario(scenario, plant, controller, advance, stop=stop)
+            return run_controlled_loop(scenario, plant, controller, tolerance, error_scales,
+                                       *(None if h is None else h / divide for h in (args.min_step, args.max_step)),
+                                       stop=stop)
+
         with interrupt_flag() as interrupted:
-            with progress_bar(total_steps(scenario), "co-simulation") as advance:
-                rows, result = run_scenario(scenario, plant, controller, advance, stop=interrupted.is_set)
+            rows, result = run(scenario, args.tolerance, interrupted.is_set)
             stopped = interrupted.is_set()
             t_end = f"t = {rows['time'][-1]:.9g} s"
             note = (f"run stopped: {result.error}" if not result.completed
@@ -106,19 +123,45 @@ def _cmd_run(args) -> int:
             write_csv(rows, args.out, note)
             if args.plot is not None and not stopped:
                 plot_run(rows, args.plot, f"{_LABELS[args.controller]}, {args.amplitude_nm:g} nm {args.profile}, "
-                         f"preset {args.preset}, step {args.step:g} s")
-    m = metrics(rows)
+                         f"preset {args.preset}, " + (f"step {args.step:g} s" if args.tolerance is None
+                                                      else f"tolerance {args.tolerance:g}"))
+            if args.summary is not None:
+                with replacing(args.summary) as temporary:
+                    temporary.write_text(json.dumps(result.summary.as_dict(), indent=2) + "\n")
+            check = None
+            if args.check_convergence and result.completed and not stopped:
+                finer, tolerance = refined(scenario, args.tolerance)
+                check = (finer, tolerance, *run(finer, tolerance, interrupted.is_set, divide=2))
+                check = None if interrupted.is_set() else check  # a partial rerun compares nothing
+    controlled = args.tolerance is not None
+    m = weighted_metrics(rows) if controlled else metrics(rows)
+    mode = (f"step {args.step:g} s, {result.steps} steps" if not controlled else
+            f"tolerance {args.tolerance:g} (error scales {', '.join(f'{n}={v:g}' for n, v in error_scales.items())}), "
+            f"initial step {args.step:g} s, {result.summary.steps} accepted and {result.summary.rejected_steps} "
+            f"rejected steps, {len(rows)} rows")
     print(f"{_LABELS[args.controller]} tracking {args.amplitude_nm:g} nm ({args.profile}), preset {args.preset}, "
-          f"{args.algorithm}, step {args.step:g} s, {result.steps} steps")
+          f"{args.algorithm}, {mode}")
     print(f"  breakaway torque Kr*(1+A)*theta0 = {params.breakaway_torque:.4g} N.m, "
           f"breakaway travel lead*theta0 = {params.breakaway_travel * 1e9:.4g} nm")
-    print(f"  RMS tracking error {m.rms_error * 1e9:.4g} nm ({100 * m.rms_error / scenario.amplitude:.3g} % of "
-          f"amplitude), max {m.max_error * 1e9:.4g} nm")
+    bound = rms_error_bound(result.summary, error_scales) if controlled else None
+    estimate = "" if bound is None else f" +- {bound * 1e9:.2g} nm (estimated numerical error)"
+    print(f"  RMS tracking error {m.rms_error * 1e9:.4g} nm{estimate} "
+          f"({100 * m.rms_error / scenario.amplitude:.3g} % of amplitude), max {m.max_error * 1e9:.4g} nm")
     print(f"  time in stick {100 * m.stick_fraction:.1f} %, stick/slip switches {m.switches}")
+    if controlled:
+        print("  " + ", ".join(f"{name} {v:.3g}" for name, v in result.summary.error_estimate.items())
+              + " (estimated RMS deviation from the converged solution / scale)"
+              + ("" if check else "; the max error, stick time and switches: --check-convergence"))
+    if check is not None:
+        _print_convergence(m, check, controlled)
     final_w = ", ".join(f"{rows[name][-1]:.5g}" for name in ("w0", "w1", "w2", "w3"))
     print(f"  final w = [{final_w}]")
     plotted = args.plot is not None and not stopped
-    print(f"  results: {args.out}" + (f", plot: {args.plot}" if plotted else ""))
+    print(f"  results: {args.out}" + (f", plot: {args.plot}" if plotted else "")
+          + (f", summary: {args.summary}" if args.summary is not None else ""))
+    if check is not None and not check[3].completed:
+        print(f"ballscrew: error: the convergence check's run failed: {check[3].error}", file=sys.stderr)
+        return 1
     if not result.completed:
         print(f"ballscrew: error: {result.error}", file=sys.stderr)
         return 1
@@ -130,6 +173,52 @@ def _cmd_run(args) -> int:
 
 
 _LABELS = {"pi": "PI", "ff": "PI+FF", "aff": "PI+AFF"}
+
+
+def _print_convergence(m, check: tuple, controlled: bool) -> None:
+    """``--check-convergence``: each metric of the run (``m``) beside its value in the rerun ``check``
+    (``(scenario, tolerance, rows, result)``) at half the step (and a tenth of the tolerance)."""
+    from .loop_accuracy import weighted_metrics
+    from .scenario import metrics
+
+    finer, tolerance, rows, result = check
+    f = weighted_metrics(rows) if controlled else metrics(rows)
+    what = (f"tolerance {tolerance:g}, steps halved (initial {finer.step:g} s)" if controlled
+            else f"step {finer.step:g} s")
+    print(f"  convergence check, rerun at {what}: {len(rows)} rows" + ("" if result.completed else
+                                                                       f" (stopped: {result.error})"))
+    for label, a, b, unit, scale in (("RMS tracking error", m.rms_error, f.rms_error, "nm", 1e9),
+                                     ("max error", m.max_error, f.max_error, "nm", 1e9),
+                                     ("time in stick", m.stick_fraction, f.stick_fraction, "%", 100.0),
+                                     ("stick/slip switches", m.switches, f.switches, "", 1.0)):
+        print(f"    {label} {a * scale:.4g}{unit and ' ' + unit} -> {b * scale:.4g}{unit and ' ' + unit} "
+              f"(difference {(b - a) * scale:+.2g}{unit and ' ' + unit})")
+
+
+def _controlled_options(args, default_scales: dict[str, float]) -> dict[str, float] | None:
+    """The ``--error-scale NAME.VAR=SCALE`` values (``default_scales`` if none is given), or ``None``
+    without ``--tolerance``, where every option of the controlled mode is refused (the fixed mode steps
+    by ``--step``)."""
+    if args.tolerance is None:
+        given = next((option for option, value in (("--error-scale", args.error_scale), ("--min-step", args.min_step),
+                                                   ("--max-step", args.max_step), ("--summary", args.summary))
+                      if value), None)
+        if given:
+            raise UsageError(f"{given} needs --tolerance (without it the fixed mode steps by --step)")
+        return None
+    out = {}
+    for item in args.error_scale:
+        name, sep, text = item.partition("=")
+        instance, dot, variable = name.partition(".")
+        if not sep or not dot or not instance or not variable:
+            raise UsageError(f"--error-scale {item!r}: expected NAME.VAR=SCALE, e.g. plant.x=4e-7")
+        if name in out:
+            raise UsageError(f"--error-scale {item!r}: {name} is scaled twice")
+        try:
+            out[name] = positive(text)
+        except argparse.ArgumentTypeError as exc:
+            raise UsageError(f"--error-scale {item!r}: {exc}") from None
+    return out or dict(default_scales)
 
 
 def _overrides(items: list[str], fmus: dict) -> dict[str, float | bool]:
@@ -264,8 +353,10 @@ def _cmd_simulate(args) -> int:
     """``ballscrew simulate``: any FMI 2.0 CS system from ``--fmu``/``--connect``/``--set`` or an SSP
     archive, whose components, connections, start values and start and stop times the options extend
     and override (:func:`_system`)."""
+    import json
     from contextlib import ExitStack
 
+    from .atomic import replacing
     from .fmu import FmuFile
     from .plots import plot_table
     from .results import write_table
@@ -282,6 +373,9 @@ def _cmd_simulate(args) -> int:
         check_file(args.out, "--out", inputs, (".csv", ".parquet"))
         if args.plot is not None:
             check_file(args.plot, "--plot", [*inputs, args.out], (".png",))
+        if args.summary is not None:
+            check_file(args.summary, "--summary", [*inputs, args.out, *([args.plot] if args.plot else [])], (".json",))
+    error_scales = _controlled_options(args, {})
     with ExitStack() as stack:
         ssp = None
         if args.system is not None:
@@ -297,7 +391,9 @@ def _cmd_simulate(args) -> int:
             with refused():  # run_system's ValueError is a refused argument (the input table's)
                 result = run_system(files, connections, start_values, args.input, args.interpolation, start, stop,
                                     args.step, args.algorithm, args.record, args.loop_iterations,
-                                    args.loop_tolerance, args.integer_to_real, stop=interrupted.is_set)
+                                    args.loop_tolerance, args.integer_to_real, stop=interrupted.is_set,
+                                    tolerance=args.tolerance, error_scales=error_scales, min_step=args.min_step,
+                                    max_step=args.max_step, refine=dict.fromkeys(args.refine) or None)
             data = result.data
             t_end = f"t = {data['time'][-1]:.9g} s"
             stopped = (f"stopped by FMU {result.stopped_by} at {t_end}" if result.stopped_by
@@ -306,12 +402,20 @@ def _cmd_simulate(args) -> int:
             write_table(data, args.out, note)
             if args.plot is not None and not interrupted.is_set():
                 plot_table(data, args.plot, f"{', '.join(files)}: {args.algorithm}, {result.steps} steps")
+            if args.summary is not None:
+                with replacing(args.summary) as temporary:
+                    temporary.write_text(json.dumps(result.summary.as_dict(), indent=2) + "\n")
     components = ", ".join(f"{n} = {f.model_identifier}" for n, f in files.items())
     print(f"simulate: {len(files)} component{'s' if len(files) > 1 else ''} ({components}), "
           f"{len(connections)} connection{'' if len(connections) == 1 else 's'}, {args.algorithm}")
     print(f"  {result.steps} steps from t = {data['time'][0]:.9g} s to {t_end}, {len(data)} rows of "
           f"{len(data.dtype.names) - 1} recorded variables" + (f"; {stopped}" if stopped else ""))
-    print(f"  results: {args.out}" + (f", plot: {args.plot}" if args.plot is not None else ""))
+    if result.summary is not None:
+        print(f"  tolerance {args.tolerance:g}: {result.summary.rejected_steps} rejected steps; estimated RMS "
+              "deviation from the converged solution / scale: "
+              + ", ".join(f"{name} {v:.3g}" for name, v in result.summary.error_estimate.items()))
+    print(f"  results: {args.out}" + (f", plot: {args.plot}" if args.plot is not None else "")
+          + (f", summary: {args.summary}" if args.summary is not None else ""))
     if result.error:
         print(f"ballscrew: error: {result.error}", file=sys.stderr)
         return 1
@@ -389,6 +493,21 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
+def _controlled_arguments(command, scales: str) -> None:
+    """The options of the accuracy-controlled mode (``run`` and ``simulate``)."""
+    command.add_argument("--tolerance", type=positive, default=None, metavar="TOL",
+                         help="accuracy-controlled steps: the RMS deviation of each error-scaled output from the "
+                              "converged solution at most about TOL x its scale (--step: the initial step); "
+                              "without it the fixed-rate mode, a digital controller sampled at 1/step")
+    command.add_argument("--error-scale", action="append", default=[], metavar="NAME.VAR=SCALE",
+                         help=f"a Real output whose error is controlled and estimated, in its units "
+                              f"(repeatable; {scales})")
+    command.add_argument("--min-step", type=positive, default=None, metavar="H", help="[s] of the controlled mode")
+    command.add_argument("--max-step", type=positive, default=None, metavar="H", help="[s] of the controlled mode")
+    command.add_argument("--summary", type=output_path, default=None, metavar="FILE.json",
+                         help="the controlled mode's steps, rejected steps and error estimate per scaled output")
+
+
 def parser() -> argparse.ArgumentParser:
     top = _Parser(prog="ballscrew", description="Ball-screw stick-slip co-simulation on FMI 2.0")
     sub = top.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -431,6 +550,10 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--controller-fmu", type=Path, default=DIST / "BallScrewController.fmu")
     run.add_argument("--out", type=output_path, default=Path("results/run.csv"), help="CSV of the recorded signals")
     run.add_argument("--plot", type=output_path, default=None, help="PNG (.png) of reference, response and error")
+    _controlled_arguments(run, "default: plant.x=the amplitude")
+    run.add_argument("--check-convergence", action="store_true",
+                     help="rerun at a tenth of the tolerance (fixed mode: half the step) and print each "
+                          "metric's change")
     run.set_defaults(func=_cmd_run)
 
     sweep = sub.add_parser("sweep", help="Monte-Carlo or grid sweep of plant parameter scalings on Dask")
@@ -469,7 +592,8 @@ def parser() -> argparse.ArgumentParser:
     bench.add_argument("--steps", type=count, default=20000)
     bench.set_defaults(func=_cmd_bench)
 
-    simulate = sub.add_parser("simulate", help="co-simulate any FMI 2.0 CS FMUs, or an SSP file (fixed step)")
+    simulate = sub.add_parser("simulate", help="co-simulate any FMI 2.0 CS FMUs, or an SSP file (fixed or "
+                                               "accuracy-controlled steps)")
     simulate.add_argument("system", nargs="?", type=Path, default=None, metavar="SYSTEM.ssp",
                           help="an SSP 1.0 archive: components, connections, parameter bindings, start and stop "
                                "time; --fmu, --connect, --set, --start-time and --stop-time extend or override it")
@@ -505,6 +629,10 @@ def parser() -> argparse.ArgumentParser:
     simulate.add_argument("--out", type=output_path, required=True, metavar="FILE", help=".csv or .parquet")
     simulate.add_argument("--plot", type=output_path, default=None, metavar="FILE.png",
                           help="PNG of every recorded numeric variable against time")
+    _controlled_arguments(simulate, "at least one with --tolerance")
+    simulate.add_argument("--refine", action="append", default=[], metavar="NAME.VAR",
+                          help="with --tolerance: the step at most max-step/8 while this recorded Boolean output "
+                               "is false (repeatable; ballscrew run refines so while plant.sticking is false)")
     simulate.set_defaults(func=_cmd_simulate)
     return top
 

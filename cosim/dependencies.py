@@ -8,7 +8,7 @@ Exchange also of states); ``dependenciesKind`` only says how it depends (``fixed
 ``discrete``, ...), and every kind is a dependence in Co-Simulation. The attribute absent means the
 output may depend on every input (FMI 2.0: "if not present, it must be assumed that the unknown
 depends on all knowns"), empty means on none. fmpy reads these as ``Unknown.dependencies``: ``None``
-and ``[]``. An output the ModelStructure does not list (FMI 2.0 requires every output to be listed,
+and ``[]``; a dependency that is no input (nor a Model Exchange known) is refused. An output the ModelStructure does not list (FMI 2.0 requires every output to be listed,
 pythonfmu lists them all) is treated like one without the attribute: depends on every input.
 
 The graph's nodes are the outputs ``inst.y``; there is an edge ``a.y -> b.y2`` for every connection
@@ -28,15 +28,32 @@ Described = Union[FmuFile, ModelDescription]  # an FMU file or its modelDescript
 
 
 def feedthrough(fmu: Described) -> dict[str, frozenset[str]]:
-    """Each output of ``fmu`` (modelDescription order) -> the inputs it depends on directly."""
+    """Each output of ``fmu`` (modelDescription order) -> the inputs it depends on directly.
+
+    A dependency that is neither an input nor, in an FMU that also supports Model Exchange, a
+    continuous state or the independent variable (the knowns of FMI 2.0, 2.2.8) is refused
+    (``FmuError`` naming the output, the index and what it points to): fmpy resolves index ``i`` to
+    ``modelVariables[i - 1]`` unchecked, and dropping such a dependency hid a loop (an output declared
+    to depend on itself, wired to its input, ran Gauss-Seidel without the refusal). The indices
+    themselves (0, beyond the variables) are checked by :class:`.fmu.FmuFile` before fmpy reads them."""
     md = getattr(fmu, "model_description", fmu)
     inputs = [v for v in md.modelVariables if v.causality == "input"]
     every = frozenset(v.name for v in inputs)
     declared = {id(u.variable): u.dependencies for u in md.outputs}  # by identity: names may repeat in bad XML
+    index = {id(v): i for i, v in enumerate(md.modelVariables, 1)}
+    model_exchange = set()  # the knowns of Model Exchange only: no dependence in Co-Simulation
+    if md.modelExchange is not None:
+        model_exchange = {id(v.derivative) for v in md.modelVariables if v.derivative is not None}
+        model_exchange |= {id(v) for v in md.modelVariables if v.causality == "independent"}
     out = {}
     for v in md.modelVariables:
         if v.causality == "output":
             deps = declared.get(id(v))
+            for d in deps or ():
+                if d.causality != "input" and id(d) not in model_exchange:
+                    raise FmuError(f"{getattr(fmu, 'path', md.modelName)}: output {v.name!r} depends on variable "
+                                   f"{index.get(id(d))} {d.name!r} (causality {d.causality}), not an input (FMI "
+                                   "2.0: a Co-Simulation output depends on inputs only)")
             out[v.name] = every if deps is None else frozenset(d.name for d in deps if d.causality == "input")
     return out
 

@@ -15,13 +15,18 @@ list at most :data:`MAX_ENTRIES` entries of at most :data:`MAX_UNCOMPRESSED` byt
 zip can unpack to 300 MB, and one of 20,000 entries took 22 s to extract; our FMUs have 30 entries,
 0.73 MB). Python's ``zipfile`` writes no more than each entry's declared size (a lying size fails its
 CRC check) and only inside the extraction folder (``..`` and leading ``/`` are stripped, no links
-are created); fmpy's ``extract`` also refuses absolute and drive paths. Every refusal is one
-``FmuError`` line.
+are created); fmpy's ``extract`` also refuses absolute and drive paths. The ModelStructure's indices
+are checked before fmpy resolves them (:func:`check_model_structure`). An instance whose binary is
+missing or does not load, or whose ``fmi2Instantiate`` returns NULL (the library then stays loaded:
+unloading an embedded interpreter is what pythonfmu does not survive), is refused naming the archive
+entry and the FMU's last log message, and fmpy's change of the working folder is undone. Every
+refusal is one ``FmuError`` line.
 """
 from __future__ import annotations
 
 import ast
 import itertools
+import os
 import re
 import shutil
 import tempfile
@@ -58,9 +63,12 @@ class FmuFile:
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
+        if self.path.is_dir():
+            raise FmuError(f"FMU file {str(self.path)!r} is a folder, not an FMU file (a zip archive)")
         if not self.path.is_file():
             raise FmuError(f"FMU file {str(self.path)!r} does not exist")
         check_archive(self.path)
+        check_model_structure(self.path)
         try:
             self.model_description: ModelDescription = read_model_description(str(self.path))
         except Exception as exc:  # fmpy raises plain Exceptions for bad archives and XML (its schema
@@ -103,20 +111,47 @@ class FmuFile:
         self.close()
 
 
-def check_archive(path: Path, kind: str = "FMU") -> None:
+def check_archive(path: Path, kind: str = "FMU", where: str | None = None) -> None:
     """``FmuError`` unless ``path`` is a zip archive whose central directory lists at most
     :data:`MAX_ENTRIES` entries and :data:`MAX_UNCOMPRESSED` bytes uncompressed (read before extracting;
-    ``kind`` names what it should be: an FMU, or the SSP of :mod:`.ssp_run`)."""
+    ``kind`` names what it should be: an FMU, or the SSP of :mod:`.ssp_run`; the message starts with
+    ``where``, by default the path: an FMU extracted from an SSP is named by its archive entry)."""
+    where = str(path) if where is None else where
     try:
         with zipfile.ZipFile(path) as archive:
             entries = archive.infolist()
     except (zipfile.BadZipFile, OSError, ValueError) as exc:
-        raise FmuError(f"{path}: not a valid {kind} ({exc})") from None
+        raise FmuError(f"{where}: not a valid {kind} ({exc})") from None
     if len(entries) > MAX_ENTRIES:
-        raise FmuError(f"{path}: the archive has {len(entries)} entries (must be at most {MAX_ENTRIES})")
+        raise FmuError(f"{where}: the archive has {len(entries)} entries (must be at most {MAX_ENTRIES})")
     size = sum(e.file_size for e in entries)
     if size > MAX_UNCOMPRESSED:
-        raise FmuError(f"{path}: the archive unpacks to {size} bytes (must be at most {MAX_UNCOMPRESSED}, 1 GiB)")
+        raise FmuError(f"{where}: the archive unpacks to {size} bytes (must be at most {MAX_UNCOMPRESSED}, 1 GiB)")
+
+
+def check_model_structure(path: Path) -> None:
+    """``FmuError`` unless every ``index`` and ``dependencies`` entry of the ModelStructure's
+    ``Unknown`` elements is a variable index, an integer from 1 to the number of ScalarVariables.
+    fmpy resolves ``i`` to ``modelVariables[i - 1]`` unchecked: 0 became the last variable, silently,
+    and 99 of 4 variables "not a valid FMU (list index out of range)", naming neither. What the
+    indices point to is checked where it matters (:func:`.dependencies.feedthrough`). A
+    modelDescription that cannot be parsed is left to fmpy's reader, which names the problem."""
+    from lxml import etree
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            root = etree.fromstring(archive.read("modelDescription.xml"),
+                                    etree.XMLParser(resolve_entities=False, no_network=True))
+    except (KeyError, zipfile.BadZipFile, etree.XMLSyntaxError):  # no modelDescription, a bad CRC, not XML
+        return
+    count = len(root.findall("ModelVariables/ScalarVariable"))
+    for unknown in root.iterfind("ModelStructure/*/Unknown"):
+        for attribute in ("index", "dependencies"):
+            for text in (unknown.get(attribute) or "").split():
+                if not (text.isdecimal() and 1 <= int(text) <= count):
+                    raise FmuError(f"{path}: ModelStructure/{unknown.getparent().tag}: Unknown index="
+                                   f"{unknown.get('index')!r}: {attribute} {text!r} is not a variable index (must "
+                                   f"be an integer from 1 to {count}, the number of ScalarVariables)")
 
 
 class FMU2FreeGuard(FMU2Slave):
@@ -158,9 +193,23 @@ class Instance:
         self._callbacks.freeMemory = defaultCallbacks.freeMemory
         self._callbacks.componentEnvironment = self._env
         addLoggerProxy(byref(self._callbacks))  # formats printf-style messages, then calls _LOGGER
-        self.slave = FMU2FreeGuard(guid=self.fmu.guid, unzipDirectory=str(self.fmu.unzip_dir),
-                               modelIdentifier=self.fmu.model_identifier, instanceName=self.name)
-        self.slave.instantiate(callbacks=self._callbacks, loggingOn=self.logging_on)
+        where = f"{self.fmu.path}: instance {self.name!r}"
+        cwd = os.getcwd()
+        try:
+            self.slave = FMU2FreeGuard(guid=self.fmu.guid, unzipDirectory=str(self.fmu.unzip_dir),
+                                       modelIdentifier=self.fmu.model_identifier, instanceName=self.name)
+        except Exception as exc:  # fmpy raises plain Exceptions: no binary for this platform, one that does not load
+            _LOG_TARGETS.pop(self._env, None)
+            reason = one_line(str(exc)).replace(f"{self.fmu.unzip_dir}{os.sep}", "")  # the entry, not the extraction
+            raise FmuError(f"{where}: cannot load the FMU's binary ({_shortened(reason)})") from None
+        finally:
+            os.chdir(cwd)  # fmpy changes to the binary's folder to load it and stays there when loading fails
+        try:
+            self.slave.instantiate(callbacks=self._callbacks, loggingOn=self.logging_on)
+        except Exception:  # fmpy: "Failed to instantiate model", fmi2Instantiate returned NULL
+            _LOG_TARGETS.pop(self._env, None)
+            logged = f": {_shortened(self.last_message())}" if self.log else " (the FMU logged nothing)"
+            raise FmuError(f"{where}: fmi2Instantiate failed (returned NULL){logged}") from None
 
     def vr(self, name: str) -> int:
         return self.fmu.variable(name).valueReference

@@ -37,6 +37,10 @@ class Grid:
             raise ValueError(f"stop time {stop!r} with step {h!r} s from {start!r} gives {ratio:.3g} steps "
                              f"(must be a finite stop time after the start and fewer than 2**53 steps)")
         tol = 4.0 * sys.float_info.epsilon * (abs(start) + abs(stop))
+        if not tol < h:  # start + h would round to start, or the grid's rounding would exceed a step
+            raise ValueError(f"step {h!r} s is below the time resolution of a run from {start!r} to {stop!r} s "
+                             f"(must be more than {tol:.3g} s, 4 ulps of the times: the steps would not advance "
+                             f"time exactly)")
         n = round(ratio)
         if n >= 1 and abs(start + n * h - stop) <= tol:
             return cls(start, stop, h, n, h)

@@ -5,11 +5,13 @@ checked once, evaluated on the communication points of a whole run at once.
   ``time,inst.var,...``, read by :mod:`.csv_table`; a final ``#`` comment line is ignored) and the FMI
   type of every variable a column may set (``{"plant.torque": "Real", ...}``). It refuses, in one line
   naming the value and the limit: more than :data:`MAX_BYTES` bytes or :data:`MAX_ROWS` rows, no row;
-  times not finite, decreasing, three rows at one time, or two different times within fmpy's relative
-  tolerance :data:`REL_TOL` (fmpy would take them for one instant); a column name that is not
-  ``instance.variable``, appears twice or is not a variable of ``types``; a value that does not fit its
-  type (Real: finite; Integer and Enumeration: integral within int32; Boolean: true/false/1/0; String:
-  text without NUL, since an FMI string ends at NUL).
+  times not finite, decreasing, three rows at one time, two different times within fmpy's relative
+  tolerance :data:`REL_TOL` (fmpy would take them for one instant), or two neighbouring times further
+  apart than the largest double (fmpy's weights would be ``x/inf``: a wrong value, no error); more
+  columns than ``1 + len(types)`` (counted from a CSV header before the rows are read); a column
+  name that is not ``instance.variable``, appears twice or is not a variable of ``types``; a value
+  that does not fit its type (Real: finite; Integer and Enumeration: integral within int32; Boolean:
+  true/false/1/0; String: text without NUL, since an FMI string ends at NUL).
 * :meth:`InputTable.values_on` gives, for every column, the values applied at each of the times
   (``dict`` column -> array of Real ``f8``, Integer/Enumeration ``i4``, Boolean ``?``, String ``O``), with
   exactly fmpy's rule (``fmpy.simulation.Input.interpolate(time, t, table, discrete, after_event=True)``,
@@ -66,7 +68,7 @@ class InputTable:
             names, raw = _array_columns(source, what, max_rows)
         else:
             what = f"input table {str(source)!r}"
-            cells = csv_table.read(Path(source), max_bytes, max_rows, what)
+            cells = csv_table.read(Path(source), max_bytes, max_rows, what, max_columns=1 + len(types))
             names, raw = cells.names, cells.columns
         if not names or names[0] != "time":
             raise ValueError(f"{what}: the first column must be 'time' (got {names[:1]})")
@@ -191,11 +193,12 @@ def _check_name(name: str, seen: set[str], types: Mapping[str, str], what: str) 
 
 
 def _check_times(time: np.ndarray, what: str) -> None:
-    """Finite, non-decreasing, at most two rows at one time, different times not within :data:`REL_TOL`."""
+    """Finite, non-decreasing, at most two rows at one time, neighbouring times at most the largest double
+    apart, different times not within :data:`REL_TOL`."""
     if not np.all(np.isfinite(time)):
         k = int(np.flatnonzero(~np.isfinite(time))[0])
         raise ValueError(f"{what}: time[{k}] = {time[k].item()!r} is not finite")
-    back = np.flatnonzero(np.diff(time) < 0)
+    back = np.flatnonzero(time[1:] < time[:-1])
     if back.size:
         k = int(back[0]) + 1
         raise ValueError(f"{what}: time[{k}] = {time[k].item()!r} is before time[{k - 1}] = {time[k - 1].item()!r} "
@@ -206,6 +209,13 @@ def _check_times(time: np.ndarray, what: str) -> None:
         k = int(triple[0])
         raise ValueError(f"{what}: time {time[k].item()!r} has three rows (at most two: the values before and "
                          f"after an event), rows {k}-{k + 2}")
+    with np.errstate(over="ignore"):
+        wide = np.flatnonzero(np.isinf(time[1:] - time[:-1]))
+    if wide.size:
+        k = int(wide[0]) + 1
+        raise ValueError(f"{what}: time[{k}] - time[{k - 1}] = {time[k].item()!r} - {time[k - 1].item()!r} is beyond "
+                         f"the largest double {float(np.finfo(np.float64).max)!r} (the interpolation weights between the "
+                         "two rows would overflow)")
     near = np.flatnonzero(~same & _close(time[1:], time[:-1]))
     if near.size:
         k = int(near[0]) + 1

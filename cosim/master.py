@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import re
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Callable, Iterable, Protocol
@@ -61,6 +62,7 @@ STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 CHUNK = 2000
 #: Bytes a recorded String value is assumed to take (a Python str of a short text), for the memory check.
 STRING_BYTES = 80
+_INTEGER = re.compile(r"[+-]?[0-9]+")
 #: Strings set as start values or table inputs are C strings: at most this many UTF-8 bytes, no NUL.
 MAX_STRING = 65536
 
@@ -170,7 +172,8 @@ class Master:
             raise FmuError(f"the input {both} is fed both by a connection and by the input table")
         self.record = [self._variable(r, "any") for r in record]
         if len(set(self.record)) != len(self.record):
-            raise FmuError("a variable is recorded twice")
+            twice = next(f"{i}.{v}" for i, v in self.record if self.record.count((i, v)) > 1)
+            raise FmuError(f"{twice} is recorded twice")
         self.loop_iterations, self.loop_tolerance = self._check_loops(loop_iterations, loop_tolerance)
 
     def _var(self, instance: str, variable: str):
@@ -223,6 +226,10 @@ class Master:
         # passes of the initial exchange that make every output consistent (a loop: one per FMU, then
         # the iteration)
         self.passes = len(self.components) if loop else exchange_passes(fmus, named)
+        if iterations and not loop:
+            raise FmuError(f"loop_iterations = {iterations}: the system has no algebraic loop of direct feedthrough, "
+                           "so there is nothing to iterate (iterating every fed-back value would make the coupling "
+                           "implicit and change the results): leave it out")
         if loop and self.algorithm is Algorithm.GAUSS_SEIDEL and not iterations:
             raise FmuError(f"algebraic loop of direct feedthrough: {' -> '.join(loop)}: give loop_iterations "
                            f"(--loop-iterations N) to iterate it, or use jacobi")
@@ -876,7 +883,11 @@ def _c_string(name: str, value) -> bytes:
     more than :data:`MAX_STRING` bytes."""
     if not isinstance(value, str):
         raise FmuError(f"{name} = {value!r} is not a valid String (must be text)")
-    data = value.encode("utf-8")
+    try:
+        data = value.encode("utf-8")
+    except UnicodeEncodeError as exc:  # a lone surrogate, e.g. from an undecodable command-line byte
+        raise FmuError(f"{name} = {value[:40]!r} is not a valid String (not UTF-8 text: {exc.reason} at "
+                       f"character {exc.start})") from None
     if b"\0" in data or len(data) > MAX_STRING:
         raise FmuError(f"{name} = {value[:40]!r}... is not a valid String (must be at most {MAX_STRING} UTF-8 bytes "
                        f"without a NUL character)")
@@ -889,7 +900,7 @@ def _as(var, name: str, value):
     ``"true"``/``"false"``/``"1"``/``"0"``."""
     try:
         if var.type == "Real":
-            return checks.number(name, value)
+            return checks.finite(name, value)  # as the input table: NaN or inf is a mistake, not a value
         if var.type == "Integer":
             return checks.int32(name, value)
         if var.type == "Boolean":
@@ -901,12 +912,14 @@ def _as(var, name: str, value):
             return value
         if var.type == "Enumeration":
             items = {item.name: int(item.value) for item in (var.declaredType.items if var.declaredType else [])}
+            listed = f"(items: {', '.join(f'{k} = {v}' for k, v in items.items())})"
             if isinstance(value, str) and value in items:
                 return items[value]
-            number = checks.int32(name, value)
+            if isinstance(value, str) and not _INTEGER.fullmatch(value.strip()):
+                raise ValueError(f"{name} = {value!r} is not an item of {_declared(var)} {listed}")
+            number = checks.int32(name, int(value) if isinstance(value, str) else value)
             if items and number not in items.values():
-                raise ValueError(f"{name} = {value!r} is not an item of {var.declaredType.name} "
-                                 f"(items: {', '.join(f'{k} = {v}' for k, v in items.items())})")
+                raise ValueError(f"{name} = {value!r} is not an item of {_declared(var)} {listed}")
             return number
     except ValueError as exc:
         raise FmuError(str(exc)) from None

@@ -7,21 +7,37 @@ more than :data:`MEMORY_SHARE` of the available memory is refused before it star
 from __future__ import annotations
 
 import os
+import resource
 
 #: Share of the machine's available memory that one process's recorded rows may take.
 MEMORY_SHARE = 0.5
 
 
 def available_memory() -> int:
-    """Available memory [B]: ``MemAvailable`` of ``/proc/meminfo``, else the free physical pages."""
+    """Available memory [B]: the smaller of the machine's (``MemAvailable`` of ``/proc/meminfo``, else
+    the free physical pages) and what the process's address-space limit (``RLIMIT_AS``) leaves above
+    its address space now (``VmSize`` of ``/proc/self/status``). Without the limit, a child under 4 GiB
+    on a machine of 24 GB ran every step of a run whose rows needed 3.2 GB, then ended in numpy's
+    ``ArrayMemoryError`` (a 410 KB traceback) with nothing written."""
+    machine = _proc_kib("/proc/meminfo", "MemAvailable:")
+    if machine is None:
+        machine = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    limit = resource.getrlimit(resource.RLIMIT_AS)[0]
+    if limit == resource.RLIM_INFINITY:
+        return machine
+    return max(0, min(machine, limit - (_proc_kib("/proc/self/status", "VmSize:") or 0)))
+
+
+def _proc_kib(path: str, key: str) -> int | None:
+    """The value [B] of the line ``key ... kB`` of the ``/proc`` file ``path`` (``None`` if absent)."""
     try:
-        with open("/proc/meminfo") as f:
+        with open(path) as f:
             for line in f:
-                if line.startswith("MemAvailable:"):
+                if line.startswith(key):
                     return int(line.split()[1]) * 1024
     except OSError:
         pass
-    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    return None
 
 
 def refusal(rows: int, bytes_per_row: int, what: str, available: int, processes: int = 1) -> str | None:

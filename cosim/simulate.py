@@ -14,10 +14,22 @@ Example (the paper's closed loop; ``fmpy.simulate_fmu`` runs one FMU, this runs 
 The experiment defaults to the FMUs' ``DefaultExperiment`` (:func:`experiment`), every output of
 every FMU is recorded unless ``record`` is given, and the components step in the order of ``fmus``
 (Gauss-Seidel). What the orderings, loops and inputs mean: :mod:`.master`.
+
+Two modes. Without ``tolerance`` the fixed-rate mode: every communication step is ``step`` (a digital
+controller sampled at ``1/step``), bit-identical to the master's fixed loop. With ``tolerance`` the
+accuracy-controlled mode (:mod:`.controlled`): ``step`` is the initial step, ``min_step``/``max_step``
+bound it (``None``: the defaults of :class:`~.controlled.Control`), ``error_scales``
+(``{"instance.variable": scale}``, Real outputs in their units, at least one) are the outputs whose
+error is controlled and estimated, and the rows are the accepted communication points.
+:func:`run_system`'s :class:`~.master.Result` then carries ``summary``, the
+:class:`~.controlled.Summary`: ``summary.as_dict()`` is ``{"steps", "rejected_steps",
+"error_estimate": {name: RMS deviation from the converged solution / scale}}`` (``None`` in the
+fixed mode); :func:`simulate_system` returns the rows only.
 """
 from __future__ import annotations
 
 import math
+import numbers
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
@@ -62,11 +74,12 @@ def experiment(fmus: Iterable[FmuFile], start_time: float | None = None, stop_ti
         span = stop_time - start_time
         step = min(steps) if steps else (float(auto_interval(span)) if span > 0 else math.nan)
     for name, value in (("start time", start_time), ("stop time", stop_time), ("step", step)):
-        if not (isinstance(value, (int, float)) and math.isfinite(value)):
+        if isinstance(value, bool) or not (isinstance(value, numbers.Real) and math.isfinite(value)):
             raise FmuError(f"{name} = {value!r} is out of range (must be a finite number)")
+    start_time, stop_time, step = float(start_time), float(stop_time), float(step)
     if not stop_time > start_time:
         raise FmuError(f"stop time {stop_time!r} s is out of range (must be after the start time {start_time!r} s)")
-    return Experiment(float(start_time), float(stop_time), float(step))
+    return Experiment(start_time, stop_time, step)
 
 
 def outputs(fmus: Mapping[str, FmuFile]) -> list[str]:
@@ -80,13 +93,21 @@ def run_system(fmus: Mapping[str, str | Path | FmuFile], connections: Iterable[t
                start_time: float | None = None, stop_time: float | None = None, step: float | None = None,
                algorithm: str = "gauss-seidel", record: Iterable[str] | None = None, loop_iterations: int = 0,
                loop_tolerance: float = 1e-10, integer_to_real: bool = False,
-               stop: Callable[[], bool] | None = None) -> Result:
+               stop: Callable[[], bool] | None = None, tolerance: float | None = None,
+               error_scales: Mapping[str, float] | None = None, min_step: float | None = None,
+               max_step: float | None = None, refine: Mapping[str, float | None] | None = None) -> Result:
     """:func:`simulate_system`, returning the master's :class:`~.master.Result` (the rows, the steps
-    taken, the error that ended the run or ``None``, the FMU that asked to stop or ``None``, the logs)
-    instead of raising for a failed step; ``stop()``, asked every few thousand steps, ends the run
-    early with the rows so far (:meth:`.master.Master.run`)."""
+    taken, the error that ended the run or ``None``, the FMU that asked to stop or ``None``, the logs;
+    with ``tolerance`` the controlled mode's ``summary``, module docstring) instead of raising for a
+    failed step; ``stop()``, asked every few thousand steps, ends the run early with the rows so far
+    (:meth:`.master.Master.run`)."""
     from .inputs import InputTable
 
+    if not isinstance(fmus, Mapping):
+        raise FmuError(f"fmus = {fmus!r:.80}: must be a mapping of instance names to FMU files")
+    connections = [_connection(c) for c in connections]
+    if input is not None and not isinstance(input, (np.ndarray, str, Path)):
+        raise FmuError(f"input = {input!r:.80}: must be a numpy structured array or the path of a CSV file")
     with ExitStack() as stack:
         files = {}
         for name, fmu in fmus.items():
@@ -104,14 +125,40 @@ def run_system(fmus: Mapping[str, str | Path | FmuFile], connections: Iterable[t
                         dict(start_values or {}), outputs(files) if record is None else list(record),
                         inputs=table, interpolation=interpolation, loop_iterations=loop_iterations,
                         loop_tolerance=loop_tolerance, integer_to_real=integer_to_real)
-        return master.run(run.stop, run.start, stop=stop)
+        if tolerance is None:
+            for name, value in (("error_scales", error_scales), ("min_step", min_step), ("max_step", max_step),
+                                ("refine", refine)):
+                if value is not None:
+                    raise FmuError(f"{name} = {value!r} needs a tolerance (the fixed mode steps by step = "
+                                   f"{run.step:g} s)")
+            return master.run(run.stop, run.start, stop=stop)
+        return _run_controlled(master, run, tolerance, error_scales, min_step, max_step, refine, stop)
+
+
+def _run_controlled(master: Master, run: Experiment, tolerance: float, error_scales: Mapping[str, float] | None,
+                    min_step: float | None, max_step: float | None, refine: Mapping[str, float | None] | None,
+                    stop) -> Result:
+    """The controlled mode (:func:`.controlled.run_controlled`): the result with its ``summary``;
+    ``FmuError`` (one line) before any FMU is instantiated for options it cannot run with."""
+    from .controlled import Control, refusal, run_controlled
+
+    control = Control(tolerance, dict(error_scales or {}), initial=run.step, min_step=min_step, max_step=max_step,
+                      refine=dict(refine or {}))
+    problem = refusal(master, control)
+    if problem is not None:
+        raise FmuError(problem)
+    result, summary = run_controlled(master, control, run.stop, run.start, stop=stop)
+    result.summary = summary
+    return result
 
 
 def simulate_system(fmus: Mapping[str, str | Path | FmuFile], connections: Iterable[tuple[str, str]] = (),
                     start_values: Mapping[str, object] | None = None, input=None, interpolation: str = "linear",
                     start_time: float | None = None, stop_time: float | None = None, step: float | None = None,
                     algorithm: str = "gauss-seidel", record: Iterable[str] | None = None, loop_iterations: int = 0,
-                    loop_tolerance: float = 1e-10, integer_to_real: bool = False) -> np.ndarray:
+                    loop_tolerance: float = 1e-10, integer_to_real: bool = False, tolerance: float | None = None,
+                    error_scales: Mapping[str, float] | None = None, min_step: float | None = None,
+                    max_step: float | None = None, refine: Mapping[str, float | None] | None = None) -> np.ndarray:
     """Co-simulate the FMUs ``fmus`` (instance name -> FMU file; the Gauss-Seidel order) joined by
     ``connections`` (``("a.y", "b.u")``); the structured array of ``time`` and the recorded variables
     (Real ``f8``, Integer and Enumeration ``i4``, Boolean ``?``, String ``O``).
@@ -120,14 +167,24 @@ def simulate_system(fmus: Mapping[str, str | Path | FmuFile], connections: Itera
     file: ``time`` and ``instance.variable`` columns) with ``interpolation`` ``"linear"`` or ``"hold"``;
     the experiment from the FMUs when not given (:func:`experiment`); ``algorithm`` ``"gauss-seidel"``
     or ``"jacobi"``; ``record`` (default every output); ``loop_iterations``/``loop_tolerance`` for
-    algebraic loops; ``integer_to_real`` lets Integer outputs feed Real inputs. An FMU that asks to stop
+    algebraic loops; ``integer_to_real`` lets Integer outputs feed Real inputs; ``tolerance``,
+    ``error_scales``, ``min_step``, ``max_step``: the controlled mode (module docstring). An FMU that asks to stop
     ends the rows at its last successful time. Bad arguments raise ``FmuError`` (one line, the value and
     the limit); a failed FMI call or an unconverged loop ``CosimError``."""
     result = run_system(fmus, connections, start_values, input, interpolation, start_time, stop_time, step,
-                        algorithm, record, loop_iterations, loop_tolerance, integer_to_real)
+                        algorithm, record, loop_iterations, loop_tolerance, integer_to_real,
+                        tolerance=tolerance, error_scales=error_scales, min_step=min_step, max_step=max_step,
+                        refine=refine)
     if result.error is not None:
         raise CosimError(result.error)
     return result.data
+
+
+def _connection(pair) -> tuple[str, str]:
+    """A connection ``("a.y", "b.u")``; ``FmuError`` for anything else."""
+    if not (isinstance(pair, (tuple, list)) and len(pair) == 2 and all(isinstance(end, str) for end in pair)):
+        raise FmuError(f"connection {pair!r:.80}: must be a pair of names (\"a.y\", \"b.u\")")
+    return pair[0], pair[1]
 
 
 def _input_types(files: Mapping[str, FmuFile]) -> dict[str, str]:

@@ -32,7 +32,8 @@ Refused in one ``FmuError`` line naming the element (nothing half-understood is 
 system-level connectors, signal dictionaries and their references, parameter mappings, connection
 transformations, a unit conversion (a connection or a value between different units), components
 that are not co-simulation FMUs, sources outside ``resources/``, connections of undeclared connectors,
-connectors that are not variables of their FMU or not of its type, values not of the variable's type.
+connectors that are not variables of their FMU or not of its type, values not of the variable's type,
+component names holding a ``.``.
 """
 from __future__ import annotations
 
@@ -111,11 +112,11 @@ class SspSystem:
         self._remove = weakref.finalize(self, shutil.rmtree, self.folder, ignore_errors=True)
         try:
             self.fmus = self._extract([(c.name, c.source) for c in default.elements])
-            variables = {name: self._variables(name, fmu) for name, fmu in self.fmus.items()}
+            sources = {c.name: c.source for c in default.elements}
+            variables = {name: self._variables(name, sources[name], fmu) for name, fmu in self.fmus.items()}
             self._check_connectors(roots[DEFAULT_SSD], variables)
             self.connections = self._connections(roots[DEFAULT_SSD], default)
-            self.start_values = self._start_values(bindings, parameter_set, {c.name: c.source for c in default.elements},
-                                                   variables)
+            self.start_values = self._start_values(bindings, parameter_set, sources, variables)
         except BaseException:
             self.close()
             raise
@@ -150,6 +151,9 @@ class SspSystem:
             if element.get("name") in names:
                 raise self._refuse(label, "a second element of that name")
             names.add(element.get("name"))
+            if "." in element.get("name"):
+                raise self._refuse(label, "a component name may not hold '.' (the master names a variable "
+                                          "instance.variable, split at the first '.')")
             if tag != "Component":
                 raise self._refuse(label, "nested systems and signal dictionary references are not supported")
             if element.get("type", FMU_TYPE) != FMU_TYPE:
@@ -201,12 +205,15 @@ class SspSystem:
                 fmus[name] = paths[source]
         return fmus
 
-    def _variables(self, component: str, fmu: Path) -> dict[str, ScalarVariable]:
-        check_archive(fmu)
+    def _variables(self, component: str, source: str, fmu: Path) -> dict[str, ScalarVariable]:
+        """The variables of ``component``'s FMU (archive entry ``source``, extracted to ``fmu``); the
+        refusals name the component and the entry, not the temporary copy."""
+        where = f"component {component!r} ({source})"
+        check_archive(fmu, where=f"{self.path}: {where}")
         try:
             return {v.name: v for v in read_model_description(str(fmu)).modelVariables}
         except Exception as exc:  # fmpy raises plain Exceptions for bad archives and XML
-            raise self._refuse(f"component {component!r}", f"not a valid FMU ({one_line(str(exc))[:300]})") from None
+            raise self._refuse(where, f"not a valid FMU ({one_line(str(exc))[:300]})") from None
 
     def _check_connectors(self, root, variables: dict[str, dict[str, ScalarVariable]]) -> None:
         for component in root.iterfind("ssd:System/ssd:Elements/ssd:Component", NS):

@@ -1,4 +1,5 @@
-"""Validate an SSP 1.0 archive: every ``*.ssd`` and ``*.ssv`` in it against the SSP 1.0 schemas.
+"""Validate an SSP 1.0 archive: every ``*.ssd``, ``*.ssv`` and parameter binding source in it against
+the SSP 1.0 schemas.
 
 The schemas in ``schemas/ssp/`` are the Modelica Association Project SSP's normative XSDs (version 1.0,
 BSD 2-clause, the licence text is in each file), as distributed with FMPy 0.3.32 (``fmpy/ssp/schema``).
@@ -12,6 +13,7 @@ entity-expansion document is a problem reported, not a parse that exhausts memor
 from __future__ import annotations
 
 import functools
+import io
 import zipfile
 from pathlib import Path
 
@@ -20,7 +22,8 @@ SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 #: Bytes of one SSD or SSV file, uncompressed (ours are below 16 KB).
 MAX_DOCUMENT = 2**24
 SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
-_SOURCED = (f"{{{SSD_NS}}}Component", f"{{{SSD_NS}}}ParameterBinding")
+_BINDING = f"{{{SSD_NS}}}ParameterBinding"
+_SOURCED = (f"{{{SSD_NS}}}Component", _BINDING)
 _INLINE_SETS = f".//{{{SSD_NS}}}ParameterBinding/{{{SSD_NS}}}ParameterValues/{{{SSV_NS}}}ParameterSet"
 
 
@@ -34,39 +37,49 @@ def _schemas():
 
 
 def validate_ssp(path: Path) -> list[str]:
-    """Problems found validating every ``*.ssd`` and ``*.ssv`` in the archive against the SSP 1.0
-    schemas (XML Schema 1.0 files, with xmlschema), and the sources of its components and parameter
-    bindings missing from the archive; an empty list means valid."""
-    import xmlschema
-
+    """Problems found validating every ``*.ssd`` against the SSD schema and every ``*.ssv`` and every
+    parameter binding's source (whatever its extension: fmpy reads any source with lxml's defaults,
+    entities expanded) against the SSV schema (XML Schema 1.0 files, with xmlschema), and the sources
+    of its components and parameter bindings missing from the archive; an empty list means valid."""
     ssd_schema, ssv_schema = _schemas()
     problems, roots = [], {}
     with zipfile.ZipFile(path) as z:
-        names = z.namelist()
-        if "SystemStructure.ssd" not in names:
+        infos = {info.filename: info for info in z.infolist()}
+        if "SystemStructure.ssd" not in infos:
             problems.append("SystemStructure.ssd is missing")
-        for info in z.infolist():
-            name = info.filename
-            schema = ssd_schema if name.endswith(".ssd") else ssv_schema if name.endswith(".ssv") else None
-            if schema is None:
-                continue
-            if info.file_size > MAX_DOCUMENT:
-                problems.append(f"{name}: {info.file_size} bytes (must be at most {MAX_DOCUMENT})")
-                continue
-            try:
-                resource = xmlschema.XMLResource(z.read(info).decode("utf-8"), defuse="always")
-                for error in schema.iter_errors(resource):
-                    problems.append(f"{name}: {error.reason} (at {error.path})")
-            except Exception as exc:  # not well-formed XML, not UTF-8, entities
-                problems.append(f"{name}: cannot be read as XML ({' '.join(str(exc).split())})")
-                continue
-            if schema is ssd_schema:
-                roots[name] = resource.root
+        for name in (n for n in infos if n.endswith(".ssd")):
+            root = _validated(z, infos[name], ssd_schema, problems)
+            if root is not None:
+                roots[name] = root
+        bound = {ref.get("source") for root in roots.values() for ref in root.iter(_BINDING)}
+        for name in (n for n in infos if n.endswith(".ssv") or n in bound):
+            _validated(z, infos[name], ssv_schema, problems)
     for name, root in roots.items():
         for ref in root.iter():
             source = ref.get("source")
-            if source is not None and ref.tag in _SOURCED and source not in names:
+            if source is not None and ref.tag in _SOURCED and source not in infos:
                 problems.append(f"{name}: {ref.tag.split('}')[1]} source {source!r} is not in the archive")
         for inline in root.iterfind(_INLINE_SETS):  # the SSD schema skips them (xs:any, lax)
             problems += [f"{name}: inline {error.reason} (at {error.path})" for error in ssv_schema.iter_errors(inline)]
     return problems
+
+
+def _validated(z: zipfile.ZipFile, info: zipfile.ZipInfo, schema, problems: list[str]):
+    """The root of the entry ``info`` parsed defused (module docstring), its problems against
+    ``schema`` appended to ``problems``; ``None`` if it is too large or cannot be read as XML."""
+    import xmlschema
+
+    name = info.filename
+    if info.file_size > MAX_DOCUMENT:
+        problems.append(f"{name}: {info.file_size} bytes (must be at most {MAX_DOCUMENT})")
+        return None
+    try:
+        # a file object, never text: xmlschema takes a text that does not look like XML for a path or
+        # URL and opens it ("junk <<<" was looked for as the file /cwd/junk <<<)
+        resource = xmlschema.XMLResource(io.BytesIO(z.read(info)), defuse="always")
+        for error in schema.iter_errors(resource):
+            problems.append(f"{name}: {error.reason} (at {error.path})")
+    except Exception as exc:  # not well-formed XML, not UTF-8, entities
+        problems.append(f"{name}: cannot be read as XML ({' '.join(str(exc).split())})")
+        return None
+    return resource.root

@@ -8,11 +8,8 @@ one child, each through ``main``): pythonfmu's FMUs share the interpreter of the
 """
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
-import textwrap
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,43 +19,12 @@ from ballscrew_cosim.cosim.results import read_table, read_table_and_note
 from ballscrew_cosim.cosim.scenario import Scenario, read_csv
 from ballscrew_cosim.cosim.ssp_run import read_ssp
 from ballscrew_cosim.model.system import CONNECTIONS, RECORD, SIGNALS
-
-from tests.conformance.fixtures import conformance_fmus  # noqa: F401  (the session fixture)
-
-ROOT = Path(__file__).resolve().parents[1]
-MEMORY_LIMIT = 4 * 2**30  # [B] address space of the children
-TIMEOUT = 300  # [s] of a child (the hostile batch takes about 10 s)
-
-
-def _limit_memory():
-    import resource
-
-    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT, MEMORY_LIMIT))
+from tests.cli_batch import ROOT, TIMEOUT, cli_batch, limit_memory
 
 
 def ballscrew(*args) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "ballscrew_cosim.cosim", *map(str, args)], capture_output=True,
-                          text=True, timeout=TIMEOUT, cwd=ROOT, preexec_fn=_limit_memory)
-
-
-_BATCH = textwrap.dedent("""
-    import contextlib, io, json, sys, traceback
-    from ballscrew_cosim.cosim.cli import main
-
-    results = []
-    for argv in json.load(sys.stdin):
-        err = io.StringIO()
-        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-            try:
-                code = main(argv)
-            except SystemExit as exc:
-                code = exc.code
-            except BaseException:
-                code = "traceback"
-                traceback.print_exc()
-        results.append([code, err.getvalue()])
-    print(json.dumps(results))
-""")
+                          text=True, timeout=TIMEOUT, cwd=ROOT, preexec_fn=limit_memory)
 
 
 def _closed_loop(fmu_dir) -> list[str]:
@@ -96,7 +62,7 @@ def test_hostile_values_one_line_exit_2_nothing_written(fmu_dir, conformance_fmu
         ([P, f"--fmu=p={controller}", "--out", out], "the instance 'p' is given twice"),
         (["--fmu", f"p={work / 'none.fmu'}", "--out", out], "none.fmu' does not exist"),
         (["--fmu", f"p={work / 'text.fmu'}", "--out", out], "not a valid FMU"),
-        (["--fmu", f"p={work / 'folder'}", "--out", out], "does not exist"),
+        (["--fmu", f"p={work / 'folder'}", "--out", out], "is a folder, not an FMU file"),
         ([P, "--connect", "p.theta", "--out", out], "expected 2 arguments"),
         ([P, "--connect", "p.theta", "x.torque", "--out", out], "'x.torque': no component 'x' (known: p)"),
         ([P, "--connect", "p.nope", "p.torque", "--out", out], "has no variable 'nope'"),
@@ -163,10 +129,7 @@ def test_hostile_values_one_line_exit_2_nothing_written(fmu_dir, conformance_fmu
          "is also an input"),
     ]
     argv = [["simulate", *map(str, args)] for args, _ in cases]
-    child = subprocess.run([sys.executable, "-c", _BATCH], input=json.dumps(argv), capture_output=True, text=True,
-                           timeout=TIMEOUT, cwd=ROOT, preexec_fn=_limit_memory)
-    assert child.returncode == 0, child.stderr
-    wrong = [(args[-3:], code, err) for (args, needle), (code, err) in zip(cases, json.loads(child.stdout))
+    wrong = [(args[-3:], code, err) for (args, needle), (code, err, _) in zip(cases, cli_batch(argv))
              if not (code == 2 and len(err.strip().splitlines()) == 1 and needle in err)]
     assert not wrong
     assert sorted(p.name for p in work.iterdir()) == before  # nothing written, not even a partial file

@@ -24,7 +24,6 @@ from ballscrew_cosim.cosim.fmu import FmuError, FmuFile
 from ballscrew_cosim.cosim.master import CosimError
 from ballscrew_cosim.cosim.simulate import run_system, simulate_system
 from tests.conformance.build import MODELS, BuildError, build_all, build_fmu
-from tests.conformance.fixtures import conformance_fmus  # noqa: F401  (the session fixture)
 
 TYPES = ("real", "int", "bool", "string", "enum")  # the suffixes of the Types model's variables
 DTYPES = {"real": "f8", "int": "i4", "bool": "?", "string": "O", "enum": "i4"}
@@ -34,7 +33,7 @@ OTHER = {"real": 0.125, "int": 41, "bool": False, "string": "other", "enum": 1}
 
 
 @pytest.fixture(scope="module")
-def fmus(conformance_fmus):  # noqa: F811  (the imported session fixture)
+def fmus(conformance_fmus):
     """Model name -> FMU path as text."""
     return {name: str(path) for name, path in conformance_fmus.items()}
 

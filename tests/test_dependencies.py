@@ -3,13 +3,19 @@
 our own FMUs loop-free, and the passes the initial exchange needs."""
 from __future__ import annotations
 
+import re
+import zipfile
+from pathlib import Path
+
 import pytest
-from fmpy.model_description import ModelDescription, ScalarVariable, Unknown
+from fmpy.model_description import ModelDescription, ModelExchange, ScalarVariable, Unknown
 
 from ballscrew_cosim.cosim.dependencies import exchange_passes, feedthrough, find_loop
 from ballscrew_cosim.cosim.fmu import FmuError, FmuFile
+from ballscrew_cosim.cosim.simulate import simulate_system
 from ballscrew_cosim.fmu_build.build import PASSTHROUGH, build_fmu
 from ballscrew_cosim.model.system import COMPONENTS, CONNECTIONS
+
 
 ALL = object()  # an output Unknown without the dependencies attribute
 UNLISTED = object()  # an output the ModelStructure does not list
@@ -36,11 +42,69 @@ HOLD = description(outputs={"y": []})  # y does not depend on u (e.g. y(t_k+1) =
 
 
 def test_feedthrough_absent_empty_listed_and_unlisted():
-    md = description(inputs=("u1", "u2"), others=[("x", "local"), ("k", "parameter")],
-                     outputs={"all": ALL, "none": [], "one": ["u2"], "unlisted": UNLISTED, "mixed": ["x", "u1", "k"]})
+    """In an FMU that also supports Model Exchange, an output may depend on states and on time too
+    (FMI 2.0, 2.2.8): no dependence in Co-Simulation."""
+    md = description(inputs=("u1", "u2"), others=[("x", "local"), ("der(x)", "local"), ("t", "independent")],
+                     outputs={"all": ALL, "none": [], "one": ["u2"], "unlisted": UNLISTED, "mixed": ["x", "u1", "t"]})
+    md.modelExchange = ModelExchange(modelIdentifier="m")
+    md.modelVariables[3].derivative = md.modelVariables[2]  # der(x) is the derivative of the state x
     assert feedthrough(md) == {"all": {"u1", "u2"}, "none": frozenset(), "one": {"u2"},
                                "unlisted": {"u1", "u2"}, "mixed": {"u1"}}
     assert list(feedthrough(md)) == ["all", "none", "one", "unlisted", "mixed"]  # modelDescription order
+
+
+@pytest.mark.parametrize("others, deps, model_exchange, points_to", [
+    ((), ["y"], False, "variable 2 'y' (causality output)"),  # itself: dropping it hid the loop y -> u
+    ([("k", "parameter")], ["u", "k"], True, "variable 2 'k' (causality parameter)"),
+    ([("x", "local")], ["x"], False, "variable 2 'x' (causality local)"),  # a state, but no Model Exchange
+])
+def test_dependency_that_is_no_input_refused(others, deps, model_exchange, points_to):
+    md = description(others=others, outputs={"y": deps})
+    md.modelName = "M"
+    if model_exchange:
+        md.modelExchange = ModelExchange(modelIdentifier="m")
+    with pytest.raises(FmuError, match=rf"^M: output 'y' depends on {re.escape(points_to)}, not an input \(FMI "
+                                       r"2\.0: a Co-Simulation output depends on inputs only\)$"):
+        feedthrough(md)
+
+
+def _gain(conformance_fmus, tmp_path, old: str, new: str) -> Path:
+    """The conformance FMU Gain (y = k*u + b; k, b, u, y: variables 1-4) with ``old`` of its
+    modelDescription replaced by ``new``."""
+    dest = tmp_path / "gain.fmu"
+    with zipfile.ZipFile(conformance_fmus["Gain"]) as zin, zipfile.ZipFile(dest, "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            if info.filename == "modelDescription.xml":
+                assert old.encode() in data
+                data = data.replace(old.encode(), new.encode())
+            zout.writestr(info, data)
+    return dest
+
+
+@pytest.mark.parametrize("dependencies, problem", [
+    ("0", "dependencies '0' is not a variable index"),  # fmpy: modelVariables[-1], the last variable, silently
+    ("99", "dependencies '99' is not a variable index"),  # fmpy: "list index out of range"
+    ("3 x", "dependencies 'x' is not a variable index"),
+])
+def test_dependency_index_that_is_no_variable_refused(conformance_fmus, tmp_path, dependencies, problem):
+    path = _gain(conformance_fmus, tmp_path, '<Unknown index="4" dependencies="3"/>\n    </Outputs>',
+                 f'<Unknown index="4" dependencies="{dependencies}"/>\n    </Outputs>')
+    with pytest.raises(FmuError, match=rf"^{re.escape(str(path))}: ModelStructure/Outputs: Unknown index='4': "
+                                       rf"{problem} \(must be an integer from 1 to 4, the number of ScalarVariables\)$"):
+        FmuFile(path)
+
+
+def test_output_depending_on_itself_refused_not_run(conformance_fmus, tmp_path, child_env, monkeypatch):
+    """Gain's y declared to depend on itself (index 4) and wired to its input: the master dropped the
+    dependency and ran Gauss-Seidel (rows diverging) instead of refusing the loop."""
+    monkeypatch.setattr("tempfile.tempdir", child_env["TMPDIR"])
+    path = _gain(conformance_fmus, tmp_path, '<Unknown index="4" dependencies="3"/>',
+                 '<Unknown index="4" dependencies="4"/>')
+    with pytest.raises(FmuError, match=rf"^{re.escape(str(path))}: output 'y' depends on variable 4 'y' \(causality "
+                                       r"output\), not an input"):
+        simulate_system({"a": path}, connections=[("a.y", "a.u")], stop_time=0.2)
+    assert list(Path(child_env["TMPDIR"]).iterdir()) == []
 
 
 def test_feedthrough_without_inputs_and_outputs():

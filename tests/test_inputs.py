@@ -3,6 +3,8 @@ points agree bit for bit with fmpy's own ``Input.interpolate(..., after_event=Tr
 (derandomized property test), hand-computed cases, and every refusal of a bad table in one line."""
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from fmpy.simulation import Input
@@ -151,3 +153,42 @@ def test_bad_columns_and_csv_refused(tmp_path):
         table.values_on(np.zeros(1), "cubic")
     with pytest.raises(ValueError, match=r"expected a 1-D array of finite times"):
         table.values_on(np.array([np.nan]))
+
+
+def test_csv_header_wider_than_the_variables_refused_before_arrow_reads(tmp_path, monkeypatch):
+    """A one-row file of a million columns took 5.8 GB in Arrow before it was refused: the header's
+    columns are counted first (at most 1 + the variables a column may set), Arrow is never called."""
+    def no_arrow(*args, **kwargs):
+        raise AssertionError("Arrow read the rows of a file whose header is over the limit")
+
+    monkeypatch.setattr("pyarrow.csv.read_csv", no_arrow)
+    path = tmp_path / "wide.csv"
+    path.write_text("time," + ",".join(f"a.c{i}" for i in range(len(TYPES) + 1)) + "\n" + "0," * (len(TYPES) + 1) + "0\n")
+    limit = len(TYPES) + 1
+    with pytest.raises(ValueError, match=rf"^input table '.*wide.csv': the header has {limit + 1} columns, more "
+                                         rf"than the limit of {limit}$"):
+        InputTable.read(path, TYPES)
+
+
+def test_csv_row_and_quoted_cell_longer_than_arrows_block(tmp_path):
+    """Arrow's default block of 1 MB refused a longer record ("straddling object straddles two block
+    boundaries"): a 3 MB quoted String cell and a 2 MB Real row are read."""
+    path = tmp_path / "long.csv"
+    text = "x" * (3 << 20)
+    path.write_text(f'time,b.s,a.x\n0,"{text}",1\n1,"",{"0" * (2 << 20)}2.5\n')
+    table = InputTable.read(path, TYPES)
+    assert table.data["b.s"].tolist() == [text, ""]
+    assert table.data["a.x"].tolist() == [1.0, 2.5]
+
+
+@pytest.mark.parametrize("times,k", [((-1e308, 1e308), 1), ((-1e308, -1e308, 1e308), 2)])
+def test_times_further_apart_than_the_largest_double_refused_without_warnings(tmp_path, times, k):
+    """fmpy's weights (t1 - t)/(t1 - t0) are x/inf there (a wrong value, no error), and numpy printed
+    "RuntimeWarning: overflow" lines to stderr: refused in one line, no warning."""
+    path = tmp_path / "wide_times.csv"
+    path.write_text("time,a.x\n" + "".join(f"{t!r},{i}\n" for i, t in enumerate(times)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=rf"time\[{k}\] - time\[{k - 1}\] = 1e\+308 - -1e\+308 is beyond the largest double "
+                                             r"1\.7976931348623157e\+308 \(the interpolation weights"):
+            InputTable.read(path, TYPES)

@@ -8,7 +8,6 @@ import gc
 import zipfile
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from ballscrew_cosim.cosim import fmu as fmu_module
@@ -130,14 +129,17 @@ def test_run_equals_the_master_run_of_the_preset_bit_for_bit(ssp, plant_file, co
 # -- hostile archives -----------------------------------------------------------------------------------
 _PLANT = b'source="resources/BallScrewPlant.fmu"'
 _CONNECTION = b'endElement="plant" endConnector="torque"/>'
+_SSV = (b'<?xml version="1.0"?>%b<ssv:ParameterSet xmlns:ssv="' + SSV_NS.encode() + b'" version="1.0" name="dual-mode">'
+        b'<ssv:Parameters><ssv:Parameter name="J"><ssv:Real value="0.00025"/></ssv:Parameter></ssv:Parameters>'
+        b'</ssv:ParameterSet>')  # a valid SSV after the XML declaration and what is put in for %b
 HOSTILE = {
     "zip slip": ({}, {"../outside.txt": b"x"}, "the entry '../outside.txt' points outside the archive"),
     "absolute entry": ({}, {"/tmp/abs.txt": b"x"}, "the entry '/tmp/abs.txt' points outside the archive"),
     "component outside resources": ({SSD: (_PLANT, b'source="table1.ssd"')}, {},
                                     "SystemStructure.ssd: Component 'plant': source 'table1.ssd' is not in the "
                                     "archive's resources/ folder"),
-    "binding outside resources": ({SSD: (PLANT_SSV.encode(), b"table1.ssd")}, {},
-                                  "source 'table1.ssd' is not in the archive's resources/ folder"),
+    "binding outside resources": ({SSD: (PLANT_SSV.encode(), b"plant.ssv")}, {"plant.ssv": _SSV % b""},
+                                  "source 'plant.ssv' is not in the archive's resources/ folder"),
     "missing binding source": ({SSD: (PLANT_SSV.encode(), b"resources/../../x.ssv")}, {},
                                "ParameterBinding source 'resources/../../x.ssv' is not in the archive"),
     "missing component source": ({SSD: (_PLANT, b'source="resources/Other.fmu"')}, {},
@@ -179,6 +181,26 @@ HOSTILE = {
                               "supported)"),
     "entity expansion": ({PLANT_SSV: (b'<ssv:ParameterSet', b'<!DOCTYPE x [<!ENTITY a "aaaaaaaa">]><ssv:ParameterSet')},
                          {}, f"{PLANT_SSV}: cannot be read as XML (Entities are forbidden"),
+    # a binding source is validated as an SSV whatever its extension (fmpy's read_ssv reads any source with
+    # lxml's defaults: entities expanded, a billion laughs and a non-XML source were tracebacks)
+    "binding source of another extension with an entity": (
+        {SSD: (PLANT_SSV.encode(), b"resources/p.xml")},
+        {"resources/p.xml": _SSV % b'<!DOCTYPE l [<!ENTITY x "0.00025">]>'},
+        "resources/p.xml: cannot be read as XML (Entities are forbidden"),
+    "binding source not XML": ({SSD: (PLANT_SSV.encode(), b"resources/p.txt")}, {"resources/p.txt": b"junk <<<"},
+                               "resources/p.txt: cannot be read as XML (invalid XML syntax"),
+    "binding source an FMU": ({SSD: (PLANT_SSV.encode(), b"resources/BallScrewPlant.fmu")}, {},
+                              "resources/BallScrewPlant.fmu: cannot be read as XML (invalid XML syntax"),
+    "binding source XML but not an SSV": ({SSD: (PLANT_SSV.encode(), b"resources/p.xml")}, {"resources/p.xml": b"<a/>"},
+                                          "resources/p.xml: 'a' is not an element of the schema"),
+    "binding source an SSD": ({SSD: (PLANT_SSV.encode(), b"table1.ssd")}, {},
+                              "table1.ssd: '{http://ssp-standard.org/SSP1/SystemStructureDescription}SystemStructure"
+                              "Description' is not an element of the schema"),
+    # issue 12, hostile finding 11: named by the archive entry, not by the temporary copy /tmp/bscosim_ssp_.../0_x.fmu
+    "component not a zip": ({SSD: (_PLANT, b'source="resources/x.fmu"')}, {"resources/x.fmu": b"not a zip"},
+                            "component 'plant' (resources/x.fmu): not a valid FMU (File is not a zip file)"),
+    "component name with a dot": ({SSD: (b'<ssd:Component name="plant"', b'<ssd:Component name="pl.ant"')}, {},
+                                  "SystemStructure.ssd: Component 'pl.ant': a component name may not hold '.'"),
 }
 
 
@@ -190,6 +212,22 @@ def test_hostile_archive_refused_in_one_line(ssp, tmp_path, tmpdir_empty, case):
         read_ssp(bad)
     assert str(info.value).startswith(f"{bad}: ") and message in str(info.value) and "\n" not in str(info.value), \
         str(info.value)
+    assert list(tmpdir_empty.iterdir()) == []
+
+
+def test_ssv_text_that_looks_like_a_path_is_not_opened(ssp, tmp_path, tmpdir_empty):
+    """An SSV entry whose text is a path: xmlschema took a text that does not look like XML for a path
+    and validated the file outside the archive (a valid SSV here), then fmpy's lxml failed on the entry
+    itself with a traceback. It is refused as the entry that is not XML."""
+    with zipfile.ZipFile(ssp) as z:
+        text = z.read(PLANT_SSV)
+    outside = tmp_path / "outside.ssv"
+    outside.write_bytes(text)
+    bad = _variant(ssp, tmp_path / "bad.ssp", {PLANT_SSV: (text, str(outside).encode())})
+    with pytest.raises(FmuError) as info:
+        read_ssp(bad)
+    assert str(info.value).startswith(f"{bad}: not valid SSP 1.0: {PLANT_SSV}: cannot be read as XML (invalid XML "
+                                      "syntax"), str(info.value)
     assert list(tmpdir_empty.iterdir()) == []
 
 

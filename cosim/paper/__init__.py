@@ -26,6 +26,8 @@ Modules, one job each:
   (rate, re-tuned Kc, the claims);
 * :mod:`.runs`: running the experiments (:func:`reproduce`, :func:`run_paper`) and writing the CSVs;
 * :mod:`.figures`: the PNGs;
+* :mod:`.uncertainty`: the numerical uncertainty of every number (each run again at half the step,
+  ``reproduce(..., check=True)``, as ``ballscrew paper`` runs it) and whether each verdict survives it;
 * :mod:`.report`: ``report.md``;
 * :mod:`.command`: the ``ballscrew paper`` subcommand (:func:`add_arguments`, :func:`command`).
 """

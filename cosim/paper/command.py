@@ -45,8 +45,9 @@ def command(args) -> int:
     with refused():
         for name in presets:
             get_preset(name)
-        check_memory(total_steps(presets, args.step) + len(presets) * runs_per_preset(), f"--step {args.step:g}")
-    total = total_steps(presets, args.step)
+        # the rerun at half the step keeps every second row: twice the rows of the runs at --step
+        check_memory(2 * (total_steps(presets, args.step) + len(presets) * runs_per_preset()), f"--step {args.step:g}")
+    total = total_steps(presets, args.step, check=True)
     done = 0
     with interrupt_flag() as interrupted:
         try:
@@ -59,12 +60,16 @@ def command(args) -> int:
                         done += n
                         advance(n)
 
-                    paper = reproduce(presets, args.out, args.step, step, plant=plant, controller=controller)
+                    paper = reproduce(presets, args.out, args.step, step, plant=plant, controller=controller,
+                                      check=True)
         except _Interrupted:
             print(f"ballscrew: paper interrupted after {done} of {total} steps; nothing written (the report "
                   f"and its CSVs need every run)", file=sys.stderr)
             return interrupted.status
-    for c in paper.claims():
-        print(f"{c.preset}: claim {c.number} {'holds' if c.holds else 'does not hold'}: {claim_numbers(c)}")
+    for p in paper.presets:
+        for c in p.claims:
+            survives = "survives" if p.check.survival(c).survives else "does NOT survive"
+            print(f"{c.preset}: claim {c.number} {'holds' if c.holds else 'does not hold'}: {claim_numbers(c)}; "
+                  f"the verdict {survives} the numerical uncertainty (h/2: {p.check.step:g} s)")
     print(f"report: {paper.report} ({paper.seconds:.0f} s)")
     return 0

@@ -145,6 +145,7 @@ class PresetResult:
     grid_runs: dict[str, Run] = field(default_factory=dict)  # sweep and re-tune runs by key
     figures: list[Path] = field(default_factory=list)
     seconds: float = 0.0
+    check: object | None = None  # the rerun at half the step (.uncertainty.Check), if made
 
 
 @dataclass

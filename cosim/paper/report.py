@@ -24,6 +24,27 @@ def _pct(v: float) -> str:
     return _f(100 * v) + " %"
 
 
+def _pm(text: str, u: float | None, scale: float = 1.0, unit: str = "") -> str:
+    """``text`` and, with a check at half the step, `` +- u`` (``u`` times ``scale``, in ``unit``)."""
+    return text if u is None else f"{text} +- {_f(u * scale, 2)}{unit}"
+
+
+def _u(p: PresetResult, key: str, name: str) -> float | None:
+    """The numerical uncertainty of metric ``name`` of run ``key``, ``None`` without a check."""
+    return None if p.check is None else p.check.u(key, name)
+
+
+def _survival(p: PresetResult, c: Claim) -> str:
+    """The claim's verdict at half the step and whether it survives the uncertainty (:mod:`.uncertainty`)."""
+    if p.check is None:
+        return ""
+    s = p.check.survival(c)
+    fine = "holds" if s.holds_fine else "does not hold"
+    closest = min(s.margins, key=lambda m: abs(m[1]) / m[2] if m[2] > 0 else math.inf)
+    return (f"; at h = {p.check.step:g} s it {fine}; the verdict {'survives' if s.survives else 'does NOT survive'} "
+            f"the numerical uncertainty (closest margin {closest[0]} = {_f(closest[1])} +- {_f(closest[2], 2)})")
+
+
 def render_report(paper: PaperResult) -> str:
     L = []
     add = L.append
@@ -33,6 +54,16 @@ def render_report(paper: PaperResult) -> str:
         f"Gauss-Seidel, rise-and-return trajectory (rise time {TIME_SCALE:g} s, blends 2 x 20 ms), stop time "
         f"{STOP_TIME:g} s. Every run goes through the plant and controller FMUs and the fmpy master; "
         f"wall time {paper.seconds:.0f} s.\n")
+    if all(p.check is not None for p in paper.presets):
+        add(f"Numerical uncertainty: every run is repeated at half the step (h = {paper.step / 2:g} s, same "
+            f"gains, rate and plant). The coupling error of the held torque is first order in h, so a number m "
+            f"is given as m(h) +- u with u = |m(h) - m(h/2)| / (1 - 1/2) (Richardson; inf when it is finite at "
+            f"one step only; counts such as switches do not converge smoothly and are rough). A verdict "
+            f"*survives* when it is the same at h and h/2 and every comparison deciding it is farther from its "
+            f"threshold than that comparison's uncertainty (`cosim/paper/uncertainty.py`).\n")
+    else:
+        add("Numerical uncertainty: not estimated in this report (`reproduce(..., check=True)`, as "
+            "`ballscrew paper` runs it, repeats every run at half the step).\n")
     add("## Verdicts\n")
     add("| claim | " + " | ".join(f"`{p.preset}`" for p in paper.presets) + " |")
     add("| --- |" + " --- |" * len(paper.presets))
@@ -40,7 +71,7 @@ def render_report(paper: PaperResult) -> str:
         cells = []
         for p in paper.presets:
             c = next(c for c in p.claims if c.number == n)
-            cells.append(("**holds**" if c.holds else "**does not hold**") + ": " + claim_numbers(c))
+            cells.append(("**holds**" if c.holds else "**does not hold**") + ": " + claim_numbers(c) + _survival(p, c))
         add(f"| {n}. {CLAIM_TEXT[n]} | " + " | ".join(cells) + " |")
     add("")
     add("## Definitions and criteria (fixed before the reproduction was run)\n")
@@ -200,6 +231,12 @@ def _preset_section(p: PresetResult, paper: PaperResult) -> list[str]:
     add(f"Chosen adaptation rate: **{p.rate:.3g}** (first divergence at "
         f"{'none in the sweep' if p.rate_divergent is None else f'{p.rate_divergent:.3g}'}); "
         f"re-tuned PI for 400 nm: **Kc = {p.kc_retuned:g} N.m/rad**.\n")
+    if p.check is not None:
+        c = p.check
+        same = (c.rate, c.rate_divergent, c.kc_retuned) == (p.rate, p.rate_divergent, p.kc_retuned)
+        add(f"At h = {c.step:g} s the same rules give rate {c.rate:.3g} (first divergence "
+            f"{'none' if c.rate_divergent is None else f'{c.rate_divergent:.3g}'}) and Kc = {c.kc_retuned:g}: "
+            f"{'the same' if same else 'NOT the same (every run below keeps the choices at h)'}.\n")
     add("### Tracking runs\n")
     add("| run | amplitude | RMS error | max error | t90 (t90_ref) | overshoot | stick | switches | status |")
     add("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
@@ -208,9 +245,13 @@ def _preset_section(p: PresetResult, paper: PaperResult) -> list[str]:
         amp = run.scenario.amplitude
         rise = "not reached" if m.rise_time is None else f"{m.rise_time:.3f} s"
         status = "ok" if not m.diverged else ("diverged: " + (run.error or "error > limit"))
-        add(f"| `{key}` {run.label} | {amp * NM:g} nm | {_f(m.rms * NM)} nm ({_pct(m.nrms)}) | "
-            f"{_f(m.max * NM)} nm ({_pct(m.nmax)}) | {rise} ({m.rise_time_ref:.3f} s) | {_pct(m.overshoot)} | "
-            f"{_pct(m.stick_fraction)} ({m.stick_fraction * STOP_TIME:.2f} s) | {m.switches} | {status} |")
+        u = {name: _u(p, key, name) for name in ("rms", "max", "rise_time", "overshoot", "stick_fraction", "switches")}
+        add(f"| `{key}` {run.label} | {amp * NM:g} nm | {_pm(f'{_f(m.rms * NM)} nm', u['rms'], NM, ' nm')} "
+            f"({_pct(m.nrms)}) | {_pm(f'{_f(m.max * NM)} nm', u['max'], NM, ' nm')} ({_pct(m.nmax)}) | "
+            f"{_pm(rise, u['rise_time'], 1.0, ' s')} ({m.rise_time_ref:.3f} s) | "
+            f"{_pm(_pct(m.overshoot), u['overshoot'], 100.0, ' %')} | "
+            f"{_pm(_pct(m.stick_fraction), u['stick_fraction'], 100.0, ' %')} ({m.stick_fraction * STOP_TIME:.2f} s) | "
+            f"{_pm(str(m.switches), u['switches'])} | {status} |")
     add("")
     add("### Adapted feedforward parameters (final w against Eq. 14)\n")
     eq14 = model_coefficients(d, FFCoefficients.MICRO)
@@ -222,13 +263,17 @@ def _preset_section(p: PresetResult, paper: PaperResult) -> list[str]:
         add(f"| Eq. 14 of the plant with {par} at 70 % | " + " | ".join(f"{w:.5g}" for w in plant_eq14) + " |")
     for key, run in p.runs.items():
         if run.scenario.controller == "aff":
-            add(f"| `{key}` final | " + " | ".join(f"{w:.5g}" for w in run.metrics.final_w) + " |")
+            add(f"| `{key}` final | " + " | ".join(_pm(f"{w:.5g}", _u(p, key, f"final_w{i}"))
+                                                   for i, w in enumerate(run.metrics.final_w)) + " |")
     add("")
     add("### PI re-tuning at 400 nm\n")
     add("| Kc [N.m/rad] | " + " | ".join(f"{kc:g}" for kc, _ in p.retune) + " |")
     add("| --- |" + " --- |" * len(p.retune))
-    add("| nRMS | " + " | ".join("diverged" if m.diverged else _pct(m.nrms) for _, m in p.retune) + " |")
-    add("| overshoot | " + " | ".join("-" if m.diverged else _pct(m.overshoot) for _, m in p.retune) + " |")
+    keys = [f"retune_kc{kc:g}_400" for kc, _ in p.retune]
+    add("| nRMS | " + " | ".join("diverged" if m.diverged else _pm(_pct(m.nrms), _u(p, k, "nrms"), 100.0, " %")
+                                for k, (_, m) in zip(keys, p.retune)) + " |")
+    add("| overshoot | " + " | ".join("-" if m.diverged else _pm(_pct(m.overshoot), _u(p, k, "overshoot"), 100.0, " %")
+                                     for k, (_, m) in zip(keys, p.retune)) + " |")
     add("")
     add("### Adaptation-rate sweep (PI+AFF, nominal plant)\n")
     add(f"![sweep](sweep_{p.preset}.png)\n")
@@ -241,7 +286,8 @@ def _preset_section(p: PresetResult, paper: PaperResult) -> list[str]:
             if s.metrics.diverged:
                 cells.append("**diverged**" + (" (FMU error)" if s.error else f" (max {_f(s.metrics.nmax)} x)"))
             else:
-                cells.append(_pct(s.metrics.nrms))
+                u = _u(p, f"sweep_rate{rate:.3g}_{amp * NM:g}", "nrms")
+                cells.append(_pm(_pct(s.metrics.nrms), u, 100.0, " %"))
         add(f"| nRMS {amp * NM:g} nm | " + " | ".join(cells) + " |")
     add("")
     errors = [s for s in p.sweep if s.error]
@@ -251,7 +297,11 @@ def _preset_section(p: PresetResult, paper: PaperResult) -> list[str]:
     add("### Claims\n")
     for c in p.claims:
         add(f"* **Claim {c.number}** ({c.name}): {'**holds**' if c.holds else '**does not hold**'}. "
-            f"{claim_numbers(c)}. {_why(c, p)}")
+            f"{claim_numbers(c)}{_survival(p, c)}. {_why(c, p)}")
+        if p.check is not None:
+            spread = p.check.number_spread(c)
+            add("  Its numbers with their numerical uncertainty: "
+                + "; ".join(f"{k} {_f(v)} +- {_f(spread[k], 2)}" for k, v in c.numbers.items()) + ".")
     add("")
     add("### Figures\n")
     for fig in p.figures:

@@ -19,6 +19,7 @@ from .criteria import (AMPLITUDES, CSV_SPACING, KC_FF_400, KC_PAPER, NM, POOR, P
                        choose_rate, judge_claims, run_metrics)
 from .figures import draw_figures
 from .report import render_report
+from .uncertainty import RATIO, Check, metric_spread
 
 DIST = Path("dist")
 
@@ -28,15 +29,18 @@ def runs_per_preset() -> int:
     return 2 * len(RATES) + len(RETUNE_KC) + 3 + 2 * len(POOR)
 
 
-def total_steps(presets: list[str], step: float) -> int:
-    return len(presets) * runs_per_preset() * round(STOP_TIME / step)
+def total_steps(presets: list[str], step: float, check: bool = False) -> int:
+    """Communication steps of the reproduction; with ``check`` also those of its rerun at half the step."""
+    return len(presets) * runs_per_preset() * round(STOP_TIME / step) * (3 if check else 1)
 
 
 class _Runner:
-    """Runs scenarios on the shared FMU files; identical scenarios run once."""
+    """Runs scenarios on the shared FMU files; identical scenarios run once. The metrics are those of
+    every step; the rows kept are every ``keep``-th (the rerun at half the step keeps the points of the
+    report's grid: the memory of one reproduction, and the shape differences on the same times)."""
 
-    def __init__(self, plant: FmuFile, controller: FmuFile, step: float, progress):
-        self.plant, self.controller, self.step, self.progress = plant, controller, step, progress
+    def __init__(self, plant: FmuFile, controller: FmuFile, step: float, progress, keep: int = 1):
+        self.plant, self.controller, self.step, self.progress, self.keep = plant, controller, step, progress, keep
         self.cache: dict[tuple, Run] = {}
 
     def run(self, key: str, label: str, preset: str, controller: str, amplitude: float,
@@ -62,7 +66,8 @@ class _Runner:
         seconds = time.perf_counter() - t0
         if self.progress is not None and steps > done[0]:
             self.progress(steps - done[0])
-        run = Run(key, label, scenario, rows, result.error, run_metrics(rows, amplitude, result.error), seconds)
+        run = Run(key, label, scenario, _every(rows, self.keep), result.error,
+                  run_metrics(rows, amplitude, result.error), seconds)
         self.cache[ident] = run
         return run
 
@@ -119,9 +124,12 @@ def run_preset(name: str, runner: _Runner) -> PresetResult:
 def reproduce(presets: list[str], out: Path, step: float = 1e-4, progress: Callable[[int], None] | None = None,
               plant: FmuFile | Path = DIST / "BallScrewPlant.fmu",
               controller: FmuFile | Path = DIST / "BallScrewController.fmu",
-              write: bool = True) -> PaperResult:
+              write: bool = True, check: bool = False) -> PaperResult:
     """Run every experiment for ``presets``; write figures, CSVs and ``report.md`` into ``out`` (unless
-    ``write`` is false). ``plant`` and ``controller`` are FMU paths (opened once here) or open files."""
+    ``write`` is false). ``plant`` and ``controller`` are FMU paths (opened once here) or open files.
+    ``check``: every run again at half the step (:func:`recheck`), the report's numbers with their
+    numerical uncertainty and each verdict whether it survives it (:mod:`.uncertainty`; twice the cost
+    of the runs at ``step``)."""
     for name in presets:
         get_preset(name)  # ValueError naming the known presets
     out = Path(out)
@@ -136,6 +144,10 @@ def reproduce(presets: list[str], out: Path, step: float = 1e-4, progress: Calla
     try:
         runner = _Runner(plant, controller, step, progress)
         results = [run_preset(name, runner) for name in presets]
+        if check:
+            finer = _Runner(plant, controller, step * RATIO, progress, keep=round(1 / RATIO))
+            for p in results:
+                p.check = recheck(p, finer)
     finally:
         for f in opened:
             f.close()
@@ -149,6 +161,22 @@ def reproduce(presets: list[str], out: Path, step: float = 1e-4, progress: Calla
         with replacing(report) as temporary:
             temporary.write_text(render_report(paper))
     return paper
+
+
+def recheck(p: PresetResult, runner: _Runner) -> Check:
+    """Every run of ``p`` (the same scenario: gains, rate, plant) by ``runner`` (at half the step),
+    the claims and the rules on those runs, and the uncertainty of every run's metrics."""
+    def again(run: Run) -> Run:
+        s = run.scenario
+        return runner.run(run.key, run.label, s.preset, s.controller, s.amplitude, s.plant_scale, s.overrides)
+
+    runs = {key: again(run) for key, run in {**p.grid_runs, **p.runs}.items()}
+    sweep = [SweepPoint(s.rate, s.amplitude, runs[f"sweep_rate{s.rate:.3g}_{s.amplitude * NM:g}"].metrics,
+                        runs[f"sweep_rate{s.rate:.3g}_{s.amplitude * NM:g}"].error) for s in p.sweep]
+    rate, r_div = choose_rate(sweep)
+    kc = choose_kc([(k, runs[f"retune_kc{k:g}_400"].metrics) for k, _ in p.retune])
+    spreads = {key: metric_spread(run.metrics, runs[key].metrics) for key, run in {**p.grid_runs, **p.runs}.items()}
+    return Check(runner.step, runs, judge_claims(p.preset, runs), rate, r_div, kc, spreads)
 
 
 def run_paper(presets: list[str], out: Path, step: float = 1e-4, progress: Callable[[int], None] | None = None,
