@@ -14,8 +14,6 @@ import hashlib
 import json
 import math
 import re
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -23,21 +21,14 @@ import pytest
 from ballscrew_cosim.cosim.loop_accuracy import weighted_metrics
 from ballscrew_cosim.cosim.results import read_table
 from ballscrew_cosim.cosim.scenario import metrics, read_csv
-from tests.test_cli_simulate import _BATCH, MEMORY_LIMIT, ROOT, TIMEOUT, _closed_loop, _limit_memory, ballscrew
+from tests.cli_batch import cli_batch
+from tests.test_cli_simulate import _closed_loop, ballscrew
 from tests.test_cli import _fmus
 
 #: ``make fmu && ballscrew run --preset dual-mode --controller aff --amplitude-nm 400 --step 1e-4
 #: --stop-time 4`` (common rules of the house): the fixed mode is bit-identical.
 HOUSE_MD5 = "8bf7b6c6f834ad2c3c05f16479a69a9e"
 SHORT = ["--stop-time", "0.3"]
-assert MEMORY_LIMIT  # the children's limit (test_cli_simulate)
-
-
-def _batch(argv: list[list[str]]) -> list:
-    child = subprocess.run([sys.executable, "-c", _BATCH], input=json.dumps(argv), capture_output=True, text=True,
-                           timeout=TIMEOUT, cwd=ROOT, preexec_fn=_limit_memory)
-    assert child.returncode == 0, child.stderr
-    return json.loads(child.stdout)
 
 
 def test_hostile_values_one_line_exit_2_nothing_written(fmu_dir, tmp_path):
@@ -84,7 +75,7 @@ def test_hostile_values_one_line_exit_2_nothing_written(fmu_dir, tmp_path):
         (sim + T + ["--error-scale", "plant.x=1e-7", "--summary", str(work / "s.csv")], "the extension must be .json"),
         (sim + T + ["--error-scale", "plant.x=1e-7", "--record", "plant.theta"], "error scale plant.x: not a recorded"),
     ]
-    wrong = [(argv[-4:], code, err) for (argv, needle), (code, err) in zip(cases, _batch([a for a, _ in cases]))
+    wrong = [(argv[-4:], code, err) for (argv, needle), (code, err, _) in zip(cases, cli_batch([a for a, _ in cases]))
              if not (code == 2 and len(err.strip().splitlines()) == 1 and needle in err)]
     assert not wrong
     assert sorted(p.name for p in work.iterdir()) == before  # nothing written, not even a partial file
