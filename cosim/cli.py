@@ -144,7 +144,7 @@ def _cmd_run(args) -> int:
     print(f"  breakaway torque Kr*(1+A)*theta0 = {params.breakaway_torque:.4g} N.m, "
           f"breakaway travel lead*theta0 = {params.breakaway_travel * 1e9:.4g} nm")
     bound = rms_error_bound(result.summary, error_scales) if controlled else None
-    estimate = "" if bound is None else f" +- {bound * 1e9:.2g} nm (estimated numerical error)"
+    estimate = "" if bound is None else f" +- {bound * 1e9:.2g} nm (numerical error at most, from the estimated deviation of plant.x)"
     print(f"  RMS tracking error {m.rms_error * 1e9:.4g} nm{estimate} "
           f"({100 * m.rms_error / scenario.amplitude:.3g} % of amplitude), max {m.max_error * 1e9:.4g} nm")
     print(f"  time in stick {100 * m.stick_fraction:.1f} %, stick/slip switches {m.switches}")
