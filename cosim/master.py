@@ -382,6 +382,7 @@ class Session:
                                f"that divides the run")
         self.total_steps = self.grid.n
         self.k, self.rows, self.error, self.stopped_by = 0, 0, None, None
+        self.stop_time_reached: float | None = None  # [s] the last row's time when an FMU asked to stop
         self.logs: dict[str, list] = {}
         self._owned = reuse is None
         self.instances: dict[str, Instance] = {}
@@ -612,13 +613,13 @@ class Session:
             if exc.call == "fmi2DoStep" and exc.status == 2:  # fmi2Discard: a stop the FMU asks for?
                 asked, reached = self._port(exc.inst).terminated()
                 if asked and not _reported_error(exc.inst):
-                    self._stop(exc.inst.name, reached if reached is not None and t <= reached <= t + hk else t, rows)
-                    self.k, self.rows = k, rows + 1
+                    self.k, self.rows = k, rows
+                    self._stop(exc.inst.name, reached if reached is not None and t <= reached <= t + hk else t)
                     return False
             self.error = self._describe(exc, t)
             self.k, self.rows = k, rows
             return False
-        except _NotConverged as exc:
+        except (_NotConverged, CosimError) as exc:  # a loop not converging, or its FMU states refused
             self.error = str(exc)
             self.k, self.rows = k, rows
             return False
@@ -628,12 +629,18 @@ class Session:
     def _port(self, inst: Instance) -> Port:
         return next(p for p in self.order if p.inst is inst)
 
-    def _stop(self, name: str, t: float, row: int) -> None:
-        """FMU ``name`` asked to end the run at ``t``: every FMU's outputs as they are now are the last row."""
-        for port in self.order:
-            self._get(port)
-        self._row_steps[row] = self.k
-        self._record(row)
+    def _stop(self, name: str, t: float) -> None:
+        """FMU ``name`` asked to end the run at ``t``: every FMU's outputs as they are now are the last row
+        (if one of them cannot be read, that is the run's error instead)."""
+        try:
+            for port in self.order:
+                self._get(port)
+            self._row_steps[self.rows] = self.k
+            self._record(self.rows)
+        except _Failure as exc:
+            self.error = self._describe(exc, t)
+            return
+        self.rows += 1
         self.stopped_by, self.stop_time_reached = name, t
 
     def _iterated_step(self, plan: list, t: float, hk: float) -> None:

@@ -69,17 +69,20 @@ def experiment(fmus: Iterable[FmuFile], start_time: float | None = None, stop_ti
     if stop_time is None:
         stops = [float(d.stopTime) for _, d in defaults if d.stopTime is not None]
         stop_time = min(stops) if stops else start_time + 1.0
-    if step is None:
-        steps = [float(d.stepSize) for _, d in defaults if d.stepSize is not None]
-        span = stop_time - start_time
-        step = min(steps) if steps else (float(auto_interval(span)) if span > 0 else math.nan)
-    for name, value in (("start time", start_time), ("stop time", stop_time), ("step", step)):
-        if isinstance(value, bool) or not (isinstance(value, numbers.Real) and math.isfinite(value)):
-            raise FmuError(f"{name} = {value!r} is out of range (must be a finite number)")
-    start_time, stop_time, step = float(start_time), float(stop_time), float(step)
+    start_time, stop_time = _finite("start time", start_time), _finite("stop time", stop_time)
     if not stop_time > start_time:
         raise FmuError(f"stop time {stop_time!r} s is out of range (must be after the start time {start_time!r} s)")
-    return Experiment(start_time, stop_time, step)
+    if step is None:
+        steps = [float(d.stepSize) for _, d in defaults if d.stepSize is not None]
+        step = min(steps) if steps else float(auto_interval(stop_time - start_time))
+    return Experiment(start_time, stop_time, _finite("step", step))
+
+
+def _finite(name: str, value) -> float:
+    """``value`` as a float; ``FmuError`` unless it is a finite real number (numpy scalars too)."""
+    if isinstance(value, bool) or not (isinstance(value, numbers.Real) and math.isfinite(value)):
+        raise FmuError(f"{name} = {value!r} is out of range (must be a finite number)")
+    return float(value)
 
 
 def outputs(fmus: Mapping[str, FmuFile]) -> list[str]:
