@@ -144,7 +144,7 @@ def _cmd_run(args) -> int:
     print(f"  breakaway torque Kr*(1+A)*theta0 = {params.breakaway_torque:.4g} N.m, "
           f"breakaway travel lead*theta0 = {params.breakaway_travel * 1e9:.4g} nm")
     bound = rms_error_bound(result.summary, error_scales) if controlled else None
-    estimate = "" if bound is None else f" +- {bound * 1e9:.2g} nm (numerical error at most, from the estimated deviation of plant.x)"
+    estimate = "" if bound is None else f" +- {bound * 1e9:.2g} nm (estimated numerical error: bounded by the deviation of plant.x, as estimated)"
     print(f"  RMS tracking error {m.rms_error * 1e9:.4g} nm{estimate} "
           f"({100 * m.rms_error / scenario.amplitude:.3g} % of amplitude), max {m.max_error * 1e9:.4g} nm")
     print(f"  time in stick {100 * m.stick_fraction:.1f} %, stick/slip switches {m.switches}")
@@ -201,7 +201,8 @@ def _controlled_options(args, default_scales: dict[str, float]) -> dict[str, flo
     by ``--step``)."""
     if args.tolerance is None:
         given = next((option for option, value in (("--error-scale", args.error_scale), ("--min-step", args.min_step),
-                                                   ("--max-step", args.max_step), ("--summary", args.summary))
+                                                   ("--max-step", args.max_step), ("--summary", args.summary),
+                                                   ("--refine", getattr(args, "refine", None)))
                       if value), None)
         if given:
             raise UsageError(f"{given} needs --tolerance (without it the fixed mode steps by --step)")

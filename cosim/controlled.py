@@ -85,6 +85,7 @@ from typing import Callable
 
 import numpy as np
 
+from . import memory
 from .fmu import FmuError
 
 from .master import REAL, Algorithm, Master, Result, Session, _Failure, _feed, _fetch, _fmi, _reported_error
@@ -105,6 +106,10 @@ POLL = 0.02
 UNCHECKED, MARGIN = 8, 1.0 / 16.0
 #: Rows the recording arrays hold at first (doubled whenever full).
 ROWS = 4096
+
+
+class _RowsFull(Exception):
+    """The recorded rows of a controlled run would need more than the memory :mod:`.memory` allows."""
 
 
 @dataclass(frozen=True)
@@ -300,6 +305,12 @@ class ControlledSession(Session):
         """The recorded buffers as the row at the index ``_filled`` (time ``t``), the arrays doubled if full."""
         row = self._filled
         if row == len(self._times):
+            row_bytes = 8 + sum(c.shape[1] * c.itemsize for c in self._columns)
+            problem = memory.refusal(2 * row, row_bytes * 3 // 2, f"the controlled run at t = {t:.9g} s",
+                                     memory.available_memory())  # 3/2: the old arrays while they are copied
+            if problem:
+                raise _RowsFull(problem.replace("shorten the stop time or lengthen the step",
+                                                "raise --min-step or the tolerance, or shorten the stop time"))
             self._times = np.resize(self._times, 2 * row)
             self._columns = [np.resize(c, (2 * row, c.shape[1])) for c in self._columns]
             self._plan_rows()
@@ -362,6 +373,8 @@ class ControlledSession(Session):
                     self._filled += 1
                     return self._finish()
             self.error = self._describe(exc, t) + ("" if own else " (in the companion of the error estimate)")
+        except _RowsFull as exc:  # the rows so far are kept
+            self.error = str(exc)
         return self._finish()
 
     def _checked(self, t: float, h: float, allowed: float, exponent: float) -> tuple:
@@ -383,7 +396,8 @@ class ControlledSession(Session):
                     if rate == rate and not local <= rate:
                         rate = local
                 rate /= h
-                factor = min(GROW, max(SHRINK, SAFETY * (allowed / rate) ** exponent)) if rate > 0.0 else GROW
+                factor = (GROW if rate == 0.0 else SHRINK if rate != rate  # NaN: shrink, never grow
+                          else min(GROW, max(SHRINK, SAFETY * (allowed / rate) ** exponent)))
                 if rate <= allowed or h <= c.min_step:
                     return h, halfway, factor, rate
                 self.summary.rejected_steps += 1

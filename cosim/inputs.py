@@ -75,8 +75,6 @@ class InputTable:
         rows = len(raw[0])
         if rows == 0:
             raise ValueError(f"{what}: no row (at least one is needed)")
-        if rows > max_rows:
-            raise ValueError(f"{what}: {rows} rows, more than the limit of {max_rows}")
         time = _values(raw[0], "Real", f"{what}, column 'time'")
         _check_times(time, what)
         columns = tuple(names[1:])

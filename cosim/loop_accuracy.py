@@ -16,7 +16,8 @@ Numerical error of the RMS tracking error without a rerun (:func:`rms_error_boun
 value ``e*`` exactly as ``x`` does, and by Minkowski's inequality ``|RMS(e) - RMS(e*)| <= RMS(e - e*) =
 RMS(x - x*)``, which the master estimates: ``error_estimate["plant.x"]`` times its scale (the
 companion's Richardson estimate, within a factor 3 of the true deviation where measured: 0.97x-1.32x on
-the 400 nm case, see :mod:`.controlled`). The maximum error, the time in stick and the switches have no such bound (a
+the 400 nm case, 0.55x-2.8x over all the settings measured, see :mod:`.controlled`: an estimate of the
+bound, not a bound). The maximum error, the time in stick and the switches have no such bound (a
 breakaway shifted in time moves them by a jump): ``--check-convergence`` reruns finer (:func:`refined`)
 and gives each metric's change.
 """

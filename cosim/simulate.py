@@ -143,13 +143,10 @@ def _run_controlled(master: Master, run: Experiment, tolerance: float, error_sca
                     stop) -> Result:
     """The controlled mode (:func:`.controlled.run_controlled`): the result with its ``summary``;
     ``FmuError`` (one line) before any FMU is instantiated for options it cannot run with."""
-    from .controlled import Control, refusal, run_controlled
+    from .controlled import Control, run_controlled
 
     control = Control(tolerance, dict(error_scales or {}), initial=run.step, min_step=min_step, max_step=max_step,
                       refine=dict(refine or {}))
-    problem = refusal(master, control)
-    if problem is not None:
-        raise FmuError(problem)
     result, summary = run_controlled(master, control, run.stop, run.start, stop=stop)
     result.summary = summary
     return result

@@ -102,7 +102,7 @@ def test_run_summary_rows_and_printed_estimate(fmu_dir, tmp_path):
     head = _printed(run.stdout, r"tolerance 0\.001 \(error scales plant\.x=4e-07\), initial step 0\.0001 s, "
                                 r"(\d+) accepted and (\d+) rejected steps, (\d+) rows")
     assert [int(g) for g in head.groups()] == [s["steps"], s["rejected_steps"], len(rows)]
-    line = _printed(run.stdout, r"RMS tracking error (\S+) nm \+- (\S+) nm \(numerical error at most, from the estimated deviation of plant.x\)")
+    line = _printed(run.stdout, r"RMS tracking error (\S+) nm \+- (\S+) nm \(estimated numerical error: bounded by the deviation of plant.x, as estimated\)")
     m = weighted_metrics(rows)  # time-weighted over the variable steps
     assert float(line.group(1)) == pytest.approx(m.rms_error * 1e9, rel=1e-3)
     assert float(line.group(2)) == pytest.approx(estimate * 400.0, rel=0.05)  # 2 digits printed

@@ -238,3 +238,18 @@ def test_one_source_feeding_two_inputs_is_extrapolated_once(plant_file, controll
         assert result.completed
         rows.append(result.data)
     assert rows[0].tolist() == rows[1].tolist()
+
+
+def test_rows_beyond_the_memory_limit_end_the_run_with_the_rows_so_far(plant_file, controller_file, monkeypatch):
+    """The rows of a controlled run are not known in advance (the fixed mode refuses a run before it
+    starts): when doubling them would pass the memory limit the run ends there, one line naming the rows,
+    the GB and the limit, the rows so far kept. Measured before: no bound (a run held at the default
+    min_step over 4 s needed about 3e8 rows, 34 GB)."""
+    import ballscrew_cosim.cosim.memory as memory
+
+    monkeypatch.setattr(memory, "available_memory", lambda: 2_000_000)  # 1 MB for the rows: ~8000 of them
+    result, summary = run_controlled(_master(plant_file, controller_file, LARGE, 0.3),
+                                     Control(1e-3, {"plant.x": LARGE}, 1e-4, refine=REFINE), 0.3)
+    assert result.error is not None and "recorded rows need" in result.error and "raise --min-step" in result.error
+    assert "\n" not in result.error
+    assert len(result.data) == 4096 <= 2 * summary.steps + 2 and result.data["time"][-1] < 0.3  # the first 4096 rows

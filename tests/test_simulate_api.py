@@ -74,3 +74,13 @@ def test_fmus_must_be_a_mapping(conformance_fmus):
 def test_numpy_scalars_are_numbers(conformance_fmus):
     result = run_system({"a": conformance_fmus["Gain"]}, step=np.float32(0.25), stop_time=np.float64(1.0), record=["a.y"])
     assert result.completed and result.data["time"].tolist() == [0.0, 0.25, 0.5, 0.75, 1.0]
+
+
+def test_controlled_steps_shrink_when_the_error_is_nan(conformance_fmus):
+    """y = k*u + b = inf (k = u = 1e308): the step doubling's difference inf - inf is NaN, which rejects
+    the step and must shrink it (to min_step, where it is accepted). The step-size rule grew it instead
+    (NaN > 0 is false), past the stop time, until the FMU refused the step."""
+    result = run_system({"a": conformance_fmus["Gain"]}, start_values={"a.u": 1e308, "a.k": 1e308}, step=1e-3,
+                        stop_time=0.01, tolerance=1e-3, error_scales={"a.y": 1.0}, min_step=1e-4, max_step=1e-3)
+    assert result.completed, result.error
+    assert result.data["time"][-1] == 0.01 and np.all(np.diff(result.data["time"]) <= 1e-4 / 2 + 1e-15)

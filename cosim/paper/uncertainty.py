@@ -10,7 +10,11 @@ first order in the step (issue 13: ``e(h) = c*h`` measured from 1e-4 to 5e-6 s),
 the *numerical uncertainty* of every number ``m`` of the report (:func:`spread`: a number finite at one
 step and not at the other, e.g. a rise time reached at one only, has ``u = inf``). It assumes the
 first order; counts and rule outcomes (switches, a chosen rate) do not converge smoothly: their values
-at both steps are given.
+at both steps are given. The paper's runs are in the fixed-rate mode, where the step is also the modelled
+controller's sampling period, so ``m(h) - m(h/2)`` is the change of a sampled controller towards the
+continuous one (issue 13 asked for the accuracy-controlled mode here: its 84 runs at two tolerances
+would take about 13 minutes); at 400 nm the observed order of the deviation is about 0.6 (``make
+bench``), for which ``u`` would be 1.5x larger.
 
 A verdict *survives* its uncertainty (:func:`survival`) when it is the same at both steps and every
 comparison that decides it is farther from its threshold than that comparison's uncertainty. Each
