@@ -207,18 +207,11 @@ def _controlled_options(args, default_scales: dict[str, float]) -> dict[str, flo
         if given:
             raise UsageError(f"{given} needs --tolerance (without it the fixed mode steps by --step)")
         return None
-    out = {}
-    for item in args.error_scale:
-        name, sep, text = item.partition("=")
+    def qualified(name: str) -> bool:
         instance, dot, variable = name.partition(".")
-        if not sep or not dot or not instance or not variable:
-            raise UsageError(f"--error-scale {item!r}: expected NAME.VAR=SCALE, e.g. plant.x=4e-7")
-        if name in out:
-            raise UsageError(f"--error-scale {item!r}: {name} is scaled twice")
-        try:
-            out[name] = positive(text)
-        except argparse.ArgumentTypeError as exc:
-            raise UsageError(f"--error-scale {item!r}: {exc}") from None
+        return bool(dot and instance and variable)
+
+    out = _positive_pairs(args.error_scale, "--error-scale", qualified, "expected NAME.VAR=SCALE, e.g. plant.x=4e-7")
     return out or dict(default_scales)
 
 
@@ -258,17 +251,24 @@ _OWN_OPTIONS = {"controller.mode": "--controller", "controller.trajectory": "--p
 
 def _scales(items: list[str]) -> dict[str, float]:
     """``NAME=FACTOR`` pairs scaling plant parameters relative to the preset (e.g. ``Kr=0.7``)."""
+    return _positive_pairs(items, "--scale", PARAMETER_NAMES.__contains__,
+                           f"expected NAME=FACTOR with NAME one of {', '.join(PARAMETER_NAMES)}")
+
+
+def _positive_pairs(items: list[str], option: str, valid, expected: str) -> dict[str, float]:
+    """``NAME=VALUE`` items of ``option`` with ``valid(NAME)`` and a finite ``VALUE > 0``, each name once;
+    ``UsageError`` naming the item (``expected`` when its form or name is wrong)."""
     out = {}
     for item in items:
         name, sep, text = item.partition("=")
-        if not sep or name not in PARAMETER_NAMES:
-            raise UsageError(f"--scale {item!r}: expected NAME=FACTOR with NAME one of {', '.join(PARAMETER_NAMES)}")
+        if not sep or not valid(name):
+            raise UsageError(f"{option} {item!r}: {expected}")
         if name in out:
-            raise UsageError(f"--scale {item!r}: {name} is scaled twice")
+            raise UsageError(f"{option} {item!r}: {name} is scaled twice")
         try:
             out[name] = positive(text)
         except argparse.ArgumentTypeError as exc:
-            raise UsageError(f"--scale {item!r}: {exc}") from None
+            raise UsageError(f"{option} {item!r}: {exc}") from None
     return out
 
 
