@@ -33,7 +33,7 @@ paper: fmu
 	$(BIN)/ballscrew paper --out results/paper
 
 interop: fmu
-	$(BIN)/python -m ballscrew_cosim.cosim.interop --dist dist
+	$(BIN)/python -m ballscrew_cosim.cosim.studies.interop --dist dist
 
 bench: fmu
 	$(BIN)/ballscrew bench --out results

@@ -9,7 +9,7 @@ module of the same unique stem that names the class. The GUID is derived from th
 
 ``manifest.json`` (written by :func:`build_all`) records the project version, a source
 fingerprint and, per FMU, its file name, model identifier, GUID and fingerprint: what the runtime
-(``cosim/artifacts.py``) checks an FMU against, without this module or pythonfmu's builder.
+(``cosim/loop/manifest.py``) checks an FMU against, without this module or pythonfmu's builder.
 
 Every output is built in a stage folder inside the output folder and published with ``os.replace``
 only when the whole build has succeeded, the manifest last (:mod:`.staging`): a reader never sees a
@@ -37,7 +37,7 @@ PACKAGE = Path(__file__).resolve().parent.parent  # ballscrew_cosim: the reposit
 SLAVES = Path(__file__).resolve().parent / "slaves"
 MANIFEST = "manifest.json"
 PROJECT = "ballscrew-cosim"
-#: The keys of a manifest entry (read by cosim/artifacts.py, which checks the archive's sha256 first).
+#: The keys of a manifest entry (read by cosim/loop/manifest.py, which checks the archive's sha256 first).
 ENTRY_KEYS = frozenset({"file", "model_identifier", "guid", "fingerprint", "sha256"})
 
 # The entry module pythonfmu loads: the FMU class is the deepest Fmi2Slave subclass defined in it. Its

@@ -16,7 +16,7 @@ TIMEOUT = 300  # [s] of the child (a batch takes seconds; unfixed runaways stepp
 
 _BATCH = textwrap.dedent("""
     import contextlib, io, json, os, sys, traceback
-    from ballscrew_cosim.cosim.cli import main
+    from ballscrew_cosim.cosim.cli.main import main
 
     results = []
     for argv in json.load(sys.stdin):

@@ -16,7 +16,7 @@ import pytest
 import tests.properties  # noqa: F401  (loads the hypothesis profile before the test modules)
 from tests.conformance.fixtures import conformance_fmus  # noqa: F401  (the session fixture: the C test FMUs)
 
-from ballscrew_cosim.cosim.fmu import FmuFile
+from ballscrew_cosim.cosim.fmi.fmu import FmuFile
 from ballscrew_cosim.fmu_build.build import build_all
 
 

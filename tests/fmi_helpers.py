@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from ballscrew_cosim.cosim.fmu import Instance
+from ballscrew_cosim.cosim.fmi.fmu import Instance
 
 
 def initialize(inst: Instance, reals: dict | None = None, integers: dict | None = None,

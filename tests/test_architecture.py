@@ -1,16 +1,21 @@
-"""The architecture as tests: one import namespace, layers that point one way, no import cycle.
+"""The architecture as tests: one import namespace, layers by folder that point one way, no cycle.
 
-Layers, lowest first (README, "Layout"); a module may import its own layer and the layers below:
+A module's layer is the folder it lives in (README, "Layout"), so a new file lands in a layer, never
+in one by default. Every ``import`` statement counts, also those inside functions (a lazy import is
+still an arrow). May import (besides its own folder):
 
-0. ``model``: physics and control laws, standard library only (bundled into the FMUs);
-1. ``model.system``: the neutral description of the closed loop (signals, wiring, start values);
-2. ``fmu_build`` (the slaves and the build) and the ``cosim`` engine (FMU files, the master, the
-   scenario, the direct loop, ...): siblings that do not import each other, so that running a
-   co-simulation never loads the build machinery;
-3. studies: ``cosim.paper``, ``cosim.sweep``, ``cosim.bench``, ``cosim.interop``;
-4. the command line: ``cosim.cli`` and ``cosim.__main__``.
+* ``model``: the standard library only (bundled into the FMUs); ``model.system`` is the neutral
+  description of the closed loop on top of the rest of ``model``;
+* ``fmu_build``: ``model`` (the slaves and the build; never ``cosim``);
+* ``cosim/files``: nothing of the project (tables and atomic writes);
+* ``cosim/fmi``: ``files`` and ``model`` (the general FMI master; nothing of the ball-screw loop);
+* ``cosim/loop``: ``fmi``, ``files``, ``model`` (the ball-screw closed loop on the master);
+* ``cosim/studies``: ``loop``, ``fmi``, ``files``, ``model``;
+* ``cosim/cli`` and ``cosim/__main__``: every ``cosim`` layer and ``model``.
 
-Every ``import`` statement counts, also those inside functions (a lazy import is still an arrow).
+``cosim`` and ``fmu_build`` never import each other (a co-simulation never loads the build machinery;
+``ballscrew build`` runs the build as a child process), and a private ``_name`` is never imported from
+another module.
 """
 from __future__ import annotations
 
@@ -25,8 +30,19 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = "ballscrew_cosim"
 FOLDERS = ("model", "fmu_build", "cosim")
-STUDIES = ("cosim.paper", "cosim.sweep", "cosim.bench", "cosim.interop")
-CLI = ("cosim.cli", "cosim.__main__")
+
+#: layer -> the layers it may import besides itself
+ALLOWED = {
+    "model": set(),
+    "model.system": {"model"},
+    "fmu_build": {"model", "model.system"},
+    "cosim.files": set(),
+    "cosim.fmi": {"cosim.files", "model", "model.system"},
+    "cosim.loop": {"cosim.fmi", "cosim.files", "model", "model.system"},
+    "cosim.studies": {"cosim.loop", "cosim.fmi", "cosim.files", "model", "model.system"},
+    "cosim.cli": {"cosim.studies", "cosim.loop", "cosim.fmi", "cosim.files", "cosim", "model", "model.system"},
+    "cosim": set(),  # the package's own __init__ (its public API is the cli layer's business, not a layer)
+}
 
 
 def _modules() -> dict[str, Path]:
@@ -74,18 +90,19 @@ def _imports(name: str, path: Path) -> set[str]:
 GRAPH = {name: _imports(name, path) for name, path in MODULES.items()}
 
 
-def _layer(name: str) -> tuple[int, str]:
+def _layer(name: str) -> str:
+    """The folder layer of module ``name`` (``cosim.__main__`` belongs to the command line)."""
     if name == "model.system":
-        return 1, "system"
-    if name.startswith("model"):
-        return 0, "model"
-    if name.startswith("fmu_build"):
-        return 2, "fmu_build"
-    if any(name == s or name.startswith(s + ".") for s in STUDIES):
-        return 3, "studies"
-    if name in CLI:
-        return 4, "cli"
-    return 2, "engine"
+        return name
+    if name == "cosim.__main__":
+        return "cosim.cli"
+    parts = name.split(".")
+    if parts[0] == "cosim" and len(parts) > 1 and f"cosim.{parts[1]}" in ALLOWED:
+        return f"cosim.{parts[1]}"
+    if parts[0] == "cosim":
+        assert name == "cosim", f"{name} lies in no layer folder of cosim/"
+        return "cosim"
+    return parts[0]
 
 
 def test_no_generic_top_level_imports():
@@ -100,15 +117,33 @@ def test_no_generic_top_level_imports():
     assert not bad, bad
 
 
+def test_every_module_lies_in_a_layer_folder():
+    """``cosim/`` holds only the layer folders and the package's ``__init__``/``__main__``."""
+    loose = [name for name in MODULES if name.startswith("cosim.") and name.count(".") == 1
+             and name != "cosim.__main__" and name not in ALLOWED]
+    assert not loose, loose
+
+
 def test_layers_point_one_way():
     upward = []
     for name, targets in GRAPH.items():
-        level, kind = _layer(name)
+        layer = _layer(name)
         for target in targets:
-            t_level, t_kind = _layer(target)
-            if t_level > level or (t_level == level == 2 and t_kind != kind):
-                upward.append(f"{name} ({kind}) -> {target} ({t_kind})")
+            t_layer = _layer(target)
+            if t_layer != layer and t_layer not in ALLOWED[layer]:
+                upward.append(f"{name} ({layer}) -> {target} ({t_layer})")
     assert not upward, upward
+
+
+def test_no_private_name_imported_across_modules():
+    """``from .x import _y`` couples a module to another's internals: every shared name is public."""
+    private = []
+    for name, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").startswith(PACKAGE)):
+                private += [f"{name}: {a.name}" for a in node.names
+                            if a.name.startswith("_") and not a.name.endswith("__")]
+    assert not private, private
 
 
 def test_no_import_cycle():
@@ -157,8 +192,8 @@ def test_script_beside_own_model_cosim_and_fmu_build_modules(tmp_path, fmu_dir):
         (tmp_path / f"{name}.py").write_text(f"OWNER = 'user {name}'\n")
     script = textwrap.dedent(f"""
         import model, cosim, fmu_build
-        from ballscrew_cosim.cosim.scenario import Scenario, run_scenario
-        from ballscrew_cosim.cosim.fmu import FmuFile
+        from ballscrew_cosim.cosim.loop.scenario import Scenario, run_scenario
+        from ballscrew_cosim.cosim.fmi.fmu import FmuFile
         with FmuFile({str(fmu_dir / 'BallScrewPlant.fmu')!r}) as plant, \\
                 FmuFile({str(fmu_dir / 'BallScrewController.fmu')!r}) as controller:
             rows, result = run_scenario(Scenario(amplitude=25e-9, stop_time=0.01, step=1e-3), plant, controller)

@@ -1,4 +1,4 @@
-"""The build manifest and the runtime check of an FMU against it (``cosim/artifacts.py``)."""
+"""The build manifest and the runtime check of an FMU against it (``cosim/loop/manifest.py``)."""
 from __future__ import annotations
 
 import json
@@ -9,8 +9,8 @@ import textwrap
 
 import pytest
 
-from ballscrew_cosim.cosim.artifacts import MANIFEST, load_fmu
-from ballscrew_cosim.cosim.fmu import FmuError
+from ballscrew_cosim.cosim.loop.manifest import MANIFEST, load_fmu
+from ballscrew_cosim.cosim.fmi.fmu import FmuError
 
 
 def _copy(fmu_dir, dest, edit=None):
@@ -68,7 +68,7 @@ def test_run_imports_no_build_machinery(fmu_dir, tmp_path):
     ``__init__``: that one is part of the FMU, not of the runtime.)"""
     script = textwrap.dedent(f"""
         import sys
-        from ballscrew_cosim.cosim.cli import main
+        from ballscrew_cosim.cosim.cli.main import main
         status = main(["run", "--stop-time", "0.01", "--out", {str(tmp_path / "r.csv")!r},
                        "--plant", {str(fmu_dir / "BallScrewPlant.fmu")!r},
                        "--controller-fmu", {str(fmu_dir / "BallScrewController.fmu")!r}])
@@ -118,7 +118,7 @@ def test_tampered_fmu_with_the_recorded_guid_refused_before_instantiation(fmu_di
 def test_invalid_model_description_refused_in_one_line(fmu_dir, tmp_path):
     """fmpy's schema validation lists every problem on its own line (five for ``fmiVersion="3.0"``);
     the refusal is one line."""
-    from ballscrew_cosim.cosim.fmu import FmuFile
+    from ballscrew_cosim.cosim.fmi.fmu import FmuFile
 
     _rezip(fmu_dir / "BallScrewPlant.fmu", tmp_path / "p.fmu",
            lambda name, data: data.replace(b'fmiVersion="2.0"', b'fmiVersion="3.0"') if name == "modelDescription.xml"

@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from ballscrew_cosim.cosim.argtypes import UsageError, refused
-from ballscrew_cosim.cosim.scenario import COLUMNS, Scenario, read_csv
+from ballscrew_cosim.cosim.cli.argtypes import UsageError, refused
+from ballscrew_cosim.cosim.loop.scenario import COLUMNS, Scenario, read_csv
 from ballscrew_cosim.model.params import preset
 
 
@@ -113,7 +113,7 @@ def test_internal_error_keeps_its_traceback_and_exits_1(fmu_dir, tmp_path):
     (the command line used to turn every ValueError and KeyError into a one-line usage error)."""
     script = (
         "import sys\n"
-        "from ballscrew_cosim.cosim import cli, scenario\n"
+        "from ballscrew_cosim.cosim.cli import main as cli\nfrom ballscrew_cosim.cosim.loop import scenario\n"
         "def broken(*args, **kwargs):\n"
         "    raise ValueError('internal bug')\n"
         "scenario.run_scenario = broken\n"
@@ -131,7 +131,7 @@ def test_internal_key_error_keeps_its_traceback_and_exits_1(fmu_dir, tmp_path, t
     module, _, attribute = target.rpartition(".")
     script = (
         "import sys\n"
-        "from ballscrew_cosim.cosim import cli, scenario\n"
+        "from ballscrew_cosim.cosim.cli import main as cli\nfrom ballscrew_cosim.cosim.loop import scenario\n"
         "def broken(*args, **kwargs):\n"
         "    raise KeyError('internal bug')\n"
         f"setattr({module}, {attribute!r}, broken)\n"

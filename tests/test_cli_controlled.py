@@ -18,9 +18,9 @@ import re
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim.loop_accuracy import weighted_metrics
-from ballscrew_cosim.cosim.results import read_table
-from ballscrew_cosim.cosim.scenario import metrics, read_csv
+from ballscrew_cosim.cosim.loop.controlled_loop import weighted_metrics
+from ballscrew_cosim.cosim.files.table import read_table
+from ballscrew_cosim.cosim.loop.scenario import metrics, read_csv
 from tests.cli_batch import cli_batch
 from tests.test_cli_simulate import _closed_loop, ballscrew
 from tests.test_cli import _fmus
@@ -166,8 +166,8 @@ def test_fixed_mode_unchanged_house_checksum(fmu_dir, tmp_path):
 def test_run_system_api_summary_and_fixed_mode(plant_file, controller_file):
     """``run_system`` with ``tolerance``: the result carries the summary, the rows are the accepted
     points; without it ``summary`` is ``None`` and the controlled mode's options are refused."""
-    from ballscrew_cosim.cosim.fmu import FmuError
-    from ballscrew_cosim.cosim.simulate import run_system
+    from ballscrew_cosim.cosim.fmi.fmu import FmuError
+    from ballscrew_cosim.cosim.fmi.simulate import run_system
     from ballscrew_cosim.model.system import CONNECTIONS
 
     loop = dict(fmus={"plant": plant_file, "controller": controller_file}, connections=CONNECTIONS,

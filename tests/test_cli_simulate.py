@@ -1,4 +1,4 @@
-"""``ballscrew simulate`` (cosim/cli.py): hostile values of every option refused in one line with exit
+"""``ballscrew simulate`` (cosim/cli/): hostile values of every option refused in one line with exit
 status 2 and nothing written; the closed loop from the command line gives the rows of ``ballscrew
 run``; an SSP archive extended and overridden by the options; every FMI type, a time-table input, an
 FMU that asks to stop (exit 0) and a failed FMI call (exit 1, the rows so far and a final comment).
@@ -14,10 +14,10 @@ import sys
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim.cli import UsageError, _system
-from ballscrew_cosim.cosim.results import read_table, read_table_and_note
-from ballscrew_cosim.cosim.scenario import Scenario, read_csv
-from ballscrew_cosim.cosim.ssp_run import read_ssp
+from ballscrew_cosim.cosim.cli.main import UsageError, _system
+from ballscrew_cosim.cosim.files.table import read_table, read_table_and_note
+from ballscrew_cosim.cosim.loop.scenario import Scenario, read_csv
+from ballscrew_cosim.cosim.fmi.ssp_reader import read_ssp
 from ballscrew_cosim.model.system import CONNECTIONS, RECORD, SIGNALS
 from tests.cli_batch import ROOT, TIMEOUT, cli_batch, limit_memory
 

@@ -20,9 +20,9 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 from fmpy.validation import validate_fmu
 
-from ballscrew_cosim.cosim.fmu import FmuError, FmuFile
-from ballscrew_cosim.cosim.master import CosimError
-from ballscrew_cosim.cosim.simulate import run_system, simulate_system
+from ballscrew_cosim.cosim.fmi.fmu import FmuError, FmuFile
+from ballscrew_cosim.cosim.fmi.master import CosimError
+from ballscrew_cosim.cosim.fmi.simulate import run_system, simulate_system
 from tests.conformance.build import MODELS, BuildError, build_all, build_fmu
 
 TYPES = ("real", "int", "bool", "string", "enum")  # the suffixes of the Types model's variables

@@ -1,4 +1,4 @@
-"""Accuracy-controlled stepping (cosim/controlled.py, issue 13): the deviation from the independent
+"""Accuracy-controlled stepping (cosim/fmi/controlled.py, issue 13): the deviation from the independent
 monolithic reference (tests/reference_closed_loop.py) against the tolerance, with and without slip; a
 convergence study; rollback bit-exact and runs repeatable; the fixed mode unchanged; refusals.
 
@@ -11,11 +11,11 @@ import math
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim.controlled import Control, ControlledSession, run_controlled
-from ballscrew_cosim.cosim.fmu import FmuError
-from ballscrew_cosim.cosim.loop_accuracy import REFINE
-from ballscrew_cosim.cosim.master import Component, Master
-from ballscrew_cosim.cosim.scenario import Scenario, closed_loop
+from ballscrew_cosim.cosim.fmi.controlled import Control, ControlledSession, run_controlled
+from ballscrew_cosim.cosim.fmi.fmu import FmuError
+from ballscrew_cosim.cosim.loop.controlled_loop import REFINE
+from ballscrew_cosim.cosim.fmi.master import Component, Master
+from ballscrew_cosim.cosim.loop.scenario import Scenario, closed_loop
 from ballscrew_cosim.model.params import preset
 from ballscrew_cosim.model.system import ADAPTATION_RATES
 from tests.reference_closed_loop import adaptation_gains, eq14_micro, simulate_closed_loop
@@ -98,7 +98,7 @@ def test_rollback_is_bit_exact_and_runs_repeat(plant_file, controller_file, algo
     restored the FMUs, the master's buffers and the held values' history exactly), and a second run
     gives identical rows. The run's recording arrays start at 8 rows (doubled at least 4 times),
     the replay's hold all of them at once."""
-    import ballscrew_cosim.cosim.controlled as controlled
+    import ballscrew_cosim.cosim.fmi.controlled as controlled
 
     master = _master(plant_file, controller_file, LARGE, 0.3, algorithm)
     control = _control(1e-2, LARGE, extrapolate=extrapolate)
@@ -199,7 +199,7 @@ def test_states_are_taken_only_for_checked_steps(plant_file, controller_file, mo
 def test_progress_and_stop(plant_file, controller_file, monkeypatch):
     """progress(n) is told the steps accepted since its last call; stop() true ends the run with the
     rows so far (no error)."""
-    import ballscrew_cosim.cosim.controlled as controlled
+    import ballscrew_cosim.cosim.fmi.controlled as controlled
 
     monkeypatch.setattr(controlled, "POLL", 0.0)  # ask at every step
     told, asked = [], []
@@ -245,7 +245,7 @@ def test_rows_beyond_the_memory_limit_end_the_run_with_the_rows_so_far(plant_fil
     starts): when doubling them would pass the memory limit the run ends there, one line naming the rows,
     the GB and the limit, the rows so far kept. Measured before: no bound (a run held at the default
     min_step over 4 s needed about 3e8 rows, 34 GB)."""
-    import ballscrew_cosim.cosim.memory as memory
+    import ballscrew_cosim.cosim.fmi.memory as memory
 
     monkeypatch.setattr(memory, "available_memory", lambda: 2_000_000)  # 1 MB for the rows: ~8000 of them
     result, summary = run_controlled(_master(plant_file, controller_file, LARGE, 0.3),

@@ -27,9 +27,9 @@ import time
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim.direct import run_direct
-from ballscrew_cosim.cosim.fmu import FmuFile
-from ballscrew_cosim.cosim.scenario import Scenario, run_scenario
+from ballscrew_cosim.cosim.loop.reference_loop import run_direct
+from ballscrew_cosim.cosim.fmi.fmu import FmuFile
+from ballscrew_cosim.cosim.loop.scenario import Scenario, run_scenario
 from ballscrew_cosim.model.control import ControllerParams, FFCoefficients, model_coefficients
 from ballscrew_cosim.model.params import preset
 from ballscrew_cosim.model.system import ADAPTATION_RATES

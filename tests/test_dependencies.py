@@ -1,4 +1,4 @@
-"""The direct-feedthrough graph (cosim/dependencies.py): dependencies read as FMI 2.0 defines them
+"""The direct-feedthrough graph (cosim/fmi/dependencies.py): dependencies read as FMI 2.0 defines them
 (absent = every input, empty = none), loops of one, two and three FMUs found and named, chains and
 our own FMUs loop-free, and the passes the initial exchange needs."""
 from __future__ import annotations
@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 from fmpy.model_description import ModelDescription, ModelExchange, ScalarVariable, Unknown
 
-from ballscrew_cosim.cosim.dependencies import exchange_passes, feedthrough, find_loop
-from ballscrew_cosim.cosim.fmu import FmuError, FmuFile
-from ballscrew_cosim.cosim.simulate import simulate_system
+from ballscrew_cosim.cosim.fmi.dependencies import exchange_passes, feedthrough, find_loop
+from ballscrew_cosim.cosim.fmi.fmu import FmuError, FmuFile
+from ballscrew_cosim.cosim.fmi.simulate import simulate_system
 from ballscrew_cosim.fmu_build.build import PASSTHROUGH, build_fmu
 from ballscrew_cosim.model.system import COMPONENTS, CONNECTIONS
 

@@ -18,9 +18,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim import atomic, scenario
-from ballscrew_cosim.cosim.scenario import check_memory, read_csv, write_csv
-from ballscrew_cosim.cosim.sweep import read_rows
+from ballscrew_cosim.cosim.files import atomic
+from ballscrew_cosim.cosim.loop import scenario
+from ballscrew_cosim.cosim.loop.scenario import check_memory, read_csv, write_csv
+from ballscrew_cosim.cosim.studies.sweep import read_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 #: A run that takes minutes (1e7 steps): a command refused "before any simulation" must exit long
@@ -211,7 +212,7 @@ def test_a_failed_write_leaves_the_old_file(tmp_path, monkeypatch):
         f.write(b"1,2,3")
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(scenario.csv_table, "write", interrupted_write)
+    monkeypatch.setattr(scenario.csv_text, "write", interrupted_write)
     with pytest.raises(KeyboardInterrupt):
         write_csv(rows, out)
     assert out.read_text() == "previous results\n"
@@ -266,8 +267,8 @@ def test_check_memory_limit(monkeypatch):
 STUCK_WORKER = """
     import math, os, signal, time
     from distributed import Client
-    from ballscrew_cosim.cosim.scenario import Scenario
-    from ballscrew_cosim.cosim.sweep import METRICS, Range, local_cluster, run_sweep
+    from ballscrew_cosim.cosim.loop.scenario import Scenario
+    from ballscrew_cosim.cosim.studies.sweep import METRICS, Range, local_cluster, run_sweep
 
     cluster = local_cluster(2)
     client = Client(cluster)
@@ -355,7 +356,7 @@ def test_unreachable_scheduler_one_line_quickly(fmu_dir, tmp_path):
 #: not refused up front would start 100,000 worker processes).
 SWEEP_WITHOUT_CLUSTER = (
     "import sys\n"
-    "from ballscrew_cosim.cosim import cli, sweep\n"
+    "from ballscrew_cosim.cosim.cli import main as cli\nfrom ballscrew_cosim.cosim.studies import sweep\n"
     "def no_cluster(*args, **kwargs):\n"
     "    raise SystemExit('a local cluster was started')\n"
     "sweep.local_cluster = no_cluster\n"

@@ -23,13 +23,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim import fmu as fmu_module
-from ballscrew_cosim.cosim import saved_state
-from ballscrew_cosim.cosim.direct import run_direct
-from ballscrew_cosim.cosim.fmu import FmuError, FmuFile
-from ballscrew_cosim.cosim.grid import Grid
-from ballscrew_cosim.cosim.master import Component, CosimError, Master, Snapshot
-from ballscrew_cosim.cosim.scenario import CONNECTIONS, RECORD, Scenario, run_scenario
+from ballscrew_cosim.cosim.fmi import fmu as fmu_module
+from ballscrew_cosim.cosim.fmi import saved_state
+from ballscrew_cosim.cosim.loop.reference_loop import run_direct
+from ballscrew_cosim.cosim.fmi.fmu import FmuError, FmuFile
+from ballscrew_cosim.cosim.fmi.grid import Grid
+from ballscrew_cosim.cosim.fmi.master import Component, CosimError, Master, Snapshot
+from ballscrew_cosim.cosim.loop.scenario import CONNECTIONS, RECORD, Scenario, run_scenario
 from tests.fmi_helpers import initialized
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -229,9 +229,9 @@ def test_snapshot_with_a_step_outside_the_run_refused(saved):
 
 CRASH_PRONE_STATES = """
     import base64, json
-    from ballscrew_cosim.cosim.fmu import FmuFile
-    from ballscrew_cosim.cosim.master import Component, CosimError, Master
-    from ballscrew_cosim.cosim.scenario import CONNECTIONS, RECORD, Scenario
+    from ballscrew_cosim.cosim.fmi.fmu import FmuFile
+    from ballscrew_cosim.cosim.fmi.master import Component, CosimError, Master
+    from ballscrew_cosim.cosim.loop.scenario import CONNECTIONS, RECORD, Scenario
 
     scenario = Scenario(stop_time=0.1, step=1e-3)
     with FmuFile(PLANT) as plant, FmuFile(CONTROLLER) as controller:
@@ -298,9 +298,9 @@ def test_malformed_fmu_blobs_refused_in_a_child(plant_fmu, controller_fmu, child
 
 # -- item 12: the wrapper after free, a session after close ---------------------------------------------------
 AFTER_FREE = """
-    from ballscrew_cosim.cosim.fmu import FmuError, FmuFile
-    from ballscrew_cosim.cosim.master import Component, Master
-    from ballscrew_cosim.cosim.scenario import CONNECTIONS, Scenario
+    from ballscrew_cosim.cosim.fmi.fmu import FmuError, FmuFile
+    from ballscrew_cosim.cosim.fmi.master import Component, Master
+    from ballscrew_cosim.cosim.loop.scenario import CONNECTIONS, Scenario
     from tests.fmi_helpers import initialized
 
     with FmuFile(PLANT) as plant, FmuFile(CONTROLLER) as controller:

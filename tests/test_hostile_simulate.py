@@ -88,7 +88,7 @@ def test_available_memory_counts_the_address_space_limit(child_env):
     limit leaves above the process's address space (it was MemAvailable alone, 24 GB under 4 GiB)."""
     script = textwrap.dedent("""
         import resource
-        from ballscrew_cosim.cosim.memory import available_memory
+        from ballscrew_cosim.cosim.fmi.memory import available_memory
         resource.setrlimit(resource.RLIMIT_AS, (%d, %d))
         with open("/proc/self/status") as f:  # before: the address space only grows
             used = next(int(line.split()[1]) * 1024 for line in f if line.startswith("VmSize:"))

@@ -54,7 +54,7 @@ def test_malformed_serialized_state_is_refused_without_crash(which, plant_fmu, c
     logged message, the instance unchanged and still stepping; the child exits 0."""
     path = {"plant": plant_fmu, "controller": controller_fmu}[which]
     script = textwrap.dedent(f"""
-        from ballscrew_cosim.cosim.fmu import FmuFile
+        from ballscrew_cosim.cosim.fmi.fmu import FmuFile
         from tests.fmi_helpers import initialized
         from tests.test_hostile_state import HOSTILE_BLOBS, _restore, _state
         inst = initialized(FmuFile({str(path)!r}), "hostile")

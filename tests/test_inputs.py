@@ -11,7 +11,7 @@ from fmpy.simulation import Input
 from hypothesis import example, given
 from hypothesis import strategies as st
 
-from ballscrew_cosim.cosim.inputs import MAX_ROWS, InputTable
+from ballscrew_cosim.cosim.fmi.inputs import MAX_ROWS, InputTable
 
 from .properties import examples
 

@@ -44,7 +44,7 @@ def _subprocess(script: str, timeout: float = 300, env: dict | None = None):
 def test_1000_instantiate_step_free_cycles_keep_memory_flat(plant_fmu):
     run = _subprocess(f"""
         import gc
-        from ballscrew_cosim.cosim.fmu import FmuFile
+        from ballscrew_cosim.cosim.fmi.fmu import FmuFile
         from tests.fmi_helpers import initialized
 
         def rss_kb():

@@ -20,15 +20,15 @@ import numpy as np
 import pytest
 import xmlschema
 
-from ballscrew_cosim.cosim.interop import InteropError, c_host, fmpy_simulators, libcosim
-from ballscrew_cosim.cosim.interop.artifacts import Artifacts
-from ballscrew_cosim.cosim.interop.checks import CLOSED_LOOP_TOLERANCE, PLANT_TOLERANCE, START_STEPS
-from ballscrew_cosim.cosim.interop.reference import (PLANT_STEP, STEP, STEP_NS, closed_loop_deviation,
+from ballscrew_cosim.cosim.studies.interop import InteropError, c_host, fmpy_simulators, libcosim
+from ballscrew_cosim.cosim.studies.interop.artifacts import Artifacts
+from ballscrew_cosim.cosim.studies.interop.checks import CLOSED_LOOP_TOLERANCE, PLANT_TOLERANCE, START_STEPS
+from ballscrew_cosim.cosim.studies.interop.reference import (PLANT_STEP, STEP, STEP_NS, closed_loop_deviation,
                                                      first_divergence, master_run, plant_reference,
                                                      relative_deviation, sine_torques)
-from ballscrew_cosim.cosim.interop.worker import run_worker
-from ballscrew_cosim.cosim.scenario import Scenario
-from ballscrew_cosim.cosim.ssp_schema import SCHEMAS, validate_ssp
+from ballscrew_cosim.cosim.studies.interop.worker import run_worker
+from ballscrew_cosim.cosim.loop.scenario import Scenario
+from ballscrew_cosim.cosim.fmi.ssp_schema import SCHEMAS, validate_ssp
 from ballscrew_cosim.fmu_build.ssp import NS, build_ssp, ssd_name, ssv_path
 from ballscrew_cosim.model.params import PRESETS
 from ballscrew_cosim.model.system import CONNECTIONS
@@ -190,7 +190,7 @@ def test_libcosim_exchanges_the_outputs_after_initialization_before_the_first_st
     """Step-by-step start with the sine reference, whose torque at t = 0 is not zero: the torque the
     plant applies over step k (its observed input after step k) is the master's controller torque at
     t_(k-1); for k = 1 that is u(0) computed after fmi2ExitInitializationMode. This is the master's
-    Jacobi order at the start, so no change of cosim/master.py is needed to match libcosim. Before the
+    Jacobi order at the start, so no change of cosim/fmi/master.py is needed to match libcosim. Before the
     first step the plant's input already holds u(0): libcosim transfers outputs in initialization mode,
     and the controller's outputs there follow the parameters set so far."""
     scenario = _scenario(stop=START_STEPS * STEP, profile="sine")
@@ -326,9 +326,9 @@ def test_c_host_environment_comes_from_sysconfig():
     assert env["PYTHONPATH"].split(os.pathsep) == [sysconfig.get_path("stdlib"), sysconfig.get_config_var("DESTSHARED")]
 
 
-# -- python -m ballscrew_cosim.cosim.interop ----------------------------------------------------------
+# -- python -m ballscrew_cosim.cosim.studies.interop ----------------------------------------------------------
 
-COMMAND = [sys.executable, "-m", "ballscrew_cosim.cosim.interop"]
+COMMAND = [sys.executable, "-m", "ballscrew_cosim.cosim.studies.interop"]
 
 
 def _run_with_fresh_tmpdir(*options: str, timeout: float = 300) -> tuple[subprocess.CompletedProcess, list[str]]:
@@ -359,5 +359,5 @@ def test_interop_command_prints_the_table_and_passes(fmu_dir, dist):
 def test_interop_command_refuses_a_dist_without_the_fmus(tmp_path):
     run = subprocess.run([*COMMAND, "--dist", str(tmp_path)], capture_output=True, text=True, timeout=120)
     assert run.returncode == 2, run.stdout + run.stderr[-3000:]
-    assert run.stderr.strip() == (f"python -m ballscrew_cosim.cosim.interop: {tmp_path / 'BallScrewPlant.fmu'} "
+    assert run.stderr.strip() == (f"python -m ballscrew_cosim.cosim.studies.interop: {tmp_path / 'BallScrewPlant.fmu'} "
                                   f"does not exist (python -m ballscrew_cosim.fmu_build --out {tmp_path})")

@@ -4,9 +4,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim.fmu import FmuError
-from ballscrew_cosim.cosim.master import Component, CosimError, Master
-from ballscrew_cosim.cosim.scenario import (COLUMNS, CONNECTIONS, RECORD, Scenario, read_csv, run_scenario,
+from ballscrew_cosim.cosim.fmi.fmu import FmuError
+from ballscrew_cosim.cosim.fmi.master import Component, CosimError, Master
+from ballscrew_cosim.cosim.loop.scenario import (COLUMNS, CONNECTIONS, RECORD, Scenario, read_csv, run_scenario,
                                             write_csv)
 
 

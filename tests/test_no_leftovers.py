@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 EXTRACTIONS = """
     import gc
     from fmpy.fmi1 import FMICallException
-    from ballscrew_cosim.cosim.fmu import FmuFile
+    from ballscrew_cosim.cosim.fmi.fmu import FmuFile
     from tests.fmi_helpers import initialized
 
     with FmuFile(PLANT) as closed:                      # closed after its instance is freed

@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim.paper import criteria as C
+from ballscrew_cosim.cosim.studies.paper import criteria as C
 
 A = 1e-7  # amplitude of the synthetic responses [m]
 

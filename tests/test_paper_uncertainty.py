@@ -11,8 +11,8 @@ import math
 
 import pytest
 
-from ballscrew_cosim.cosim.paper import criteria as C
-from ballscrew_cosim.cosim.paper import uncertainty as U
+from ballscrew_cosim.cosim.studies.paper import criteria as C
+from ballscrew_cosim.cosim.studies.paper import uncertainty as U
 from tests.test_paper_judge import BASE, _rows
 
 
@@ -123,9 +123,9 @@ def test_reproduce_with_check_reruns_every_run_at_half_the_step(tmp_path, plant_
     """The rerun on real runs (dual-mode at a coarse 5 ms, the rate and Kc grids cut to one point each):
     the same scenarios at half the step, each number's uncertainty twice its change, and the report
     giving every verdict's survival and the numbers with their uncertainty."""
-    from ballscrew_cosim.cosim import paper
-    from ballscrew_cosim.cosim.paper import report as paper_report
-    from ballscrew_cosim.cosim.paper import runs as paper_runs
+    from ballscrew_cosim.cosim.studies import paper
+    from ballscrew_cosim.cosim.studies.paper import report as paper_report
+    from ballscrew_cosim.cosim.studies.paper import runs as paper_runs
 
     step = 5e-3
     with pytest.MonkeyPatch.context() as patch:  # the grids run_preset runs and the report's tables list

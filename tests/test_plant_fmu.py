@@ -201,7 +201,7 @@ def test_many_refusals_do_not_crash_the_host(plant_fmu):
     so that a crash is a failure, not a dead test session."""
     script = textwrap.dedent(f"""
         import math
-        from ballscrew_cosim.cosim.fmu import FmuFile
+        from ballscrew_cosim.cosim.fmi.fmu import FmuFile
         from tests.fmi_helpers import initialized
         from fmpy.fmi1 import FMICallException
         f = FmuFile({str(plant_fmu)!r})
@@ -307,7 +307,7 @@ def test_repeated_instantiation_and_separate_extractions_exit_cleanly(plant_fmu)
     separate extractions held live, in a subprocess whose exit status (at exit included) must be 0."""
     script = textwrap.dedent(f"""
         import gc
-        from ballscrew_cosim.cosim.fmu import FmuFile
+        from ballscrew_cosim.cosim.fmi.fmu import FmuFile
         from tests.fmi_helpers import initialized
         shared = FmuFile({str(plant_fmu)!r})
         for k in range(200):

@@ -10,12 +10,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim.direct import Diverged, run_direct
-from ballscrew_cosim.cosim.fmu import FmuFile
-from ballscrew_cosim.cosim.paper import readings, readings_criteria as rc
-from ballscrew_cosim.cosim.paper.readings import SCREEN_STEP, Job, Reading, run_job, screen
-from ballscrew_cosim.cosim.paper.readings_report import never_together, parse_csv, render_csv
-from ballscrew_cosim.cosim.scenario import run_scenario
+from ballscrew_cosim.cosim.loop.reference_loop import Diverged, run_direct
+from ballscrew_cosim.cosim.fmi.fmu import FmuFile
+from ballscrew_cosim.cosim.studies.paper import readings, readings_criteria as rc
+from ballscrew_cosim.cosim.studies.paper.readings import SCREEN_STEP, Job, Reading, run_job, screen
+from ballscrew_cosim.cosim.studies.paper.readings_report import never_together, parse_csv, render_csv
+from ballscrew_cosim.cosim.loop.scenario import run_scenario
 from ballscrew_cosim.model.control import Controller, ControllerMode, ControllerParams, Reference
 from ballscrew_cosim.model.trajectories import HOLD, PROFILE_INDEX, RiseHoldReturn, make_profile
 

@@ -1,6 +1,6 @@
 """``fmi2Reset``: after a reset an instance behaves exactly as a fresh one (both FMUs).
 
-The sweeps rely on it (``cosim/sweep.py`` reuses one pair of instances per worker and resets it between
+The sweeps rely on it (``cosim/studies/sweep.py`` reuses one pair of instances per worker and resets it between
 samples). Each case drives an instance through a run with other parameters, a refused step and a
 state in the middle of a slip burst, resets it, runs the case's parameters and inputs, and requires
 every output at every step to be bit-identical to a fresh instance's; a parameter not set after the

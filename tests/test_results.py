@@ -12,9 +12,9 @@ import pytest
 from hypothesis import example, given
 from hypothesis import strategies as st
 
-from ballscrew_cosim.cosim import csv_table
-from ballscrew_cosim.cosim.results import read_table, read_table_and_note, write_table
-from ballscrew_cosim.cosim.scenario import COLUMNS, read_csv, write_csv
+from ballscrew_cosim.cosim.files import csv_text
+from ballscrew_cosim.cosim.files.table import read_table, read_table_and_note, write_table
+from ballscrew_cosim.cosim.loop.scenario import COLUMNS, read_csv, write_csv
 
 from .properties import examples
 
@@ -120,7 +120,7 @@ def test_rows_written_in_chunks_equal_one_block(tmp_path, monkeypatch):
     data = np.zeros(10, dtype=[("time", "f8"), ("a.s", "O")])
     data["time"], data["a.s"] = np.arange(10) / 3, [f'v"{i}\n' for i in range(10)]
     write_table(data, tmp_path / "one.csv")
-    monkeypatch.setattr(csv_table, "CHUNK_ROWS", 3)
+    monkeypatch.setattr(csv_text, "CHUNK_ROWS", 3)
     write_table(data, tmp_path / "chunks.csv")
     assert (tmp_path / "one.csv").read_bytes() == (tmp_path / "chunks.csv").read_bytes()
 

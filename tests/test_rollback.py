@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from ballscrew_cosim.cosim.master import Component, CosimError, Master, Snapshot
-from ballscrew_cosim.cosim.scenario import CONNECTIONS, RECORD, Scenario
+from ballscrew_cosim.cosim.fmi.master import Component, CosimError, Master, Snapshot
+from ballscrew_cosim.cosim.loop.scenario import CONNECTIONS, RECORD, Scenario
 
 
 def _master(plant_file, controller_file, algorithm="gauss-seidel"):

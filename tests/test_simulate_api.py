@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim.fmu import FmuError
-from ballscrew_cosim.cosim.simulate import run_system, simulate_system
+from ballscrew_cosim.cosim.fmi.fmu import FmuError
+from ballscrew_cosim.cosim.fmi.simulate import run_system, simulate_system
 
 
 def _refused(match: str, *args, **kwargs) -> str:

@@ -1,4 +1,4 @@
-"""The SSP runner (``cosim.ssp_run``): our archive read into the arguments of ``simulate_system`` (the
+"""The SSP runner (``cosim.fmi.ssp_reader``): our archive read into the arguments of ``simulate_system`` (the
 start values of each parameter set, the connections, the default experiment), the runs of both
 parameter sets against the master's closed loop, bit for bit, and hostile archives refused in one line
 with nothing left in the temporary folder."""
@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from ballscrew_cosim.cosim import fmu as fmu_module
-from ballscrew_cosim.cosim.fmu import FmuError
-from ballscrew_cosim.cosim.scenario import Scenario, closed_loop
-from ballscrew_cosim.cosim.simulate import simulate_system
-from ballscrew_cosim.cosim.ssp_run import read_ssp
+from ballscrew_cosim.cosim.fmi import fmu as fmu_module
+from ballscrew_cosim.cosim.fmi.fmu import FmuError
+from ballscrew_cosim.cosim.loop.scenario import Scenario, closed_loop
+from ballscrew_cosim.cosim.fmi.simulate import simulate_system
+from ballscrew_cosim.cosim.fmi.ssp_reader import read_ssp
 from ballscrew_cosim.model.system import COMPONENTS, CONNECTIONS, RECORD, LoopSetup
 
 SSD = "SystemStructure.ssd"

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import pytest
 
-from ballscrew_cosim.cosim.step_cost import PARAMETER_SETS, at_rate, measure_steps
+from ballscrew_cosim.cosim.studies.step_cost import PARAMETER_SETS, at_rate, measure_steps
 from ballscrew_cosim.model.linear import MAX_RATE, LinearMode
 from ballscrew_cosim.model.params import J_MIN, PRESETS, THETA0_MIN, PlantParams
 from ballscrew_cosim.model.plant import Mode, Plant, PlantState, _bracketed_root
@@ -121,7 +121,7 @@ def test_one_step_is_bounded_in_time_and_memory(name):
 
 _FMU_STEP = '''
 import json, resource, sys, time
-from ballscrew_cosim.cosim.fmu import FmuFile
+from ballscrew_cosim.cosim.fmi.fmu import FmuFile
 from tests.fmi_helpers import initialized
 from tests.test_step_cost import MEMORY_LIMIT_B, _vm_bytes
 

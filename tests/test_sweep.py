@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from ballscrew_cosim.cosim import sweep
-from ballscrew_cosim.cosim.scenario import Scenario, metrics, run_scenario
-from ballscrew_cosim.cosim.sweep import METRICS, Range, local_cluster, read_rows, run_sweep, samples, write_rows
+from ballscrew_cosim.cosim.studies import sweep
+from ballscrew_cosim.cosim.loop.scenario import Scenario, metrics, run_scenario
+from ballscrew_cosim.cosim.studies.sweep import METRICS, Range, local_cluster, read_rows, run_sweep, samples, write_rows
 
 RANGES = [Range("Kr", 0.7, 1.3), Range("theta0", 0.7, 1.3), Range("Br", 0.7, 1.3)]
 BASE = Scenario(stop_time=0.3, step=2e-4)

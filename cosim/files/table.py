@@ -1,0 +1,153 @@
+"""A run's table on disk: :func:`write_table` and :func:`read_table`, CSV or parquet by the suffix.
+
+The table is the master's structured array: ``time`` (``float64``) first, then one field per recorded
+``instance.variable``: ``float64`` (Real), ``int32`` (Integer, Enumeration), ``bool`` (Boolean) or
+``object`` holding ``str`` (String).
+
+* CSV (``.csv``): a header ``time,inst.var,...`` and the text of :mod:`.csv_text` (Real as the
+  shortest round-trip text, always with a ``.``, an exponent, ``inf`` or ``nan``; Integer as integers;
+  Boolean as ``true``/``false``; String always quoted). :func:`read_table` tells the types from the
+  first row's text (a quoted cell: String; ``true``/``false``: Boolean; an integer: Integer; else
+  Real), so a CSV without rows reads back with every column ``float64`` (the text has no type then;
+  parquet keeps them).
+* parquet (``.parquet``): the Arrow types ``double``, ``int32``, ``bool``, ``string``.
+
+``note`` (e.g. why a run stopped) is the final comment line ``# note`` of a CSV, and the key ``note``
+of a parquet file's metadata. Both are written whole or not at all (:func:`~.atomic.replacing`), with
+no Python loop per row: 40,001 rows x 13 Real columns take about 0.1 s, against 0.3 s for ``np.savetxt``.
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from . import csv_text
+from .atomic import replacing
+
+SUFFIXES = (".csv", ".parquet")
+#: Largest file :func:`read_table` reads [B], and most rows.
+MAX_BYTES = 1 << 30
+MAX_ROWS = 50_000_000
+_ARROW = {np.dtype("f8"): pa.float64(), np.dtype("i4"): pa.int32(), np.dtype("?"): pa.bool_(),
+          np.dtype("O"): pa.string()}
+_INTEGER = re.compile(r"[+-]?[0-9]+")
+_NOTE = b"note"
+
+
+def write_table(data: np.ndarray, path: Path, note: str | None = None) -> None:
+    """Write the structured array ``data`` to ``path`` (``.csv`` or ``.parquet``), with ``note``;
+    ``ValueError`` (one line) for another suffix, a first field other than ``time`` or a field dtype
+    other than ``f8``, ``i4``, ``?`` and ``O`` (of ``str``)."""
+    path = Path(path)
+    names = _check(data, path)
+    columns = [data[name] for name in names]
+    with replacing(path) as temporary:
+        if path.suffix == ".csv":
+            with open(temporary, "wb") as f:
+                csv_text.write(f, names, columns, note, f"table {str(path)!r}")
+        else:
+            arrays = [csv_text.strings(c, f"table {str(path)!r}, field {n!r}") if c.dtype == object
+                      else pa.array(c, type=_ARROW[c.dtype]) for n, c in zip(names, columns)]
+            table = pa.Table.from_arrays(arrays, names=names)
+            if note is not None:
+                table = table.replace_schema_metadata({_NOTE: note.encode()})
+            pq.write_table(table, temporary)
+
+
+def read_table(path: Path, max_bytes: int = MAX_BYTES, max_rows: int = MAX_ROWS) -> np.ndarray:
+    """The structured array :func:`write_table` wrote to ``path`` (same names, dtypes and values;
+    a CSV without rows: every column ``float64``). ``ValueError`` (one line naming the file and the
+    limit) for a file over ``max_bytes`` bytes or ``max_rows`` rows, or a malformed file."""
+    return read_table_and_note(path, max_bytes, max_rows)[0]
+
+
+def read_table_and_note(path: Path, max_bytes: int = MAX_BYTES,
+                        max_rows: int = MAX_ROWS) -> tuple[np.ndarray, str | None]:
+    """:func:`read_table` and the file's note (``None`` if it has none)."""
+    path = Path(path)
+    what = f"table {str(path)!r}"
+    if path.suffix not in SUFFIXES:
+        raise ValueError(f"{what}: the extension must be {' or '.join(SUFFIXES)}")
+    if path.suffix == ".parquet":
+        return _read_parquet(path, max_bytes, max_rows, what)
+    cells = csv_text.read(path, max_bytes, max_rows, what)
+    if not cells.names or cells.names[0] != "time":
+        raise ValueError(f"{what}: the first column must be 'time' (got {cells.names[:1]})")
+    if len(set(cells.names)) < len(cells.names):
+        raise ValueError(f"{what}: a column name appears twice")
+    kinds = (["f8"] * len(cells.names) if cells.first_quoted is None else
+             [_kind(c[0].as_py(), quoted) for c, quoted in zip(cells.columns, cells.first_quoted)])
+    out = np.empty(cells.rows, dtype=[(name, kind) for name, kind in zip(cells.names, kinds)])
+    for name, kind, text in zip(cells.names, kinds, cells.columns):
+        out[name] = _parse(text, kind, f"{what}, column {name!r}")
+    return out, cells.note
+
+
+def _check(data: np.ndarray, path: Path) -> list[str]:
+    names = list(data.dtype.names or ())
+    if path.suffix not in SUFFIXES:
+        raise ValueError(f"table {str(path)!r}: the extension must be {' or '.join(SUFFIXES)}")
+    if not names or names[0] != "time" or data.dtype["time"] != np.float64:
+        raise ValueError(f"table {str(path)!r}: the first field must be 'time' of float64 (got {data.dtype})")
+    for name in names:
+        if data.dtype[name] not in _ARROW:
+            raise ValueError(f"table {str(path)!r}: field {name!r} has dtype {data.dtype[name]} "
+                             "(float64, int32, bool or str objects)")
+    return names
+
+
+def _kind(first: str, quoted: bool) -> str:
+    """The dtype of a CSV column from the text of its first cell (module docstring)."""
+    if quoted:
+        return "O"
+    if first in ("true", "false"):
+        return "?"
+    return "i4" if _INTEGER.fullmatch(first) else "f8"
+
+
+def _parse(text: pa.Array, kind: str, what: str) -> np.ndarray:
+    """The values of one column's cells as ``kind``; ``ValueError`` naming the first cell that is not one."""
+    if kind == "O":
+        return np.array(text.to_pylist(), dtype=object)
+    try:
+        return pc.cast(text, _ARROW[np.dtype(kind)]).to_numpy(zero_copy_only=False)
+    except pa.ArrowException as exc:
+        raise ValueError(f"{what}: a value is not of the type of its first row, {kind} "
+                         f"({csv_text.first_line(exc)})") from None
+
+
+def _read_parquet(path: Path, max_bytes: int, max_rows: int, what: str) -> tuple[np.ndarray, str | None]:
+    try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise ValueError(f"{what}: cannot be read ({exc.strerror or exc})") from None
+    if size > max_bytes:
+        raise ValueError(f"{what}: {size} bytes, more than the limit of {max_bytes}")
+    try:
+        file = pq.ParquetFile(path)
+        if file.metadata.num_rows > max_rows:
+            raise ValueError(f"{what}: {file.metadata.num_rows} rows, more than the limit of {max_rows}")
+        table = file.read()
+    except pa.ArrowException as exc:
+        raise ValueError(f"{what}: not a readable parquet file ({csv_text.first_line(exc)})") from None
+    dtypes = {arrow: dtype for dtype, arrow in _ARROW.items()}
+    fields = []
+    for field in table.schema:
+        if field.type not in dtypes:
+            raise ValueError(f"{what}: column {field.name!r} has type {field.type} (double, int32, bool or string)")
+        fields.append((field.name, dtypes[field.type]))
+    if not fields or fields[0] != ("time", np.dtype("f8")):
+        raise ValueError(f"{what}: the first column must be 'time' of type double")
+    out = np.empty(table.num_rows, dtype=fields)
+    for (name, dtype), column in zip(fields, table.columns):
+        if column.null_count:
+            raise ValueError(f"{what}: column {name!r} has missing values")
+        out[name] = (np.array(column.to_pylist(), dtype=object) if dtype == object
+                     else column.to_numpy())
+    note = (table.schema.metadata or {}).get(_NOTE)
+    return out, note.decode() if note is not None else None

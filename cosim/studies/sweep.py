@@ -1,0 +1,486 @@
+"""Parameter sweeps on Dask distributed: each sample is a full co-simulation of the closed loop.
+
+Samples scale plant parameters relative to the preset (``Kr=0.7:1.3``: uniform between 0.7 and 1.3
+times the preset value), Monte-Carlo from a seeded generator or on a grid; the controller keeps the
+design values (as in the paper's poor-model runs). They run on a ``LocalCluster`` of worker processes
+(one per core, one thread each: every pythonfmu call holds the GIL) or on an existing cluster by
+address. The FMU files travel to the workers once (scattered bytes); each worker loads them once and
+reuses one pair of instances, resetting it (``fmi2Reset``) between samples. A failed sample is a row
+with its error, not a failed sweep. Rows are ordered by sample index, so the file is the same, byte
+for byte, whatever the number of workers.
+
+Workers leave nothing in the temporary folder (each used to leave a ``bscosim_worker_*`` folder and
+two extractions, 3 MB): the archives exist only while they are extracted, the extractions are
+removed when the worker closes (:class:`ReleaseWorkerFmus`) or else when its process exits
+(:class:`~.fmu.FmuFile`'s finalizer), and a local cluster's scratch folder goes with the cluster.
+"""
+from __future__ import annotations
+
+import atexit
+import csv
+import hashlib
+import math
+import os
+import shutil
+import signal
+import tempfile
+import threading
+import time
+import weakref
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from distributed.diagnostics.plugin import WorkerPlugin
+
+from ...model.params import PARAMETER_NAMES
+from ...model.system import COMPONENTS, CONTROLLER, PLANT, SIGNAL
+
+from ..files.atomic import replacing
+from ..fmi.fmu import FmuFile
+from ..fmi.master import CosimError
+from ..fmi.memory import MEMORY_SHARE, available_memory
+from ..loop.scenario import Scenario, closed_loop, metrics, table, total_steps
+
+
+@dataclass(frozen=True)
+class Range:
+    name: str
+    low: float
+    high: float
+
+    @classmethod
+    def parse(cls, text: str) -> "Range":
+        name, sep, span = text.partition("=")
+        low, sep2, high = span.partition(":")
+        if not sep or not sep2 or name not in PARAMETER_NAMES:
+            raise ValueError(f"--vary {text!r}: expected NAME=LOW:HIGH with NAME one of {', '.join(PARAMETER_NAMES)}")
+        try:
+            lo, hi = float(low), float(high)
+        except ValueError:
+            raise ValueError(f"--vary {text!r}: {low!r} and {high!r} must be numbers") from None
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
+            raise ValueError(f"--vary {text!r}: the factors must be finite with 0 < LOW <= HIGH")
+        return cls(name, lo, hi)
+
+
+def samples(ranges: list[Range], n: int, seed: int, method: str = "random") -> np.ndarray:
+    """``(n_samples, len(ranges))`` factors: uniform Monte-Carlo from ``seed``, or a grid of ``n`` points
+    per range (``n**len(ranges)`` samples, the last range varying fastest)."""
+    if method == "random":
+        rng = np.random.Generator(np.random.PCG64(seed))
+        return rng.uniform([r.low for r in ranges], [r.high for r in ranges], size=(n, len(ranges)))
+    if method == "grid":
+        axes = [np.linspace(r.low, r.high, n) for r in ranges]
+        return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(ranges))
+    raise ValueError(f"sampling method {method!r} is unknown (known: random, grid)")
+
+
+def sweep_size(controllers: int, ranges: int, n: int, method: str) -> int:
+    """The runs of a sweep: ``n`` samples (random) or ``n**ranges`` grid points, per controller."""
+    return controllers * (n ** ranges if method == "grid" else n)
+
+
+#: [B] Memory of the client per run of a sweep: its job (scenario and factors), its finished row and
+#: its row of the ordered result table; 1.84 kB measured (tracemalloc, 4 varied parameters, 20,000
+#: samples), about twice that for the columns of the Parquet write and a failed run's message.
+BYTES_PER_RUN = 4096
+#: [B] Memory of one local worker process: 80 MB measured (RSS after its first sample, the FMUs loaded
+#: and extracted), twice that as margin; the rows of its run are :func:`~.scenario.check_memory`'s.
+BYTES_PER_WORKER = 160 * 2**20
+
+
+def check_sweep_size(runs: int, workers: int, what: str) -> None:
+    """Refuse (``ValueError``, one line) a sweep whose result table (``runs`` x :data:`BYTES_PER_RUN`)
+    or whose ``workers`` local processes (x :data:`BYTES_PER_WORKER`) need more than
+    :data:`~.memory.MEMORY_SHARE` of the available memory, before anything is built: a grid of
+    100,000 points on two ranges (1e10 runs) ended in a MemoryError building its samples, and
+    ``--workers 100000`` started processes until the machine ran out."""
+    budget = MEMORY_SHARE * available_memory()
+    share = f"{budget / 1e9:.3g} GB, {100 * MEMORY_SHARE:g} % of the available memory"
+    if workers * BYTES_PER_WORKER > budget:
+        raise ValueError(f"--workers {workers}: {workers} local worker processes are more than the limit of "
+                         f"{int(budget // BYTES_PER_WORKER)} ({share}, at {BYTES_PER_WORKER / 2**20:g} MiB a worker)")
+    if runs * BYTES_PER_RUN > budget:
+        raise ValueError(f"{what}: {runs} runs are more than the limit of {int(budget // BYTES_PER_RUN)} "
+                         f"({share}, at {BYTES_PER_RUN} B a run of the result table)")
+
+
+METRICS = ("rms_error", "max_error", "stick_fraction", "switches", "w0", "w1", "w2", "w3")
+
+
+# -- on the workers -------------------------------------------------------------------------------------
+_WORKER_CACHE: dict[str, object] = {}
+
+
+def _worker_fmus(blobs: dict[str, bytes]) -> dict[str, FmuFile]:
+    """This worker's FMU files, loaded once per content. The archives exist on disk only while
+    :class:`FmuFile` reads and extracts them."""
+    key = hashlib.sha256(b"".join(blobs[k] for k in sorted(blobs))).hexdigest()
+    if key not in _WORKER_CACHE:
+        files = {}
+        with tempfile.TemporaryDirectory(prefix="bscosim_worker_") as folder:
+            for name, data in blobs.items():
+                path = Path(folder) / f"{name}.fmu"
+                path.write_bytes(data)
+                files[name] = FmuFile(path)
+        _WORKER_CACHE[key] = (files, {})
+    return _WORKER_CACHE[key]
+
+
+class ReleaseWorkerFmus(WorkerPlugin):
+    """At the close of each worker: free its reused instances and remove its extractions.
+    ``idempotent``: registering it again (every sweep on the same client) keeps the workers' caches."""
+
+    name = "ballscrew-cosim-release-fmus"
+    idempotent = True
+
+    def teardown(self, worker) -> None:
+        while _WORKER_CACHE:
+            _, (files, instances) = _WORKER_CACHE.popitem()
+            for instance in instances.values():
+                instance.free()
+            for fmu in files.values():
+                fmu.close()
+
+
+def run_sample(blobs: dict[str, bytes], scenario: Scenario, index: int) -> dict:
+    """One sample: a full co-simulation on this worker's reused instances; never raises. A failed
+    run's row has its error and no metrics (NaN in the file: the metrics of the rows before a failure
+    describe a shorter run; a failure at the first step gave an RMS error of 0.0)."""
+    files, instances = _worker_fmus(blobs)
+    if not instances:
+        instances.update({name: files[name].instantiate(name) for name in COMPONENTS})
+    row: dict = {"sample": index, "error": ""}
+    try:
+        session = closed_loop(scenario, files[PLANT], files[CONTROLLER]).start(scenario.stop_time, reuse=instances)
+        try:
+            session.advance(session.total_steps)
+        finally:
+            session.close()
+        result = session.result()
+        if not result.completed:
+            row["error"] = result.error
+            return row
+        rows = table(result.data)
+        m = metrics(rows)
+        row.update(rms_error=m.rms_error, max_error=m.max_error, stick_fraction=m.stick_fraction,
+                   switches=m.switches, **{f"w{i}": float(rows[f"w{i}"][-1]) for i in range(4)})
+    except (CosimError, ValueError) as exc:
+        row["error"] = str(exc)
+    return row
+
+
+# -- on the client ------------------------------------------------------------------------------------
+def local_cluster(workers: int | None = None):
+    """A ``LocalCluster`` of worker processes, one thread each (pythonfmu holds the GIL).
+
+    The workers start with SIGINT ignored (inherited): Ctrl-C on a terminal signals the whole process
+    group, and a ``KeyboardInterrupt`` raised inside an FMU's Python code on a worker fails its sample
+    (fmi2Fatal); the client alone handles Ctrl-C (:class:`SweepInterrupted`)."""
+    from distributed import LocalCluster
+
+    scratch = tempfile.mkdtemp(prefix="bscosim_dask_")  # for the dask-scratch-space of the scheduler and workers
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", local_directory=scratch,
+                               scheduler_kwargs={"local_directory": scratch})
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
+    weakref.finalize(cluster, shutil.rmtree, scratch, ignore_errors=True)
+    # and again at exit: a worker the nanny restarts while the cluster closes (after a killed or
+    # stopped worker) re-creates its workspace lock files there after the first removal (seen once in
+    # a full test session: dask-scratch-space/global.lock and purge.lock left behind)
+    atexit.register(shutil.rmtree, scratch, ignore_errors=True)
+    return cluster
+
+
+#: [s] How long a client waits for the scheduler of ``--scheduler`` (Dask's default is 30 s, then a
+#: traceback).
+CONNECT_TIMEOUT = 5.0
+#: The default per-sample timeout: a fixed allowance (start-up, the first load of the FMUs on a
+#: worker) plus a bound per step about 60 x the measured cost of a step (15 us).
+TIMEOUT_BASE, TIMEOUT_PER_STEP = 60.0, 1e-3  # [s], [s]
+
+
+def default_sample_timeout(scenario: Scenario) -> float:
+    """[s] ``TIMEOUT_BASE + TIMEOUT_PER_STEP * steps``: 100 s for the default 4 s run at 1e-4 s."""
+    return TIMEOUT_BASE + TIMEOUT_PER_STEP * total_steps(scenario)
+
+
+class SchedulerUnreachable(Exception):
+    """No Dask scheduler answered at the address given, or the address is malformed."""
+
+
+class SweepInterrupted(Exception):
+    """Ctrl-C during a sweep: ``rows`` are the samples finished before it (ordered), out of ``total``."""
+
+    def __init__(self, rows: list[dict], total: int) -> None:
+        super().__init__(f"sweep interrupted: {len(rows)} of {total} samples finished")
+        self.rows, self.total = rows, total
+
+
+def run_sweep(base: Scenario, controllers: list[str], ranges: list[Range], n: int, seed: int,
+              fmus: dict[str, Path], method: str = "random", workers: int | None = None,
+              scheduler: str | None = None, client=None,
+              progress: Callable[[int], None] | None = None, sample_timeout: float | None = None) -> list[dict]:
+    """Rows (one per controller and sample, ordered) with the factors, the metrics and any error.
+
+    Runs on ``client`` if given, else on the cluster at ``scheduler``, else on a new local cluster of
+    ``workers`` processes (default: one per core), after :func:`check_sweep_size`. A sample without a
+    result after ``sample_timeout`` seconds (default :func:`default_sample_timeout`) is a failed row,
+    and its worker gets no more samples (a stopped worker used to hang the sweep for ever). Ctrl-C raises
+    :class:`SweepInterrupted` with the rows finished so far."""
+    from distributed import Client
+
+    check_sweep_size(sweep_size(len(controllers), len(ranges), n, method),
+                     (workers or os.cpu_count() or 1) if client is None and scheduler is None else 0,
+                     f"{n} samples ({method}) on {len(ranges)} ranges for {len(controllers)} controller(s)")
+    factors = samples(ranges, n, seed, method)
+    jobs = []
+    for controller in controllers:
+        for i, f in enumerate(factors):
+            scale = {r.name: float(v) for r, v in zip(ranges, f)}
+            scenario = Scenario(**{**base.__dict__, "controller": controller, "plant_scale": scale})
+            scenario.start_values()  # bad controller or profile names fail here, on the client
+            jobs.append((controller, i, scale, scenario))
+    timeout = default_sample_timeout(base) if sample_timeout is None else sample_timeout
+    names = [r.name for r in ranges]
+    blobs = {name: Path(path).read_bytes() for name, path in fmus.items()}
+    done: dict[tuple[str, int], dict] = {}
+    cluster = local_cluster(workers) if client is None and scheduler is None else None
+    own_client = client is None
+    try:
+        if client is None:
+            try:
+                client = Client(scheduler or cluster, timeout=CONNECT_TIMEOUT)
+            except (OSError, TimeoutError) as exc:
+                raise SchedulerUnreachable(f"--scheduler {scheduler!r}: no Dask scheduler answered within "
+                                           f"{CONNECT_TIMEOUT:g} s ({exc})") from None
+            except ValueError as exc:  # distributed's parse of the address
+                raise SchedulerUnreachable(f"--scheduler {scheduler!r}: not a scheduler address ({exc})") from None
+        client.register_plugin(ReleaseWorkerFmus())
+        shared = client.scatter([blobs], broadcast=True, hash=False)[0]  # one future for the whole dict
+        _collect(client, shared, jobs, timeout, done, progress)
+    except KeyboardInterrupt:
+        finished = [_complete(done[key], names) for key in _order(controllers, factors) if key in done]
+        raise SweepInterrupted(finished, len(jobs)) from None
+    finally:
+        if own_client and client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    return [_complete(done[key], names) for key in _order(controllers, factors)]
+
+
+def _order(controllers: list[str], factors: np.ndarray) -> list[tuple[str, int]]:
+    return [(c, i) for c in controllers for i in range(len(factors))]
+
+
+def _collect(client, shared, jobs: list, timeout: float, done: dict, progress) -> None:
+    """Run ``jobs`` with as many samples in flight as the usable workers have threads (so that a
+    sample's clock starts when it can run), each with its deadline; fill ``done`` by (controller,
+    sample). A sample past its deadline is recorded as failed and its worker is no longer used.
+
+    On Ctrl-C the samples in flight are waited for (until their deadline; a second Ctrl-C stops the
+    wait) before ``KeyboardInterrupt`` goes on: workers closed in the middle of a sample left their
+    FMU extractions in the temporary folder."""
+    queue = list(jobs)
+    running: dict = {}  # future -> (controller, index, scale, deadline)
+    stuck: set[str] = set()
+
+    def settle(late: list) -> None:
+        """Record the finished samples and the ``late`` ones (failed) and drop them from ``running``."""
+        for future in [f for f in running if f.done()] + late:
+            controller, i, scale, _ = running.pop(future)
+            if future in late:
+                future.cancel()
+                row = {"sample": i, "error": f"no result within the sample timeout of {timeout:g} s "
+                                             f"(worker stuck or too slow); its worker gets no more samples"}
+            else:
+                try:
+                    row = future.result()
+                except Exception as exc:  # a worker died: record it, keep the sweep
+                    row = {"sample": i, "error": f"worker failure: {exc!r}"}
+            done[(controller, i)] = {"controller": controller, **row, **scale}
+            if progress is not None:
+                progress(1)
+
+    try:
+        while queue or running:
+            usable = {w: info["nthreads"] for w, info in client.scheduler_info()["workers"].items()
+                      if w not in stuck}
+            if not usable and not running:
+                for controller, i, scale, _ in queue:
+                    done[(controller, i)] = {"controller": controller, "sample": i, **scale,
+                                             "error": f"not run: every worker stopped answering (sample "
+                                                      f"timeout {timeout:g} s)"}
+                return
+            while queue and len(running) < sum(usable.values()):
+                controller, i, scale, scenario = queue.pop(0)
+                where = {"workers": list(usable), "allow_other_workers": False} if stuck else {}
+                future = client.submit(run_sample, shared, scenario, i, pure=False, **where)
+                running[future] = (controller, i, scale, time.monotonic() + timeout)
+            _wait(client, running, "FIRST_COMPLETED")
+            now = time.monotonic()
+            late = [f for f, (*_, deadline) in running.items() if not f.done() and now >= deadline]
+            if late:
+                processing = client.processing()
+                stuck.update(w for w, keys in processing.items() if any(f.key in keys for f in late))
+            settle(late)
+    except KeyboardInterrupt:
+        try:
+            _wait(client, running, "ALL_COMPLETED")
+        except KeyboardInterrupt:
+            pass
+        settle([])
+        raise
+
+
+def _wait(client, running: dict, return_when: str) -> None:
+    """Wait for the futures of ``running`` (``return_when`` as in ``distributed.wait``), at most until
+    the nearest deadline."""
+    from distributed import wait
+
+    if not running:
+        return
+    seconds = max(0.0, min(deadline for *_, deadline in running.values()) - time.monotonic())
+    try:
+        with client.as_current():  # distributed.wait waits on the current client
+            wait(list(running), timeout=seconds + 0.05, return_when=return_when)
+    except TimeoutError:
+        pass
+
+
+def _complete(row: dict, names: list[str]) -> dict:
+    out = {"controller": row["controller"], "sample": row["sample"], **{n: row[n] for n in names}}
+    for m in METRICS:
+        out[m] = row.get(m, math.nan)
+    out["error"] = row.get("error", "")
+    return out
+
+
+def columns(names: list[str]) -> list[str]:
+    """The columns of a sweep's rows, with ``names`` the varied parameters."""
+    return ["controller", "sample", *names, *METRICS, "error"]
+
+
+def write_rows(rows: list[dict], path: Path, names: list[str] | None = None) -> None:
+    """CSV or Parquet by the file's extension; deterministic for the same rows; written whole or not at
+    all (:func:`~.atomic.replacing`). ``names`` (the varied parameters) give the columns of an empty
+    table; by default they are read from the rows."""
+    cols = columns(names) if names is not None else list(rows[0])
+    if path.suffix not in (".parquet", ".csv"):
+        raise ValueError(f"--out {str(path)!r}: the extension must be .csv or .parquet")
+    with replacing(path) as temporary:
+        if path.suffix == ".parquet":
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            tbl = pa.table({c: [r[c] for r in rows] for c in cols})
+            pq.write_table(tbl, temporary)
+        else:
+            with open(temporary, "w") as f:
+                f.write(",".join(cols) + "\n")
+                for r in rows:
+                    f.write(",".join(_cell(r[c]) for c in cols) + "\n")
+
+
+def _cell(value) -> str:
+    if isinstance(value, float):
+        return repr(value)
+    text = str(value)
+    return '"' + text.replace('"', '""') + '"' if ("," in text or '"' in text) else text
+
+
+#: The text columns of a sweep's rows; ``sample`` is an integer, every other column a number.
+TEXT_COLUMNS = ("controller", "error")
+
+
+def read_rows(path: Path) -> list[dict]:
+    """The rows of a sweep file (CSV or Parquet); ``ValueError`` (one line) if it is not one (a run's
+    CSV, say) or a cell has the wrong type, naming the file, the row (1 = the first after the header)
+    and the column: ``rms_error=abc`` went on to a TypeError in the plot."""
+    if path.suffix == ".parquet":
+        import pyarrow.parquet as pq
+
+        tbl = pq.read_table(path)  # pyarrow's ArrowInvalid (a ValueError) for a file that is not Parquet
+        rows, present = tbl.to_pylist(), tbl.column_names
+    else:
+        with open(path, newline="") as f:
+            reader, rows = csv.DictReader(f), []
+            try:
+                for row in reader:
+                    rows.append(_parsed(path, len(rows) + 1, row))
+            except csv.Error as exc:  # a field over the size limit, say
+                raise ValueError(f"{path}: row {len(rows) + 1}: not CSV ({exc})") from None
+            present = reader.fieldnames or []
+    missing = [c for c in ("controller", "sample", "rms_error", "error") if c not in present]
+    if missing:
+        raise ValueError(f"{path}: not a sweep result (no column {', '.join(repr(c) for c in missing)}; "
+                         f"columns: {', '.join(present[:6]) or 'none'})")
+    for i, row in enumerate(rows, 1):
+        for column, value in row.items():
+            _check_cell(path, i, column, value)
+    return rows
+
+
+def _parsed(path: Path, i: int, row: dict) -> dict:
+    """Row ``i`` of a CSV sweep file: text columns as they are, numbers as ``int`` where they are
+    integers (``sample``, ``switches``), else ``float`` (``nan`` of a failed run); a cell that is not a
+    number stays text for :func:`_check_cell` to name."""
+    extra = row.pop(None, [])  # csv.DictReader: the fields beyond the header's, None for those missing
+    if extra or None in row.values():
+        fields = len(row) + len(extra) if extra else sum(v is not None for v in row.values())
+        raise ValueError(f"{path}: row {i} has {fields} fields (the header has {len(row)})")
+    return {k: v if k in TEXT_COLUMNS else _number(v) for k, v in row.items()}
+
+
+def _number(text: str):
+    try:
+        return int(text)
+    except ValueError:
+        try:
+            return float(text)
+        except ValueError:
+            return text
+
+
+def _check_cell(path: Path, i: int, column: str, value) -> None:
+    """``ValueError`` naming the file, row ``i`` and ``column`` unless ``value`` has the column's type."""
+    if column in TEXT_COLUMNS:
+        ok, kind = isinstance(value, str), "text"
+    elif column == "sample":
+        ok, kind = isinstance(value, int) and not isinstance(value, bool), "an integer"
+    else:
+        ok, kind = isinstance(value, (int, float)) and not isinstance(value, bool), "a number"
+    if not ok:
+        raise ValueError(f"{path}: row {i}, column {column!r}: {value!r} is not {kind}")
+
+
+def plot_rows(rows: list[dict], path: Path) -> None:
+    """Distribution of the RMS tracking error [nm] per controller (failed samples counted in the title)."""
+    from ..loop.plots import plt, save_png
+
+    error = SIGNAL["error"]
+    by_controller: dict[str, list[float]] = {}
+    failed = 0
+    for r in rows:
+        if r["error"] or not math.isfinite(r["rms_error"]):
+            failed += 1
+            continue
+        by_controller.setdefault(r["controller"], []).append(r["rms_error"] * error.scale)
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for name, values in by_controller.items():
+        ax.hist(values, bins=30, alpha=0.6, label=f"{name} (n = {len(values)})")
+    ax.set_xlabel(f"RMS {error.axis_label}")
+    ax.set_ylabel("samples")
+    ax.set_title(f"Sweep: RMS {error.label} per controller ({failed} failed samples)")
+    ax.legend()
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    save_png(fig, path)
