@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv fmu run test explore paper interop bench clean
+.PHONY: venv fmu run test lint explore paper interop bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -26,8 +26,17 @@ run: fmu
 		--check-convergence --summary results/aff_400nm_dual-mode.json \
 		--out results/aff_400nm_dual-mode.csv --plot results/aff_400nm_dual-mode.png
 
-test: $(STAMP)
+test: lint
 	$(BIN)/python -m pytest -q
+
+# ruff over the tree; mypy over a link tree of the ballscrew_cosim namespace (mypy cannot follow the
+# editable install's import hook, and the package's folders are not named as its modules).
+TYPECHECK := build/typecheck
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	mkdir -p $(TYPECHECK)/ballscrew_cosim
+	for d in model cosim fmu_build; do ln -sfn ../../../$$d $(TYPECHECK)/ballscrew_cosim/$$d; done
+	cd $(TYPECHECK) && ../../$(BIN)/mypy --config-file ../../pyproject.toml --cache-dir ../mypy_cache -p ballscrew_cosim
 
 paper: fmu
 	$(BIN)/ballscrew paper --out results/paper
