@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim.files import atomic
+from ballscrew_cosim.cosim.files import csv_text, paths
 from ballscrew_cosim.cosim.loop import scenario
 from ballscrew_cosim.cosim.loop.scenario import check_memory, read_csv, write_csv
 from ballscrew_cosim.cosim.studies.sweep import read_rows
@@ -212,7 +212,7 @@ def test_a_failed_write_leaves_the_old_file(tmp_path, monkeypatch):
         f.write(b"1,2,3")
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(scenario.csv_text, "write", interrupted_write)
+    monkeypatch.setattr(csv_text, "write", interrupted_write)
     with pytest.raises(KeyboardInterrupt):
         write_csv(rows, out)
     assert out.read_text() == "previous results\n"
@@ -232,11 +232,11 @@ def _umask() -> int:
 def test_check_file_refusals(tmp_path):
     (tmp_path / "f").write_text("")
     with pytest.raises(ValueError, match="is a file, so the folder"):
-        atomic.check_file(tmp_path / "f" / "a" / "b.csv", "--out")
-    atomic.check_file(tmp_path / "new" / "deeper" / "x.csv", "--out")  # folders that can be created
+        paths.check_file(tmp_path / "f" / "a" / "b.csv", "--out")
+    paths.check_file(tmp_path / "new" / "deeper" / "x.csv", "--out")  # folders that can be created
     assert not (tmp_path / "new").exists()  # the check creates nothing
     with pytest.raises(ValueError, match="is also an input"):
-        atomic.check_file(tmp_path / "f", "--out", [tmp_path / "." / "f"])
+        paths.check_file(tmp_path / "f", "--out", [tmp_path / "." / "f"])
 
 
 # -- 9. memory ---------------------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """The ``ballscrew`` command line (also ``python -m ballscrew_cosim.cosim``).
 
 Errors in what the user asked for end in one line on stderr and exit status 2; every output path is
-checked before any work (:mod:`.atomic`). Ctrl-C during ``run`` writes the rows computed so far with
+checked before any work (:mod:`..files.paths`). Ctrl-C during ``run`` writes the rows computed so far with
 a final ``# run interrupted at t = ...`` line, during ``sweep`` the finished samples; exit status 130.
 """
 from __future__ import annotations
@@ -19,7 +19,7 @@ from ...model.system import CONTROLLERS
 
 from .argtypes import UsageError, amplitude_nm, count, finite, natural, output_path, positive, refused
 from ..loop.manifest import load_fmu
-from ..files.atomic import check_file, check_folder
+from ..files.paths import check_file, check_folder
 from ..fmi.fmu import FmuError
 from ..fmi.interrupt import INTERRUPTED, interrupt_flag
 from ..fmi.master import CosimError

@@ -30,8 +30,13 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.csv as pcsv
 
-#: Rows formatted at once (bounds the text held in memory while writing: about 20 MB at 13 columns).
+#: Most rows formatted at once.
 CHUNK_ROWS = 65536
+#: Most cells formatted at once: a block's text and its copies stay within :data:`WRITE_BYTES`.
+CHUNK_CELLS = 1 << 19
+#: [B] Bound of the working memory of :func:`write` beyond the table itself (about 64 B a cell in the
+#: kernels' intermediate arrays: text, offsets and the joined lines), what the memory rule adds for it.
+WRITE_BYTES = 128 * CHUNK_CELLS
 _FLOAT_MARK = "[.en]"  # a '.', an exponent, 'inf' or 'nan': text Arrow gives a float that no integer has
 _FIELD_END = re.compile(r"[,\r\n]")
 
@@ -81,17 +86,28 @@ def header_line(names: Sequence[str]) -> str:
 
 def write(f: BinaryIO, names: Sequence[str], columns: Sequence[np.ndarray], note: str | None = None,
           what: str = "table") -> None:
-    """Write the header, the rows of ``columns`` (equal lengths, in :data:`CHUNK_ROWS` blocks, each
-    formatted and joined by Arrow kernels) and ``note`` as a final comment line (line ends in it
-    become spaces, so that it stays one line) to the binary file ``f``; errors name ``what`` and the field."""
+    """Write the header, the rows of ``columns`` (equal lengths) and ``note`` as a final comment line
+    (line ends in it become spaces, so that it stays one line) to the binary file ``f``; errors name
+    ``what`` and the field. The rows go in blocks of :func:`chunk_rows` rows, each formatted and joined
+    by Arrow kernels, so that the text held at once is bounded by :data:`CHUNK_CELLS` cells whatever
+    the number of columns (:data:`WRITE_BYTES`)."""
     f.write(header_line(names).encode())
     rows = len(columns[0]) if columns else 0
-    for start in range(0, rows, CHUNK_ROWS):
-        cells = [cell_text(c[start:start + CHUNK_ROWS], f"{what}, field {name!r}") for name, c in zip(names, columns)]
-        lines = pc.binary_join_element_wise(pc.binary_join_element_wise(*cells, ","), "", "\n")
+    step = chunk_rows(len(columns))
+    for start in range(0, rows, step):
+        cells = [cell_text(c[start:start + step], f"{what}, field {name!r}") for name, c in zip(names, columns)]
+        cells[-1] = pc.binary_join_element_wise(cells[-1], "\n", "")  # the line end on one column, not the line
+        lines = pc.binary_join_element_wise(*cells, ",") if len(cells) > 1 else cells[0]
+        del cells
         f.write(_text_bytes(lines))
     if note is not None:
         f.write(f"# {' '.join(note.splitlines())}\n".encode())
+
+
+def chunk_rows(columns: int) -> int:
+    """Rows formatted at once for ``columns`` columns: at most :data:`CHUNK_ROWS` and
+    :data:`CHUNK_CELLS` cells, at least one row."""
+    return max(1, min(CHUNK_ROWS, CHUNK_CELLS // max(columns, 1)))
 
 
 def _text_bytes(strings: pa.StringArray) -> memoryview:
@@ -146,6 +162,12 @@ def read(path: Path, max_bytes: int, max_rows: int, what: str, max_columns: int 
     if not body:
         return Cells(names, [pa.array([], pa.string()) for _ in names], None, note)
     generated = [f"c{i}" for i in range(len(names))]
+    ragged: list[pcsv.InvalidRow] = []
+
+    def refuse(row: pcsv.InvalidRow) -> str:
+        ragged.append(row)
+        return "error"
+
     try:
         table = pcsv.read_csv(io.BytesIO(body),
                               # one block: Arrow's default of 1 MB refused a longer record (a row of
@@ -153,15 +175,28 @@ def read(path: Path, max_bytes: int, max_rows: int, what: str, max_columns: int 
                               # boundaries"; one block of the whole text parses no slower (0.42 s
                               # instead of 0.77 s for 100 MB of 3 columns on 2 cores)
                               read_options=pcsv.ReadOptions(column_names=generated, block_size=len(body)),
-                              parse_options=pcsv.ParseOptions(newlines_in_values=True),
+                              parse_options=pcsv.ParseOptions(newlines_in_values=True, invalid_row_handler=refuse),
                               convert_options=pcsv.ConvertOptions(
                                   column_types={g: pa.string() for g in generated}, null_values=[],
                                   strings_can_be_null=False, quoted_strings_can_be_null=False))
     except pa.ArrowException as exc:
+        if ragged:
+            row = ragged[0]
+            raise ValueError(f"{what}: row {_row_number(body, row.text)} has {row.actual_columns} fields "
+                             f"(the header has {row.expected_columns})") from None
         raise ValueError(f"{what}: {first_line(exc)}") from None
     if table.num_rows > max_rows:
         raise ValueError(f"{what}: {table.num_rows} rows, more than the limit of {max_rows}")
     return Cells(names, [table.column(g).combine_chunks() for g in generated], first_quoted, note)
+
+
+def _row_number(body: bytes, text: str) -> int:
+    """The number (1: the first) of the record of ``body`` whose text is ``text``: one more than the
+    line ends before it outside quoted values (an even count of quotes before them)."""
+    before = np.frombuffer(body[:max(body.find(text.encode()), 0)], dtype=np.uint8)
+    ends = np.flatnonzero(before == ord("\n"))
+    quotes = np.flatnonzero(before == ord('"'))
+    return int(np.count_nonzero(np.searchsorted(quotes, ends) % 2 == 0)) + 1
 
 
 def _split_note(text: str) -> tuple[str, str | None]:

@@ -1,24 +1,23 @@
-"""A run's table on disk: :func:`write_table` and :func:`read_table`, CSV or parquet by the suffix.
+"""Tables on disk, CSV or Parquet by the suffix: :func:`write_table` and :func:`read_table`, the one
+writer and reader of every result (run, simulate, sweep, paper).
 
-The table is the master's structured array: ``time`` (``float64``) first, then one field per recorded
-``instance.variable``: ``float64`` (Real), ``int32`` (Integer, Enumeration), ``bool`` (Boolean) or
-``object`` holding ``str`` (String).
+A table is a structured array whose fields are ``float64`` (Real), ``int32`` (Integer, Enumeration),
+``bool`` (Boolean) or ``object`` holding ``str`` (String); by default its first field is ``time``.
 
-* CSV (``.csv``): a header ``time,inst.var,...`` and the text of :mod:`.csv_text` (Real as the
-  shortest round-trip text, always with a ``.``, an exponent, ``inf`` or ``nan``; Integer as integers;
-  Boolean as ``true``/``false``; String always quoted). :func:`read_table` tells the types from the
-  first row's text (a quoted cell: String; ``true``/``false``: Boolean; an integer: Integer; else
-  Real), so a CSV without rows reads back with every column ``float64`` (the text has no type then;
-  parquet keeps them).
-* parquet (``.parquet``): the Arrow types ``double``, ``int32``, ``bool``, ``string``.
+* CSV (``.csv``): a header of the names (``name [unit]`` for a name given a unit) and the text of
+  :mod:`.csv_text`. :func:`read_table` tells the types from the first row's text (a quoted cell:
+  String; ``true``/``false``: Boolean; an integer: Integer; else Real), so a CSV without rows reads
+  back with every column ``float64`` (the text has no type then; Parquet keeps them).
+* Parquet (``.parquet``): the Arrow types ``double``, ``int32``, ``bool``, ``string``; a unit is the
+  field's metadata ``unit``.
 
 ``note`` (e.g. why a run stopped) is the final comment line ``# note`` of a CSV, and the key ``note``
-of a parquet file's metadata. Both are written whole or not at all (:func:`~.atomic.replacing`), with
-no Python loop per row: 40,001 rows x 13 Real columns take about 0.1 s, against 0.3 s for ``np.savetxt``.
+of a Parquet file's metadata. Both are written whole or not at all (:func:`~.atomic.replacing`), with
+no Python loop per row.
 """
 from __future__ import annotations
 
-import re
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +27,7 @@ import pyarrow.parquet as pq
 
 from . import csv_text
 from .atomic import replacing
+from .values import INTEGER
 
 SUFFIXES = (".csv", ".parquet")
 #: Largest file :func:`read_table` reads [B], and most rows.
@@ -35,65 +35,72 @@ MAX_BYTES = 1 << 30
 MAX_ROWS = 50_000_000
 _ARROW = {np.dtype("f8"): pa.float64(), np.dtype("i4"): pa.int32(), np.dtype("?"): pa.bool_(),
           np.dtype("O"): pa.string()}
-_INTEGER = re.compile(r"[+-]?[0-9]+")
-_NOTE = b"note"
+_NOTE, _UNIT = b"note", b"unit"
 
 
-def write_table(data: np.ndarray, path: Path, note: str | None = None) -> None:
-    """Write the structured array ``data`` to ``path`` (``.csv`` or ``.parquet``), with ``note``;
-    ``ValueError`` (one line) for another suffix, a first field other than ``time`` or a field dtype
-    other than ``f8``, ``i4``, ``?`` and ``O`` (of ``str``)."""
+def write_table(data: np.ndarray, path: Path, note: str | None = None, *,
+                units: Mapping[str, str] | None = None, first: str | None = "time") -> None:
+    """Write the structured array ``data`` to ``path`` (``.csv`` or ``.parquet``), with ``note`` and
+    the ``units`` of some fields; ``ValueError`` (one line) for another suffix, a first field other
+    than ``first`` of ``float64`` (``None``: any), or a field dtype other than ``f8``, ``i4``, ``?`` and
+    ``O`` (of ``str``)."""
     path = Path(path)
-    names = _check(data, path)
+    what = f"table {str(path)!r}"
+    names = _check(data, path, first)
+    units = units or {}
     columns = [data[name] for name in names]
     with replacing(path) as temporary:
         if path.suffix == ".csv":
+            header = [f"{name} [{units[name]}]" if name in units else name for name in names]
             with open(temporary, "wb") as f:
-                csv_text.write(f, names, columns, note, f"table {str(path)!r}")
-        else:
-            arrays = [csv_text.strings(c, f"table {str(path)!r}, field {n!r}") if c.dtype == object
-                      else pa.array(c, type=_ARROW[c.dtype]) for n, c in zip(names, columns)]
-            table = pa.Table.from_arrays(arrays, names=names)
-            if note is not None:
-                table = table.replace_schema_metadata({_NOTE: note.encode()})
-            pq.write_table(table, temporary)
+                csv_text.write(f, header, columns, note, what)
+            return
+        arrays = [csv_text.strings(c, f"{what}, field {n!r}") if c.dtype == object
+                  else pa.array(c, type=_ARROW[c.dtype]) for n, c in zip(names, columns)]
+        fields = [pa.field(n, a.type, metadata={_UNIT: units[n].encode()} if n in units else None)
+                  for n, a in zip(names, arrays)]
+        schema = pa.schema(fields, metadata=None if note is None else {_NOTE: note.encode()})
+        pq.write_table(pa.Table.from_arrays(arrays, schema=schema), temporary)
 
 
-def read_table(path: Path, max_bytes: int = MAX_BYTES, max_rows: int = MAX_ROWS) -> np.ndarray:
+def read_table(path: Path, max_bytes: int = MAX_BYTES, max_rows: int = MAX_ROWS, *,
+               first: str | None = "time", units: bool = False) -> np.ndarray:
     """The structured array :func:`write_table` wrote to ``path`` (same names, dtypes and values;
-    a CSV without rows: every column ``float64``). ``ValueError`` (one line naming the file and the
-    limit) for a file over ``max_bytes`` bytes or ``max_rows`` rows, or a malformed file."""
-    return read_table_and_note(path, max_bytes, max_rows)[0]
+    a CSV without rows: every column ``float64``); ``units``: a CSV header's ``name [unit]`` read as
+    ``name``. ``ValueError`` (one line naming the file and the limit) for a file over ``max_bytes``
+    bytes or ``max_rows`` rows, a first column other than ``first``, or a malformed file."""
+    return read_table_and_note(path, max_bytes, max_rows, first=first, units=units)[0]
 
 
-def read_table_and_note(path: Path, max_bytes: int = MAX_BYTES,
-                        max_rows: int = MAX_ROWS) -> tuple[np.ndarray, str | None]:
+def read_table_and_note(path: Path, max_bytes: int = MAX_BYTES, max_rows: int = MAX_ROWS, *,
+                        first: str | None = "time", units: bool = False) -> tuple[np.ndarray, str | None]:
     """:func:`read_table` and the file's note (``None`` if it has none)."""
     path = Path(path)
     what = f"table {str(path)!r}"
     if path.suffix not in SUFFIXES:
         raise ValueError(f"{what}: the extension must be {' or '.join(SUFFIXES)}")
     if path.suffix == ".parquet":
-        return _read_parquet(path, max_bytes, max_rows, what)
+        return _read_parquet(path, max_bytes, max_rows, what, first)
     cells = csv_text.read(path, max_bytes, max_rows, what)
-    if not cells.names or cells.names[0] != "time":
-        raise ValueError(f"{what}: the first column must be 'time' (got {cells.names[:1]})")
-    if len(set(cells.names)) < len(cells.names):
+    names = [name.split(" [", 1)[0] if units else name for name in cells.names]
+    if first is not None and names[:1] != [first]:
+        raise ValueError(f"{what}: the first column must be {first!r} (got {names[:1]})")
+    if len(set(names)) < len(names):
         raise ValueError(f"{what}: a column name appears twice")
-    kinds = (["f8"] * len(cells.names) if cells.first_quoted is None else
+    kinds = (["f8"] * len(names) if cells.first_quoted is None else
              [_kind(c[0].as_py(), quoted) for c, quoted in zip(cells.columns, cells.first_quoted)])
-    out = np.empty(cells.rows, dtype=[(name, kind) for name, kind in zip(cells.names, kinds)])
-    for name, kind, text in zip(cells.names, kinds, cells.columns):
+    out = np.empty(cells.rows, dtype=[(name, kind) for name, kind in zip(names, kinds)])
+    for name, kind, text in zip(names, kinds, cells.columns):
         out[name] = _parse(text, kind, f"{what}, column {name!r}")
     return out, cells.note
 
 
-def _check(data: np.ndarray, path: Path) -> list[str]:
+def _check(data: np.ndarray, path: Path, first: str | None) -> list[str]:
     names = list(data.dtype.names or ())
     if path.suffix not in SUFFIXES:
         raise ValueError(f"table {str(path)!r}: the extension must be {' or '.join(SUFFIXES)}")
-    if not names or names[0] != "time" or data.dtype["time"] != np.float64:
-        raise ValueError(f"table {str(path)!r}: the first field must be 'time' of float64 (got {data.dtype})")
+    if not names or first is not None and (names[0] != first or data.dtype[first] != np.float64):
+        raise ValueError(f"table {str(path)!r}: the first field must be {first!r} of float64 (got {data.dtype})")
     for name in names:
         if data.dtype[name] not in _ARROW:
             raise ValueError(f"table {str(path)!r}: field {name!r} has dtype {data.dtype[name]} "
@@ -107,7 +114,7 @@ def _kind(first: str, quoted: bool) -> str:
         return "O"
     if first in ("true", "false"):
         return "?"
-    return "i4" if _INTEGER.fullmatch(first) else "f8"
+    return "i4" if INTEGER.fullmatch(first) else "f8"
 
 
 def _parse(text: pa.Array, kind: str, what: str) -> np.ndarray:
@@ -121,7 +128,8 @@ def _parse(text: pa.Array, kind: str, what: str) -> np.ndarray:
                          f"({csv_text.first_line(exc)})") from None
 
 
-def _read_parquet(path: Path, max_bytes: int, max_rows: int, what: str) -> tuple[np.ndarray, str | None]:
+def _read_parquet(path: Path, max_bytes: int, max_rows: int, what: str,
+                  first: str | None) -> tuple[np.ndarray, str | None]:
     try:
         size = path.stat().st_size
     except OSError as exc:
@@ -141,8 +149,8 @@ def _read_parquet(path: Path, max_bytes: int, max_rows: int, what: str) -> tuple
         if field.type not in dtypes:
             raise ValueError(f"{what}: column {field.name!r} has type {field.type} (double, int32, bool or string)")
         fields.append((field.name, dtypes[field.type]))
-    if not fields or fields[0] != ("time", np.dtype("f8")):
-        raise ValueError(f"{what}: the first column must be 'time' of type double")
+    if not fields or first is not None and fields[0] != (first, np.dtype("f8")):
+        raise ValueError(f"{what}: the first column must be {first!r} of type double")
     out = np.empty(table.num_rows, dtype=fields)
     for (name, dtype), column in zip(fields, table.columns):
         if column.null_count:

@@ -41,7 +41,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import re
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Callable, Iterable, Protocol
@@ -50,6 +49,7 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from ...model import checks
+from ..files.values import INTEGER
 
 from . import memory, saved_state
 from .dependencies import exchange_passes, find_loop
@@ -62,7 +62,6 @@ STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 CHUNK = 2000
 #: Bytes a recorded String value is assumed to take (a Python str of a short text), for the memory check.
 STRING_BYTES = 80
-_INTEGER = re.compile(r"[+-]?[0-9]+")
 #: Strings set as start values or table inputs are C strings: at most this many UTF-8 bytes, no NUL.
 MAX_STRING = 65536
 
@@ -922,7 +921,7 @@ def _as(var, name: str, value):
             listed = f"(items: {', '.join(f'{k} = {v}' for k, v in items.items())})"
             if isinstance(value, str) and value in items:
                 return items[value]
-            if isinstance(value, str) and not _INTEGER.fullmatch(value.strip()):
+            if isinstance(value, str) and not INTEGER.fullmatch(value.strip()):
                 raise ValueError(f"{name} = {value!r} is not an item of {_declared(var)} {listed}")
             number = checks.int32(name, int(value) if isinstance(value, str) else value)
             if items and number not in items.values():

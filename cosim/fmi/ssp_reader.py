@@ -50,6 +50,7 @@ from fmpy.model_description import ScalarVariable
 from fmpy.ssp.ssd import Parameter, ParameterSet, handle_system
 from fmpy.ssp.ssd import ns as NS
 
+from ..files.values import INTEGER
 from .fmu import FmuError, check_archive, one_line
 from .ssp_schema import validate_ssp
 
@@ -58,7 +59,6 @@ FMU_TYPE = "application/x-fmu-sharedlibrary"
 PARAMETER_SET_TYPE = "application/x-ssp-parameter-set"
 _TRANSFORMATIONS = ("LinearTransformation", "BooleanMappingTransformation", "IntegerMappingTransformation",
                     "EnumerationMappingTransformation")
-_INTEGER = re.compile(r"[+-]?[0-9]+")
 
 
 def read_ssp(path: str | Path, parameter_set: str | None = None) -> "SspSystem":
@@ -298,7 +298,7 @@ class SspSystem:
         if p.type == "Boolean":
             return text in ("true", "1")
         if p.type == "Enumeration":
-            return int(text) if _INTEGER.fullmatch(text) else text
+            return int(text) if INTEGER.fullmatch(text) else text
         return text
 
     def _check_unit(self, label: str, unit: str | None, var: ScalarVariable) -> None:

@@ -16,8 +16,7 @@ import numpy as np
 
 from ...model.system import COLUMNS, COMPONENTS, CONNECTIONS, CONTROLLER, PLANT, RECORD, SIGNALS, LoopSetup
 
-from ..files import csv_text
-from ..files.atomic import replacing
+from ..files.table import read_table, write_table
 from ..fmi.fmu import FmuFile
 from ..fmi.grid import Grid
 from ..fmi.master import Algorithm, Component, Master, Result
@@ -105,20 +104,17 @@ def check_memory(rows: int, what: str, processes: int = 1) -> None:
 
 
 def write_csv(rows: np.ndarray, path: Path, note: str | None = None) -> None:
-    """CSV with a header line ``name [unit]``, the values as :mod:`.csv_text` writes them (floats as
-    the shortest text that reads back exactly, ``integer`` signals as integers; vectorized, about 2.5x
-    faster than the ``np.savetxt`` with ``%.17g`` it replaces, same values); ``note`` (e.g. where a
-    failed run stopped) ends the file as a comment line. Written whole or not at all
-    (:func:`~.atomic.replacing`)."""
+    """``rows`` (the table of :data:`SIGNALS`) as the run CSV of :func:`~..files.table.write_table`:
+    a header ``name [unit]``, ``integer`` signals as integers, ``note`` (e.g. where a failed run stopped)
+    a final comment line."""
     columns = [rows[s.name].astype(np.int32) if s.integer else rows[s.name] for s in SIGNALS]
-    with replacing(path) as temporary, open(temporary, "wb") as f:
-        csv_text.write(f, [f"{name} [{unit}]" for name, unit in COLUMNS], columns, note or None)
+    data = np.empty(len(rows), dtype=[(s.name, c.dtype) for s, c in zip(SIGNALS, columns, strict=True)])
+    for s, c in zip(SIGNALS, columns, strict=True):
+        data[s.name] = c
+    write_table(data, path, note or None, units=dict(COLUMNS))
 
 
 def read_csv(path: Path) -> np.ndarray:
-    with open(path) as f:
-        names = [h.split(" [")[0] for h in f.readline().strip().split(",")]
-    data = np.loadtxt(path, delimiter=",", skiprows=1, comments="#", ndmin=2)
-    return np.rec.fromarrays(data.T, names=names) if data.size else np.zeros(0, dtype=[(n, "f8") for n in names])
-
-
+    """The run CSV :func:`write_csv` wrote, every column ``float64``."""
+    data = read_table(path, units=True)
+    return data.astype([(name, "f8") for name in data.dtype.names])

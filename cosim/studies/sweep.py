@@ -17,7 +17,6 @@ removed when the worker closes (:class:`ReleaseWorkerFmus`) or else when its pro
 from __future__ import annotations
 
 import atexit
-import csv
 import hashlib
 import math
 import os
@@ -37,7 +36,8 @@ from distributed.diagnostics.plugin import WorkerPlugin
 from ...model.params import PARAMETER_NAMES
 from ...model.system import COMPONENTS, CONTROLLER, PLANT, SIGNAL
 
-from ..files.atomic import replacing
+from ..files import csv_text
+from ..files.table import MAX_BYTES, MAX_ROWS, read_table, write_table
 from ..fmi.fmu import FmuFile
 from ..fmi.master import CosimError
 from ..fmi.memory import MEMORY_SHARE, available_memory
@@ -370,55 +370,56 @@ def columns(names: list[str]) -> list[str]:
 
 
 def write_rows(rows: list[dict], path: Path, names: list[str] | None = None) -> None:
-    """CSV or Parquet by the file's extension; deterministic for the same rows; written whole or not at
-    all (:func:`~.atomic.replacing`). ``names`` (the varied parameters) give the columns of an empty
-    table; by default they are read from the rows."""
+    """The rows as a table (:func:`~..files.table.write_table`, CSV or Parquet by the extension);
+    deterministic for the same rows. A column's type is that of its values (text, integers, else
+    numbers); ``names`` (the varied parameters) give the columns of an empty table, by default read
+    from the rows."""
     cols = columns(names) if names is not None else list(rows[0])
-    if path.suffix not in (".parquet", ".csv"):
-        raise ValueError(f"--out {str(path)!r}: the extension must be .csv or .parquet")
-    with replacing(path) as temporary:
-        if path.suffix == ".parquet":
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-
-            tbl = pa.table({c: [r[c] for r in rows] for c in cols})
-            pq.write_table(tbl, temporary)
-        else:
-            with open(temporary, "w") as f:
-                f.write(",".join(cols) + "\n")
-                for r in rows:
-                    f.write(",".join(_cell(r[c]) for c in cols) + "\n")
+    values = {c: [r[c] for r in rows] for c in cols}
+    data = np.empty(len(rows), dtype=[(c, _kind(c, values[c])) for c in cols])
+    for c in cols:
+        data[c] = values[c]
+    write_table(data, path, first=None)
 
 
-def _cell(value) -> str:
-    if isinstance(value, float):
-        return repr(value)
-    text = str(value)
-    return '"' + text.replace('"', '""') + '"' if ("," in text or '"' in text) else text
+def _kind(column: str, values: list) -> str:
+    """The dtype of a column of rows: ``O`` for text, ``i4`` for integers, else ``f8``; without rows,
+    the type of the sweep's own column."""
+    if not values:
+        return "O" if column in TEXT_COLUMNS else "i4" if column == "sample" else "f8"
+    if all(isinstance(v, str) for v in values):
+        return "O"
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+        return "i4"
+    return "f8"
 
 
 #: The text columns of a sweep's rows; ``sample`` is an integer, every other column a number.
 TEXT_COLUMNS = ("controller", "error")
+#: Most characters of one cell of a sweep file read by :func:`read_rows`.
+MAX_CELL = 131072
 
 
 def read_rows(path: Path) -> list[dict]:
-    """The rows of a sweep file (CSV or Parquet); ``ValueError`` (one line) if it is not one (a run's
-    CSV, say) or a cell has the wrong type, naming the file, the row (1 = the first after the header)
-    and the column: ``rms_error=abc`` went on to a TypeError in the plot."""
+    """The rows of a sweep file (CSV or Parquet, read by :mod:`..files`); ``ValueError`` (one line) if
+    it is not one (a run's CSV, say) or a cell has the wrong type, naming the file, the row (1 = the
+    first after the header) and the column: ``rms_error=abc`` went on to a TypeError in the plot."""
+    what = str(path)
     if path.suffix == ".parquet":
-        import pyarrow.parquet as pq
-
-        tbl = pq.read_table(path)  # pyarrow's ArrowInvalid (a ValueError) for a file that is not Parquet
-        rows, present = tbl.to_pylist(), tbl.column_names
+        data = read_table(path, first=None)
+        present = list(data.dtype.names or ())
+        rows = [dict(zip(present, values, strict=True)) for values in data.tolist()]
     else:
-        with open(path, newline="") as f:
-            reader, rows = csv.DictReader(f), []
-            try:
-                for row in reader:
-                    rows.append(_parsed(path, len(rows) + 1, row))
-            except csv.Error as exc:  # a field over the size limit, say
-                raise ValueError(f"{path}: row {len(rows) + 1}: not CSV ({exc})") from None
-            present = reader.fieldnames or []
+        cells = csv_text.read(path, MAX_BYTES, MAX_ROWS, what)
+        present = cells.names
+        text = [c.to_pylist() for c in cells.columns]
+        for i, column in enumerate(text):
+            longest = max(range(len(column)), key=lambda j: len(column[j]), default=None)
+            if longest is not None and len(column[longest]) > MAX_CELL:
+                raise ValueError(f"{what}: row {longest + 1}: not CSV (field larger than field limit ({MAX_CELL}))")
+        rows = [{name: value if name in TEXT_COLUMNS else _number(value) for name, value in zip(present, row,
+                                                                                                  strict=True)}
+                for row in zip(*text, strict=True)]
     missing = [c for c in ("controller", "sample", "rms_error", "error") if c not in present]
     if missing:
         raise ValueError(f"{path}: not a sweep result (no column {', '.join(repr(c) for c in missing)}; "
@@ -427,17 +428,6 @@ def read_rows(path: Path) -> list[dict]:
         for column, value in row.items():
             _check_cell(path, i, column, value)
     return rows
-
-
-def _parsed(path: Path, i: int, row: dict) -> dict:
-    """Row ``i`` of a CSV sweep file: text columns as they are, numbers as ``int`` where they are
-    integers (``sample``, ``switches``), else ``float`` (``nan`` of a failed run); a cell that is not a
-    number stays text for :func:`_check_cell` to name."""
-    extra = row.pop(None, [])  # csv.DictReader: the fields beyond the header's, None for those missing
-    if extra or None in row.values():
-        fields = len(row) + len(extra) if extra else sum(v is not None for v in row.values())
-        raise ValueError(f"{path}: row {i} has {fields} fields (the header has {len(row)})")
-    return {k: v if k in TEXT_COLUMNS else _number(v) for k, v in row.items()}
 
 
 def _number(text: str):

@@ -8,7 +8,7 @@ from ....model.params import PRESETS, preset as get_preset
 
 from ...cli.argtypes import output_path, positive, refused
 from ...fmi.interrupt import interrupt_flag
-from ...files.atomic import check_folder
+from ...files.paths import check_folder
 from ...loop.scenario import check_memory
 from .report import claim_numbers
 from .runs import DIST, reproduce, runs_per_preset, total_steps

@@ -226,7 +226,7 @@ def command(args) -> int:
     """``ballscrew paper --readings``: the study into ``args.out``."""
     from ...cli.argtypes import refused
     from ...loop.manifest import load_fmu
-    from ...files.atomic import check_folder
+    from ...files.paths import check_folder
 
     with refused():  # before the runs: a bad folder fails now, not after them
         check_folder(args.out, "--out")

@@ -1,0 +1,51 @@
+"""Option values in text: ``NAME=VALUE`` items and integers, parsed by one rule everywhere.
+
+:func:`parse_pairs` turns repeated ``NAME=VALUE`` items (``--set``, ``--scale``, ``--error-scale``,
+``--fmu``, ``--vary``) into a dict, each refusal one ``ValueError`` line naming the option and the item
+(cut to :data:`SHOWN` characters: a 60 KB value is not echoed whole).
+"""
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Iterable
+from typing import TypeVar
+
+#: The text of an integer (FMI Integer and Enumeration values, a CSV cell of an Integer column).
+INTEGER = re.compile(r"[+-]?[0-9]+")
+#: Most characters of an item shown in a message.
+SHOWN = 120
+
+T = TypeVar("T")
+
+
+def shown(text: str) -> str:
+    """``repr`` of ``text``, cut to :data:`SHOWN` characters with the length said."""
+    return repr(text) if len(text) <= SHOWN else f"{text[:SHOWN]!r}... ({len(text)} characters)"
+
+
+def split_pair(item: str, option: str, expected: str) -> tuple[str, str]:
+    """``NAME`` and ``VALUE`` of ``item`` (at its first ``=``); ``ValueError`` ``"{option} {item}:
+    {expected}"`` without ``=`` or with an empty name."""
+    name, sep, text = item.partition("=")
+    if not sep or not name:
+        raise ValueError(f"{option} {shown(item)}: {expected}")
+    return name, text
+
+
+def parse_pairs(items: Iterable[str], option: str, expected: str, value: Callable[[str, str], T],
+                key: Callable[[str], str] = str, twice: str = "{name} is given twice") -> dict[str, T]:
+    """``{key(NAME): value(key(NAME), VALUE)}`` of the ``NAME=VALUE`` ``items`` of ``option``, in their
+    order. ``key`` resolves or checks a name, ``value`` converts a value; a ``ValueError`` of either, a
+    missing ``=`` or name (:func:`split_pair`) and a name given twice (the ``twice`` message,
+    ``{name}`` replaced) are one ``ValueError`` line ``"{option} {item}: ..."``."""
+    out: dict[str, T] = {}
+    for item in items:
+        name, text = split_pair(item, option, expected)
+        try:
+            name = key(name)
+            if name in out:
+                raise ValueError(twice.format(name=name))
+            out[name] = value(name, text)
+        except ValueError as exc:
+            raise ValueError(f"{option} {shown(item)}: {exc}") from None
+    return out
