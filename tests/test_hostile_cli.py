@@ -255,7 +255,8 @@ def test_run_too_long_for_the_memory_is_refused_up_front(fmu_dir, tmp_path):
 
 
 def test_check_memory_limit(monkeypatch):
-    monkeypatch.setattr(scenario, "available_memory", lambda: 1e9)
+    """The rows may take half the memory left once the CSV writer's working memory is set aside."""
+    monkeypatch.setattr(scenario, "available_memory", lambda: 1e9 + csv_text.WRITE_BYTES)
     check_memory(int(0.5e9 / scenario.BYTES_PER_ROW), "small")
     with pytest.raises(ValueError, match=r"big: 2000000 recorded rows need 0.64 GB .* limit of 0.5 GB"):
         check_memory(2_000_000, "big")

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import statistics
 import sys
 from dataclasses import replace
@@ -19,7 +18,9 @@ from ...model.system import CONTROLLERS
 
 from .argtypes import UsageError, amplitude_nm, count, finite, natural, output_path, positive, refused
 from ..loop.manifest import load_fmu
+from ..files.atomic import WriteError, after_written
 from ..files.paths import check_file, check_folder
+from ..files.values import INTEGER, parse_pairs, shown
 from ..fmi.fmu import FmuError
 from ..fmi.interrupt import INTERRUPTED, interrupt_flag
 from ..fmi.master import CosimError
@@ -122,11 +123,12 @@ def _cmd_run(args) -> int:
                     else f"run interrupted at {t_end}" if stopped else None)
             write_csv(rows, args.out, note)
             if args.plot is not None and not stopped:
-                plot_run(rows, args.plot, f"{_LABELS[args.controller]}, {args.amplitude_nm:g} nm {args.profile}, "
-                         f"preset {args.preset}, " + (f"step {args.step:g} s" if args.tolerance is None
-                                                      else f"tolerance {args.tolerance:g}"))
+                with after_written(args.out):
+                    plot_run(rows, args.plot, f"{_LABELS[args.controller]}, {args.amplitude_nm:g} nm "
+                             f"{args.profile}, preset {args.preset}, "
+                             + (f"step {args.step:g} s" if args.tolerance is None else f"tolerance {args.tolerance:g}"))
             if args.summary is not None:
-                with replacing(args.summary) as temporary:
+                with after_written(args.out), replacing(args.summary) as temporary:
                     temporary.write_text(json.dumps(result.summary.as_dict(), indent=2) + "\n")
             check = None
             if args.check_convergence and result.completed and not stopped:
@@ -218,29 +220,30 @@ def _controlled_options(args, default_scales: dict[str, float]) -> dict[str, flo
 def _overrides(items: list[str], fmus: dict) -> dict[str, float | bool]:
     """``NAME=VALUE`` pairs by ``plant.X`` or ``controller.X``, or by a bare ``X`` that names a parameter
     or input of exactly one of the two FMUs (``Kc`` is ``controller.Kc``; ``lead`` must be qualified)."""
-    out = {}
-    for item in items:
-        name, sep, text = item.partition("=")
-        if not sep or not name:
-            raise UsageError(f"--set {item!r}: expected NAME=VALUE, e.g. controller.Kc=1800")
+    def key(name: str) -> str:
         if "." not in name:
             owners = [f"{instance}.{name}" for instance, fmu in fmus.items()
                       if name in fmu.variables and fmu.variables[name].causality in ("parameter", "input")]
             if len(owners) > 1:
-                raise UsageError(f"--set {item!r}: {name!r} is ambiguous ({' or '.join(owners)})")
+                raise ValueError(f"{name!r} is ambiguous ({' or '.join(owners)})")
             if not owners:
-                raise UsageError(f"--set {item!r}: no parameter {name!r} in the plant or the controller FMU")
+                raise ValueError(f"no parameter {name!r} in the plant or the controller FMU")
             name = owners[0]
         if name in _OWN_OPTIONS:
-            raise UsageError(f"--set {item!r}: {name} is set by {_OWN_OPTIONS[name]}; use that option "
+            raise ValueError(f"{name} is set by {_OWN_OPTIONS[name]}; use that option "
                              "(the summary and the file names follow it)")
-        if name in out:
-            raise UsageError(f"--set {item!r}: {name} is set twice")
+        return name
+
+    def value(name: str, text: str) -> float | bool:
+        if text.lower() in ("true", "false"):
+            return text.lower() == "true"
         try:
-            out[name] = float(text) if text.lower() not in ("true", "false") else text.lower() == "true"
+            return float(text)
         except ValueError:
-            raise UsageError(f"--set {item!r}: {text!r} is not a number") from None
-    return out
+            raise ValueError(f"{shown(text)} is not a number") from None
+
+    return parse_pairs(items, "--set", "expected NAME=VALUE, e.g. controller.Kc=1800", value, key,
+                       "{name} is set twice")
 
 
 #: Controller variables that ``ballscrew run`` sets from its own options (a ``--set`` of one would run
@@ -258,18 +261,19 @@ def _scales(items: list[str]) -> dict[str, float]:
 def _positive_pairs(items: list[str], option: str, valid, expected: str) -> dict[str, float]:
     """``NAME=VALUE`` items of ``option`` with ``valid(NAME)`` and a finite ``VALUE > 0``, each name once;
     ``UsageError`` naming the item (``expected`` when its form or name is wrong)."""
-    out = {}
-    for item in items:
-        name, sep, text = item.partition("=")
-        if not sep or not valid(name):
-            raise UsageError(f"{option} {item!r}: {expected}")
-        if name in out:
-            raise UsageError(f"{option} {item!r}: {name} is scaled twice")
+    def key(name: str) -> str:
+        if not valid(name):
+            raise ValueError(expected)
+        return name
+
+    def value(name: str, text: str) -> float:
         try:
-            out[name] = positive(text)
+            return positive(text)
         except argparse.ArgumentTypeError as exc:
-            raise UsageError(f"{option} {item!r}: {exc}") from None
-    return out
+            raise ValueError(str(exc)) from None
+
+    with refused():
+        return parse_pairs(items, option, expected, value, key, "{name} is scaled twice")
 
 
 def _cmd_sweep(args) -> int:
@@ -334,7 +338,8 @@ def _cmd_sweep(args) -> int:
         print(f"  RMS tracking error: median {1e9 * statistics.median(ok):.4g} nm, max {1e9 * max(ok):.4g} nm")
     print(f"  results: {args.out}")
     if args.plot is not None:
-        plot_rows(rows, args.plot)
+        with after_written(args.out):
+            plot_rows(rows, args.plot)
         print(f"  plot: {args.plot}")
     return 0
 
@@ -358,7 +363,7 @@ def _cmd_simulate(args) -> int:
 
     from ..files.atomic import replacing
     from ..fmi.fmu import FmuFile
-    from ..loop.plots import plot_table
+    from ..files.plot import plot_table
     from ..files.table import write_table
     from ..fmi.simulate import run_system
     from ..fmi.ssp_reader import read_ssp
@@ -401,9 +406,10 @@ def _cmd_simulate(args) -> int:
             note = f"run stopped: {result.error}" if result.error else stopped
             write_table(data, args.out, note)
             if args.plot is not None and not interrupted.is_set():
-                plot_table(data, args.plot, f"{', '.join(files)}: {args.algorithm}, {result.steps} steps")
+                with after_written(args.out):
+                    plot_table(data, args.plot, f"{', '.join(files)}: {args.algorithm}, {result.steps} steps")
             if args.summary is not None:
-                with replacing(args.summary) as temporary:
+                with after_written(args.out), replacing(args.summary) as temporary:
                     temporary.write_text(json.dumps(result.summary.as_dict(), indent=2) + "\n")
     components = ", ".join(f"{n} = {f.model_identifier}" for n, f in files.items())
     print(f"simulate: {len(files)} component{'s' if len(files) > 1 else ''} ({components}), "
@@ -428,16 +434,19 @@ def _cmd_simulate(args) -> int:
 def _fmu_options(items: list[str]) -> dict[str, Path]:
     """``--fmu NAME=PATH`` values: instance name -> path, in the order given (the Gauss-Seidel order).
     A name has no ``.`` (``NAME.VAR`` names a variable) and is given once."""
-    out = {}
-    for item in items:
-        name, sep, path = item.partition("=")
-        if not sep or not name or not path or "." in name:
-            raise UsageError(f"--fmu {item!r}: expected NAME=PATH with a NAME without '.', "
-                             "e.g. plant=dist/BallScrewPlant.fmu")
-        if name in out:
-            raise UsageError(f"--fmu {item!r}: the instance {name!r} is given twice")
-        out[name] = Path(path)
-    return out
+    expected = "expected NAME=PATH with a NAME without '.', e.g. plant=dist/BallScrewPlant.fmu"
+
+    def key(name: str) -> str:
+        if "." in name:
+            raise ValueError(expected)
+        return name
+
+    def value(name: str, text: str) -> Path:
+        if not text:
+            raise ValueError(expected)
+        return Path(text)
+
+    return parse_pairs(items, "--fmu", expected, value, key, "the instance {name!r} is given twice")
 
 
 def _system(ssp, files: dict, connect: list[list[str]], items: list[str]) -> tuple[list, dict]:
@@ -452,26 +461,26 @@ def _system(ssp, files: dict, connect: list[list[str]], items: list[str]) -> tup
             raise UsageError(f"--connect {src} {dst}: {dst} is connected twice")
         given.add(dst)
         connections[dst] = (src, dst)
-    start_values = dict(ssp.start_values) if ssp else {}
-    set_here = set()
-    for item in items:
-        name, sep, text = item.partition("=")
+    expected = "expected NAME.VAR=VALUE, e.g. controller.Kc=1800"
+
+    def key(name: str) -> str:
         instance, dot, variable = name.partition(".")
-        if not sep or not dot or not instance or not variable:
-            raise UsageError(f"--set {item!r}: expected NAME.VAR=VALUE, e.g. controller.Kc=1800")
+        if not dot or not instance or not variable:
+            raise ValueError(expected)
         if instance not in files:
-            raise UsageError(f"--set {item!r}: no component {instance!r} (known: {', '.join(files)})")
-        if name in set_here:
-            raise UsageError(f"--set {item!r}: {name} is set twice")
-        set_here.add(name)
-        start_values[name] = _typed(files[instance].variable(variable), item, text)
+            raise ValueError(f"no component {instance!r} (known: {', '.join(files)})")
+        return name
+
+    def value(name: str, text: str):
+        instance, _, variable = name.partition(".")
+        return _typed(files[instance].variable(variable), text)
+
+    start_values = dict(ssp.start_values) if ssp else {}
+    start_values.update(parse_pairs(items, "--set", expected, value, key, "{name} is set twice"))
     return list(connections.values()), start_values
 
 
-_INTEGER_TEXT = re.compile(r"[+-]?[0-9]+")
-
-
-def _typed(var, item: str, text: str):
+def _typed(var, text: str):
     """The text of ``--set`` as a value of ``var``'s FMI type: Real a number, Integer an integer,
     Enumeration an integer (the item's value) or else the item's name, Boolean and String the text
     (the master checks every value against its type's limits: int32, true/false/1/0, the items)."""
@@ -479,10 +488,10 @@ def _typed(var, item: str, text: str):
         try:
             return float(text)
         except ValueError:
-            raise UsageError(f"--set {item!r}: {text!r} is not a number ({var.name} is Real)") from None
-    if var.type == "Integer" or var.type == "Enumeration" and _INTEGER_TEXT.fullmatch(text.strip()):
-        if not _INTEGER_TEXT.fullmatch(text.strip()):
-            raise UsageError(f"--set {item!r}: {text!r} is not an integer ({var.name} is Integer)")
+            raise ValueError(f"{shown(text)} is not a number ({var.name} is Real)") from None
+    if var.type == "Integer" or var.type == "Enumeration" and INTEGER.fullmatch(text.strip()):
+        if not INTEGER.fullmatch(text.strip()):
+            raise ValueError(f"{shown(text)} is not an integer ({var.name} is Integer)")
         return int(text)
     return text
 
@@ -644,3 +653,6 @@ def main(argv: list[str] | None = None) -> int:
     except (UsageError, FmuError, CosimError) as exc:  # the user's input was refused; anything else is a bug
         print(f"ballscrew: error: {exc}", file=sys.stderr)
         return 2
+    except WriteError as exc:  # the machine refused an output (full disk): neither bad input nor a bug
+        print(f"ballscrew: error: {exc}", file=sys.stderr)
+        return 1

@@ -66,7 +66,8 @@ def _refused_write(target: Path) -> Iterator[None]:
         raise WriteError(target, f"out of memory ({str(exc).splitlines()[0] if str(exc) else 'MemoryError'}); "
                                  f"{_kept(target)}") from exc
     except OSError as exc:
-        raise WriteError(target, f"{exc.strerror or exc} (errno {exc.errno}); {_kept(target)}") from exc
+        reason = f"{os.strerror(exc.errno)} (errno {exc.errno})" if exc.errno else str(exc).splitlines()[0]
+        raise WriteError(target, f"{reason}; {_kept(target)}") from exc
 
 
 def _kept(target: Path) -> str:

@@ -34,9 +34,12 @@ import pyarrow.csv as pcsv
 CHUNK_ROWS = 65536
 #: Most cells formatted at once: a block's text and its copies stay within :data:`WRITE_BYTES`.
 CHUNK_CELLS = 1 << 19
-#: [B] Bound of the working memory of :func:`write` beyond the table itself (about 64 B a cell in the
-#: kernels' intermediate arrays: text, offsets and the joined lines), what the memory rule adds for it.
-WRITE_BYTES = 128 * CHUNK_CELLS
+#: [B] Bound of the working memory of :func:`write` beyond the table itself, the address space
+#: counted (the cells' text, offsets and joined lines in the kernels' arrays; 139 MB measured at
+#: 2,001 columns under an address-space limit, where Arrow's allocator reserves no arena).
+WRITE_BYTES = 320 * CHUNK_CELLS
+#: The cells of a block when a write at :data:`CHUNK_CELLS` found no memory.
+LOW_MEMORY_CELLS = CHUNK_CELLS // 64
 _FLOAT_MARK = "[.en]"  # a '.', an exponent, 'inf' or 'nan': text Arrow gives a float that no integer has
 _FIELD_END = re.compile(r"[,\r\n]")
 
@@ -85,15 +88,15 @@ def header_line(names: Sequence[str]) -> str:
 
 
 def write(f: BinaryIO, names: Sequence[str], columns: Sequence[np.ndarray], note: str | None = None,
-          what: str = "table") -> None:
+          what: str = "table", cells: int | None = None) -> None:
     """Write the header, the rows of ``columns`` (equal lengths) and ``note`` as a final comment line
     (line ends in it become spaces, so that it stays one line) to the binary file ``f``; errors name
     ``what`` and the field. The rows go in blocks of :func:`chunk_rows` rows, each formatted and joined
     by Arrow kernels, so that the text held at once is bounded by :data:`CHUNK_CELLS` cells whatever
-    the number of columns (:data:`WRITE_BYTES`)."""
+    the number of columns (:data:`WRITE_BYTES`), or by ``cells`` if given."""
     f.write(header_line(names).encode())
     rows = len(columns[0]) if columns else 0
-    step = chunk_rows(len(columns))
+    step = chunk_rows(len(columns), CHUNK_CELLS if cells is None else cells)
     for start in range(0, rows, step):
         cells = [cell_text(c[start:start + step], f"{what}, field {name!r}") for name, c in zip(names, columns)]
         cells[-1] = pc.binary_join_element_wise(cells[-1], "\n", "")  # the line end on one column, not the line
@@ -104,10 +107,10 @@ def write(f: BinaryIO, names: Sequence[str], columns: Sequence[np.ndarray], note
         f.write(f"# {' '.join(note.splitlines())}\n".encode())
 
 
-def chunk_rows(columns: int) -> int:
-    """Rows formatted at once for ``columns`` columns: at most :data:`CHUNK_ROWS` and
-    :data:`CHUNK_CELLS` cells, at least one row."""
-    return max(1, min(CHUNK_ROWS, CHUNK_CELLS // max(columns, 1)))
+def chunk_rows(columns: int, cells: int) -> int:
+    """Rows formatted at once for ``columns`` columns: at most :data:`CHUNK_ROWS` and ``cells``
+    cells, at least one row."""
+    return max(1, min(CHUNK_ROWS, cells // max(columns, 1)))
 
 
 def _text_bytes(strings: pa.StringArray) -> memoryview:

@@ -38,27 +38,34 @@ _ARROW = {np.dtype("f8"): pa.float64(), np.dtype("i4"): pa.int32(), np.dtype("?"
 _NOTE, _UNIT = b"note", b"unit"
 
 
-def write_table(data: np.ndarray, path: Path, note: str | None = None, *,
+def write_table(data: np.ndarray | Mapping[str, np.ndarray], path: Path, note: str | None = None, *,
                 units: Mapping[str, str] | None = None, first: str | None = "time") -> None:
-    """Write the structured array ``data`` to ``path`` (``.csv`` or ``.parquet``), with ``note`` and
-    the ``units`` of some fields; ``ValueError`` (one line) for another suffix, a first field other
-    than ``first`` of ``float64`` (``None``: any), or a field dtype other than ``f8``, ``i4``, ``?`` and
-    ``O`` (of ``str``)."""
+    """Write ``data`` (a structured array, or columns by name) to ``path`` (``.csv`` or ``.parquet``),
+    with ``note`` and the ``units`` of some fields; ``ValueError`` (one line) for another suffix, a
+    first field other than ``first`` of ``float64`` (``None``: any), or a field dtype other than
+    ``f8``, ``i4``, ``?`` and ``O`` (of ``str``). A CSV whose text blocks find no memory is written
+    again in blocks of :data:`~.csv_text.LOW_MEMORY_CELLS` cells."""
     path = Path(path)
     what = f"table {str(path)!r}"
-    names = _check(data, path, first)
+    columns = {name: data[name] for name in data.dtype.names or ()} if isinstance(data, np.ndarray) else data
+    _check(columns, path, first)
     units = units or {}
-    columns = [data[name] for name in names]
+    names = list(columns)
     with replacing(path) as temporary:
         if path.suffix == ".csv":
             header = [f"{name} [{units[name]}]" if name in units else name for name in names]
             with open(temporary, "wb") as f:
-                csv_text.write(f, header, columns, note, what)
+                try:
+                    csv_text.write(f, header, list(columns.values()), note, what)
+                except MemoryError:
+                    f.seek(0)
+                    f.truncate()
+                    csv_text.write(f, header, list(columns.values()), note, what, csv_text.LOW_MEMORY_CELLS)
             return
         arrays = [csv_text.strings(c, f"{what}, field {n!r}") if c.dtype == object
-                  else pa.array(c, type=_ARROW[c.dtype]) for n, c in zip(names, columns)]
+                  else pa.array(c, type=_ARROW[c.dtype]) for n, c in columns.items()]
         fields = [pa.field(n, a.type, metadata={_UNIT: units[n].encode()} if n in units else None)
-                  for n, a in zip(names, arrays)]
+                  for n, a in zip(names, arrays, strict=True)]
         schema = pa.schema(fields, metadata=None if note is None else {_NOTE: note.encode()})
         pq.write_table(pa.Table.from_arrays(arrays, schema=schema), temporary)
 
@@ -95,17 +102,20 @@ def read_table_and_note(path: Path, max_bytes: int = MAX_BYTES, max_rows: int = 
     return out, cells.note
 
 
-def _check(data: np.ndarray, path: Path, first: str | None) -> list[str]:
-    names = list(data.dtype.names or ())
+def _check(columns: Mapping[str, np.ndarray], path: Path, first: str | None) -> None:
+    what = f"table {str(path)!r}"
     if path.suffix not in SUFFIXES:
-        raise ValueError(f"table {str(path)!r}: the extension must be {' or '.join(SUFFIXES)}")
-    if not names or first is not None and (names[0] != first or data.dtype[first] != np.float64):
-        raise ValueError(f"table {str(path)!r}: the first field must be {first!r} of float64 (got {data.dtype})")
-    for name in names:
-        if data.dtype[name] not in _ARROW:
-            raise ValueError(f"table {str(path)!r}: field {name!r} has dtype {data.dtype[name]} "
-                             "(float64, int32, bool or str objects)")
-    return names
+        raise ValueError(f"{what}: the extension must be {' or '.join(SUFFIXES)}")
+    names = list(columns)
+    if not names or first is not None and (names[0] != first or columns[first].dtype != np.float64):
+        got = ", ".join(f"{n}: {c.dtype}" for n, c in list(columns.items())[:3])
+        raise ValueError(f"{what}: the first field must be {first!r} of float64 (got {got or 'no field'})")
+    lengths = {len(c) for c in columns.values()}
+    if len(lengths) > 1:
+        raise ValueError(f"{what}: the columns have different lengths ({', '.join(map(str, sorted(lengths)))})")
+    for name, column in columns.items():
+        if column.dtype not in _ARROW:
+            raise ValueError(f"{what}: field {name!r} has dtype {column.dtype} (float64, int32, bool or str objects)")
 
 
 def _kind(first: str, quoted: bool) -> str:

@@ -4,15 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402  (the backend is chosen first)
-import numpy as np  # noqa: E402
-
-from ...model.system import SIGNAL  # noqa: E402
-
-from ..files.atomic import replacing  # noqa: E402
+from ...model.system import SIGNAL
+from ..files.plot import plt, save_png
 
 
 def plot_run(rows: np.ndarray, path: Path, title: str) -> None:
@@ -36,17 +31,6 @@ def plot_run(rows: np.ndarray, path: Path, title: str) -> None:
     save_png(fig, path)
 
 
-def save_png(fig, path: Path, dpi: int = 120) -> None:
-    """Write ``fig`` as a PNG at exactly ``path`` (matplotlib would append ``.png`` to a name without
-    an extension: ``--plot out`` wrote ``out.png`` and reported ``out``), whole or not at all, and close
-    it."""
-    try:
-        with replacing(path) as temporary:
-            fig.savefig(temporary, dpi=dpi, format="png")
-    finally:
-        plt.close(fig)
-
-
 def _shade_slip(ax, t: np.ndarray, sticking: np.ndarray) -> None:
     """Shade the intervals in slip (macrodynamics)."""
     slip = sticking < 0.5
@@ -58,31 +42,3 @@ def _shade_slip(ax, t: np.ndarray, sticking: np.ndarray) -> None:
     ends = [i for i in edges if slip[i]] + ([len(t) - 1] if slip[-1] else [])
     for k, (a, b) in enumerate(zip(starts, ends)):
         ax.axvspan(t[a], t[b], color="C1", alpha=0.15, lw=0, label="slip" if k == 0 else None)
-
-
-#: Most axes of :func:`plot_table` (a taller figure would exceed the 65,536-pixel limit of matplotlib's Agg).
-MAX_AXES = 20
-
-
-def plot_table(data: np.ndarray, path: Path, title: str) -> None:
-    """The numeric columns of a run's table (``time`` and ``inst.var`` fields) against time, one axis
-    each, at most :data:`MAX_AXES` (the first ones, the title says how many are left out); Integer,
-    Enumeration and Boolean columns as steps held from each point, String columns left out."""
-    names = [n for n in data.dtype.names[1:] if data.dtype[n] != object]
-    shown = names[:MAX_AXES]
-    fig, axes = plt.subplots(max(len(shown), 1), 1, sharex=True, squeeze=False,
-                             figsize=(8, 1.0 + 1.6 * max(len(shown), 1)))
-    t = data["time"]
-    for ax, name in zip(axes[:, 0], shown):
-        if data.dtype[name].kind == "f":
-            ax.plot(t, data[name], "C0", lw=1.0)
-        else:
-            ax.step(t, data[name].astype(float), "C1", where="post", lw=1.0)
-        ax.set_ylabel(name, rotation=0, ha="right", va="center")
-        ax.grid(True, alpha=0.3)
-    left_out = len(names) - len(shown)
-    axes[0, 0].set_title(title + (f" ({left_out} more columns not shown)" if left_out else "")
-                         + ("" if names else " (no numeric column recorded)"))
-    axes[-1, 0].set_xlabel("time [s]")
-    fig.tight_layout()
-    save_png(fig, path)

@@ -16,6 +16,7 @@ import numpy as np
 
 from ...model.system import COLUMNS, COMPONENTS, CONNECTIONS, CONTROLLER, PLANT, RECORD, SIGNALS, LoopSetup
 
+from ..files.csv_text import WRITE_BYTES
 from ..files.table import read_table, write_table
 from ..fmi.fmu import FmuFile
 from ..fmi.grid import Grid
@@ -96,9 +97,10 @@ def metrics(rows: np.ndarray) -> Metrics:
 BYTES_PER_ROW = 2 * 8 * (len(RECORD) + 1) + 8 * len(SIGNALS)
 def check_memory(rows: int, what: str, processes: int = 1) -> None:
     """Refuse (``ValueError``, one line) recording ``rows`` rows in each of ``processes`` processes when
-    that needs more than :data:`~.memory.MEMORY_SHARE` of the available memory (:mod:`.memory`), before
-    the FMUs are loaded."""
-    problem = refusal(rows, BYTES_PER_ROW, what, available_memory(), processes)
+    that needs more than :data:`~.memory.MEMORY_SHARE` of the memory available once the table writer's
+    working memory (:data:`~..files.csv_text.WRITE_BYTES`) is set aside (:mod:`.memory`), before the
+    FMUs are loaded."""
+    problem = refusal(rows, BYTES_PER_ROW, what, max(0, available_memory() - WRITE_BYTES), processes)
     if problem:
         raise ValueError(problem)
 
@@ -107,11 +109,8 @@ def write_csv(rows: np.ndarray, path: Path, note: str | None = None) -> None:
     """``rows`` (the table of :data:`SIGNALS`) as the run CSV of :func:`~..files.table.write_table`:
     a header ``name [unit]``, ``integer`` signals as integers, ``note`` (e.g. where a failed run stopped)
     a final comment line."""
-    columns = [rows[s.name].astype(np.int32) if s.integer else rows[s.name] for s in SIGNALS]
-    data = np.empty(len(rows), dtype=[(s.name, c.dtype) for s, c in zip(SIGNALS, columns, strict=True)])
-    for s, c in zip(SIGNALS, columns, strict=True):
-        data[s.name] = c
-    write_table(data, path, note or None, units=dict(COLUMNS))
+    columns = {s.name: rows[s.name].astype(np.int32) if s.integer else rows[s.name] for s in SIGNALS}
+    write_table(columns, path, note or None, units=dict(COLUMNS))
 
 
 def read_csv(path: Path) -> np.ndarray:

@@ -23,7 +23,7 @@ import numpy as np
 from ..fmi.controlled import Control, run_controlled
 from ..fmi.fmu import FmuFile
 from ..loop.controlled_loop import REFINE
-from ..loop.plots import plt, save_png
+from ..files.plot import plt, save_png
 from ..loop.scenario import Scenario, closed_loop
 
 STOP = 1.0  # [s]: slips at about 0.255, 0.439 and 0.574 s

@@ -38,6 +38,7 @@ from ...model.system import COMPONENTS, CONTROLLER, PLANT, SIGNAL
 
 from ..files import csv_text
 from ..files.table import MAX_BYTES, MAX_ROWS, read_table, write_table
+from ..files.values import shown, split_pair
 from ..fmi.fmu import FmuFile
 from ..fmi.master import CosimError
 from ..fmi.memory import MEMORY_SHARE, available_memory
@@ -52,10 +53,11 @@ class Range:
 
     @classmethod
     def parse(cls, text: str) -> "Range":
-        name, sep, span = text.partition("=")
-        low, sep2, high = span.partition(":")
-        if not sep or not sep2 or name not in PARAMETER_NAMES:
-            raise ValueError(f"--vary {text!r}: expected NAME=LOW:HIGH with NAME one of {', '.join(PARAMETER_NAMES)}")
+        expected = f"expected NAME=LOW:HIGH with NAME one of {', '.join(PARAMETER_NAMES)}"
+        name, span = split_pair(text, "--vary", expected)
+        low, sep, high = span.partition(":")
+        if not sep or name not in PARAMETER_NAMES:
+            raise ValueError(f"--vary {shown(text)}: {expected}")
         try:
             lo, hi = float(low), float(high)
         except ValueError:
@@ -454,7 +456,7 @@ def _check_cell(path: Path, i: int, column: str, value) -> None:
 
 def plot_rows(rows: list[dict], path: Path) -> None:
     """Distribution of the RMS tracking error [nm] per controller (failed samples counted in the title)."""
-    from ..loop.plots import plt, save_png
+    from ..files.plot import plt, save_png
 
     error = SIGNAL["error"]
     by_controller: dict[str, list[float]] = {}

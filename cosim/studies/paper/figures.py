@@ -15,7 +15,7 @@ def draw_figures(p: PresetResult, out: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ...loop.plots import save_png
+    from ...files.plot import save_png
 
     paths = []
     name = p.preset

@@ -192,10 +192,7 @@ def _hold() -> float:
 def _write_figure(path: Path, best: Screened, rows: dict, dual: dict) -> None:
     """Figures 4 (25 nm) and 5 (400 nm): PI, PI+FF, PI+AFF of the best reading (FMU runs) and of
     ``dual-mode`` (PI at Kc = 125 at both amplitudes)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from ...files.plot import plt, save_png
 
     fig, axes = plt.subplots(2, 2, figsize=(13, 8))
     columns = ((f"best reading: {best.reading.name}\nPI Kc = {best.kc_pi:.3g}", rows),
@@ -217,9 +214,7 @@ def _write_figure(path: Path, best: Screened, rows: dict, dual: dict) -> None:
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
-    with replacing(path) as tmp:
-        fig.savefig(tmp, dpi=100)
-    plt.close(fig)
+    save_png(fig, path, dpi=100)
 
 
 def command(args) -> int:
