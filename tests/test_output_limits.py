@@ -119,7 +119,8 @@ def _limited(limits: dict[str, int], args: list[str], env: dict) -> tuple[object
 
 
 def test_a_refused_write_is_one_line_exit_1_the_old_file_kept(fmu_dir, tmp_path, child_env):
-    fmus = ["--plant", str(fmu_dir / "BallScrewPlant.fmu"), "--controller-fmu", str(fmu_dir / "BallScrewController.fmu")]
+    fmus = ["--plant", str(fmu_dir / "BallScrewPlant.fmu"),
+            "--controller-fmu", str(fmu_dir / "BallScrewController.fmu")]
     run = ["run", "--stop-time", "0.05", *fmus]
     cases = [  # (limits by extension, the command, the file kept as it was, what the one line says)
         ({"csv": 1000}, [*run, "--out", "{}/r.csv"], "r.csv", "cannot write {}/r.csv: File too large (errno 27); "

@@ -31,8 +31,8 @@ def _tables(draw):
     names = ["time"] + [f"i{j}.{n}" for j, n in enumerate(draw(st.lists(
         st.sampled_from(["v", "x[1,2]", 'q"uote', "der(y)", "sp ace"]), min_size=len(kinds), max_size=len(kinds))))]
     rows = draw(st.integers(0, 6))
-    data = np.empty(rows, dtype=[(n, k) for n, k in zip(names, ["f8"] + kinds)])
-    for name, kind in zip(names, ["f8"] + kinds):
+    data = np.empty(rows, dtype=[(n, k) for n, k in zip(names, ["f8"] + kinds, strict=True)])
+    for name, kind in zip(names, ["f8"] + kinds, strict=True):
         data[name] = draw(st.lists(KINDS[kind], min_size=rows, max_size=rows)) if rows else []
     note = draw(st.one_of(st.none(), st.text(), st.just('stopped: "x", y\nz')))
     return data, note

@@ -1,1 +1,2 @@
-"""Result tables on disk (CSV and Parquet) and atomic writes; nothing of the project is imported here."""
+"""Files: tables on disk (CSV and Parquet), figures, atomic writes, output-path checks and the text of
+option values; nothing of the project is imported here."""

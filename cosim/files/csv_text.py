@@ -1,6 +1,6 @@
 """CSV text of typed columns, written and read without a Python loop per row (pyarrow's C++ kernels).
 
-The text of a cell by column type, what :mod:`.results` and :mod:`.scenario` write and read back exactly:
+The text of a cell by column type, what :mod:`.table` writes and reads back exactly:
 
 * ``float64``: the shortest text that reads back to the same double (Arrow's shortest round-trip
   formatting, the digits of ``repr``), marked as a float: ``1.0`` is ``1.0`` (Arrow alone writes ``1``),
@@ -21,9 +21,10 @@ from __future__ import annotations
 import csv
 import io
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO, Sequence
+from typing import BinaryIO
 
 import numpy as np
 import pyarrow as pa
@@ -62,7 +63,7 @@ def cell_text(values: np.ndarray, what: str) -> pa.Array:
         return pc.replace_with_mask(text, pa.array(mask), pc.binary_join_element_wise(text.take(plain), ".0", ""))
     if kind == np.int32 or kind == np.bool_:
         return pc.cast(pa.array(values), pa.string())
-    if kind == object:
+    if kind.kind == "O":
         return pc.binary_join_element_wise('"', pc.replace_substring(strings(values, what), '"', '""'), '"', "")
     raise ValueError(f"{what}: dtype {kind} cannot be written (float64, int32, bool or str objects)")
 
@@ -88,17 +89,18 @@ def header_line(names: Sequence[str]) -> str:
 
 
 def write(f: BinaryIO, names: Sequence[str], columns: Sequence[np.ndarray], note: str | None = None,
-          what: str = "table", cells: int | None = None) -> None:
+          what: str = "table", block_cells: int | None = None) -> None:
     """Write the header, the rows of ``columns`` (equal lengths) and ``note`` as a final comment line
     (line ends in it become spaces, so that it stays one line) to the binary file ``f``; errors name
     ``what`` and the field. The rows go in blocks of :func:`chunk_rows` rows, each formatted and joined
     by Arrow kernels, so that the text held at once is bounded by :data:`CHUNK_CELLS` cells whatever
-    the number of columns (:data:`WRITE_BYTES`), or by ``cells`` if given."""
+    the number of columns (:data:`WRITE_BYTES`), or by ``block_cells`` if given."""
     f.write(header_line(names).encode())
     rows = len(columns[0]) if columns else 0
-    step = chunk_rows(len(columns), CHUNK_CELLS if cells is None else cells)
+    step = chunk_rows(len(columns), CHUNK_CELLS if block_cells is None else block_cells)
     for start in range(0, rows, step):
-        cells = [cell_text(c[start:start + step], f"{what}, field {name!r}") for name, c in zip(names, columns)]
+        cells = [cell_text(c[start:start + step], f"{what}, field {name!r}")
+                 for name, c in zip(names, columns, strict=True)]
         cells[-1] = pc.binary_join_element_wise(cells[-1], "\n", "")  # the line end on one column, not the line
         lines = pc.binary_join_element_wise(*cells, ",") if len(cells) > 1 else cells[0]
         del cells
@@ -138,11 +140,11 @@ class Cells:
 def read(path: Path, max_bytes: int, max_rows: int, what: str, max_columns: int | None = None) -> Cells:
     """The cells of the CSV file ``path``: at most ``max_bytes`` bytes, ``max_rows`` rows and
     ``max_columns`` columns (``None``: any; else ``ValueError`` naming ``what``, the size and the
-    limit; the columns are counted from the header, before Arrow reads the rows: a one-row file of a
-    million columns took 5.8 GB in Arrow); UTF-8 (a byte-order mark is skipped); a header line,
-    records with as many cells (quoted cells may hold commas, quotes as ``""`` and line ends, a record
-    may be as long as the file) and optionally one final ``#`` comment line. Every malformed file is a
-    one-line ``ValueError``."""
+    limit; the columns are counted from the header, before Arrow reads the rows, whose memory grows
+    with the columns); UTF-8 (a byte-order mark is skipped); a header line, records with as many
+    cells (quoted cells may hold commas, quotes as ``""`` and line ends, a record may be as long as
+    the file; a record of another length is named by its number) and optionally one final ``#``
+    comment line. Every malformed file is a one-line ``ValueError``."""
     try:
         with open(path, "rb") as f:  # at most one byte more than allowed: a growing or endless file stops there
             data = f.read(max_bytes + 1)
@@ -173,10 +175,7 @@ def read(path: Path, max_bytes: int, max_rows: int, what: str, max_columns: int 
 
     try:
         table = pcsv.read_csv(io.BytesIO(body),
-                              # one block: Arrow's default of 1 MB refused a longer record (a row of
-                              # 1 MB, a quoted cell of 60 MB) with "straddling object straddles two block
-                              # boundaries"; one block of the whole text parses no slower (0.42 s
-                              # instead of 0.77 s for 100 MB of 3 columns on 2 cores)
+                              # one block: Arrow's blocks refuse a record longer than one block
                               read_options=pcsv.ReadOptions(column_names=generated, block_size=len(body)),
                               parse_options=pcsv.ParseOptions(newlines_in_values=True, invalid_row_handler=refuse),
                               convert_options=pcsv.ConvertOptions(

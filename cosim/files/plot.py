@@ -34,7 +34,7 @@ def plot_table(data: np.ndarray, path: Path, title: str) -> None:
     """The numeric columns of a table (``time`` first) against time, one axis each, at most
     :data:`MAX_AXES` (the first ones, the title says how many are left out); Integer, Enumeration and
     Boolean columns as steps held from each point, String columns left out."""
-    names = [n for n in (data.dtype.names or ())[1:] if data.dtype[n] != object]
+    names = [n for n in (data.dtype.names or ())[1:] if data.dtype[n].kind != "O"]
     shown = names[:MAX_AXES]
     fig, axes = plt.subplots(max(len(shown), 1), 1, sharex=True, squeeze=False,
                              figsize=(8, 1.0 + 1.6 * max(len(shown), 1)))

@@ -33,8 +33,8 @@ SUFFIXES = (".csv", ".parquet")
 #: Largest file :func:`read_table` reads [B], and most rows.
 MAX_BYTES = 1 << 30
 MAX_ROWS = 50_000_000
-_ARROW = {np.dtype("f8"): pa.float64(), np.dtype("i4"): pa.int32(), np.dtype("?"): pa.bool_(),
-          np.dtype("O"): pa.string()}
+_ARROW: dict[np.dtype, pa.DataType] = {np.dtype("f8"): pa.float64(), np.dtype("i4"): pa.int32(),
+                                        np.dtype("?"): pa.bool_(), np.dtype("O"): pa.string()}
 _NOTE, _UNIT = b"note", b"unit"
 
 
@@ -95,9 +95,9 @@ def read_table_and_note(path: Path, max_bytes: int = MAX_BYTES, max_rows: int = 
     if len(set(names)) < len(names):
         raise ValueError(f"{what}: a column name appears twice")
     kinds = (["f8"] * len(names) if cells.first_quoted is None else
-             [_kind(c[0].as_py(), quoted) for c, quoted in zip(cells.columns, cells.first_quoted)])
-    out = np.empty(cells.rows, dtype=[(name, kind) for name, kind in zip(names, kinds)])
-    for name, kind, text in zip(names, kinds, cells.columns):
+             [_kind(c[0].as_py(), quoted) for c, quoted in zip(cells.columns, cells.first_quoted, strict=True)])
+    out = np.empty(cells.rows, dtype=[(name, kind) for name, kind in zip(names, kinds, strict=True)])
+    for name, kind, text in zip(names, kinds, cells.columns, strict=True):
         out[name] = _parse(text, kind, f"{what}, column {name!r}")
     return out, cells.note
 
@@ -132,7 +132,8 @@ def _parse(text: pa.Array, kind: str, what: str) -> np.ndarray:
     if kind == "O":
         return np.array(text.to_pylist(), dtype=object)
     try:
-        return pc.cast(text, _ARROW[np.dtype(kind)]).to_numpy(zero_copy_only=False)
+        values: np.ndarray = pc.cast(text, _ARROW[np.dtype(kind)]).to_numpy(zero_copy_only=False)
+        return values
     except pa.ArrowException as exc:
         raise ValueError(f"{what}: a value is not of the type of its first row, {kind} "
                          f"({csv_text.first_line(exc)})") from None
@@ -153,8 +154,8 @@ def _read_parquet(path: Path, max_bytes: int, max_rows: int, what: str,
         table = file.read()
     except pa.ArrowException as exc:
         raise ValueError(f"{what}: not a readable parquet file ({csv_text.first_line(exc)})") from None
-    dtypes = {arrow: dtype for dtype, arrow in _ARROW.items()}
-    fields = []
+    dtypes: dict[pa.DataType, np.dtype] = {arrow: dtype for dtype, arrow in _ARROW.items()}
+    fields: list[tuple[str, np.dtype]] = []
     for field in table.schema:
         if field.type not in dtypes:
             raise ValueError(f"{what}: column {field.name!r} has type {field.type} (double, int32, bool or string)")
@@ -162,10 +163,10 @@ def _read_parquet(path: Path, max_bytes: int, max_rows: int, what: str,
     if not fields or first is not None and fields[0] != (first, np.dtype("f8")):
         raise ValueError(f"{what}: the first column must be {first!r} of type double")
     out = np.empty(table.num_rows, dtype=fields)
-    for (name, dtype), column in zip(fields, table.columns):
+    for (name, dtype), column in zip(fields, table.columns, strict=True):
         if column.null_count:
             raise ValueError(f"{what}: column {name!r} has missing values")
-        out[name] = (np.array(column.to_pylist(), dtype=object) if dtype == object
+        out[name] = (np.array(column.to_pylist(), dtype=object) if dtype.kind == "O"
                      else column.to_numpy())
     note = (table.schema.metadata or {}).get(_NOTE)
     return out, note.decode() if note is not None else None

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from matplotlib.axes import Axes
 
 from ...model.system import SIGNAL
 from ..files.plot import plt, save_png
@@ -31,7 +32,7 @@ def plot_run(rows: np.ndarray, path: Path, title: str) -> None:
     save_png(fig, path)
 
 
-def _shade_slip(ax, t: np.ndarray, sticking: np.ndarray) -> None:
+def _shade_slip(ax: Axes, t: np.ndarray, sticking: np.ndarray) -> None:
     """Shade the intervals in slip (macrodynamics)."""
     slip = sticking < 0.5
     if not slip.any():
@@ -40,5 +41,5 @@ def _shade_slip(ax, t: np.ndarray, sticking: np.ndarray) -> None:
     starts = [0] if slip[0] else []
     starts += [i + 1 for i in edges if slip[i + 1]]
     ends = [i for i in edges if slip[i]] + ([len(t) - 1] if slip[-1] else [])
-    for k, (a, b) in enumerate(zip(starts, ends)):
+    for k, (a, b) in enumerate(zip(starts, ends, strict=True)):
         ax.axvspan(t[a], t[b], color="C1", alpha=0.15, lw=0, label="slip" if k == 0 else None)

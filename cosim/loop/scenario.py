@@ -116,4 +116,4 @@ def write_csv(rows: np.ndarray, path: Path, note: str | None = None) -> None:
 def read_csv(path: Path) -> np.ndarray:
     """The run CSV :func:`write_csv` wrote, every column ``float64``."""
     data = read_table(path, units=True)
-    return data.astype([(name, "f8") for name in data.dtype.names])
+    return data.astype([(name, "f8") for name in data.dtype.names or ()])

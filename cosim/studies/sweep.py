@@ -415,7 +415,7 @@ def read_rows(path: Path) -> list[dict]:
         cells = csv_text.read(path, MAX_BYTES, MAX_ROWS, what)
         present = cells.names
         text = [c.to_pylist() for c in cells.columns]
-        for i, column in enumerate(text):
+        for column in text:
             longest = max(range(len(column)), key=lambda j: len(column[j]), default=None)
             if longest is not None and len(column[longest]) > MAX_CELL:
                 raise ValueError(f"{what}: row {longest + 1}: not CSV (field larger than field limit ({MAX_CELL}))")
