@@ -19,7 +19,7 @@ class WriteError(OSError):
 
     def __init__(self, path: Path, reason: str) -> None:
         super().__init__(f"cannot write {path}: {reason}")
-        self.filename = str(path)
+        self.filename, self.reason = str(path), reason
 
     def __str__(self) -> str:
         return str(self.args[0])
@@ -81,5 +81,4 @@ def after_written(path: Path) -> Iterator[None]:
     try:
         yield
     except WriteError as exc:
-        raise WriteError(Path(exc.filename), f"{str(exc).split(': ', 1)[1]} (the results were written to "
-                                             f"{path})") from exc
+        raise WriteError(Path(exc.filename), f"{exc.reason} (the results were written to {path})") from exc
