@@ -16,8 +16,8 @@ import numpy as np
 
 from ...model.system import COLUMNS, COMPONENTS, CONNECTIONS, CONTROLLER, PLANT, RECORD, SIGNALS, LoopSetup
 
-from ..files import csv_text
-from ..files.atomic import replacing
+from ..files.csv_text import WRITE_BYTES
+from ..files.table import read_table, write_table
 from ..fmi.fmu import FmuFile
 from ..fmi.grid import Grid
 from ..fmi.master import Algorithm, Component, Master, Result
@@ -97,28 +97,23 @@ def metrics(rows: np.ndarray) -> Metrics:
 BYTES_PER_ROW = 2 * 8 * (len(RECORD) + 1) + 8 * len(SIGNALS)
 def check_memory(rows: int, what: str, processes: int = 1) -> None:
     """Refuse (``ValueError``, one line) recording ``rows`` rows in each of ``processes`` processes when
-    that needs more than :data:`~.memory.MEMORY_SHARE` of the available memory (:mod:`.memory`), before
-    the FMUs are loaded."""
-    problem = refusal(rows, BYTES_PER_ROW, what, available_memory(), processes)
+    that needs more than :data:`~.memory.MEMORY_SHARE` of the memory available once the table writer's
+    working memory (:data:`~..files.csv_text.WRITE_BYTES`) is set aside (:mod:`.memory`), before the
+    FMUs are loaded."""
+    problem = refusal(rows, BYTES_PER_ROW, what, max(0, available_memory() - WRITE_BYTES), processes)
     if problem:
         raise ValueError(problem)
 
 
 def write_csv(rows: np.ndarray, path: Path, note: str | None = None) -> None:
-    """CSV with a header line ``name [unit]``, the values as :mod:`.csv_text` writes them (floats as
-    the shortest text that reads back exactly, ``integer`` signals as integers; vectorized, about 2.5x
-    faster than the ``np.savetxt`` with ``%.17g`` it replaces, same values); ``note`` (e.g. where a
-    failed run stopped) ends the file as a comment line. Written whole or not at all
-    (:func:`~.atomic.replacing`)."""
-    columns = [rows[s.name].astype(np.int32) if s.integer else rows[s.name] for s in SIGNALS]
-    with replacing(path) as temporary, open(temporary, "wb") as f:
-        csv_text.write(f, [f"{name} [{unit}]" for name, unit in COLUMNS], columns, note or None)
+    """``rows`` (the table of :data:`SIGNALS`) as the run CSV of :func:`~..files.table.write_table`:
+    a header ``name [unit]``, ``integer`` signals as integers, ``note`` (e.g. where a failed run stopped)
+    a final comment line."""
+    columns = {s.name: rows[s.name].astype(np.int32) if s.integer else rows[s.name] for s in SIGNALS}
+    write_table(columns, path, note or None, units=dict(COLUMNS))
 
 
 def read_csv(path: Path) -> np.ndarray:
-    with open(path) as f:
-        names = [h.split(" [")[0] for h in f.readline().strip().split(",")]
-    data = np.loadtxt(path, delimiter=",", skiprows=1, comments="#", ndmin=2)
-    return np.rec.fromarrays(data.T, names=names) if data.size else np.zeros(0, dtype=[(n, "f8") for n in names])
-
-
+    """The run CSV :func:`write_csv` wrote, every column ``float64``."""
+    data = read_table(path, units=True)
+    return data.astype([(name, "f8") for name in data.dtype.names or ()])
