@@ -227,20 +227,28 @@ def write_manifest(stage: Path, out_dir: Path, version: str, entries: dict[str, 
 
 
 def build_all(out_dir: Path, names: list[str] | None = None) -> list[Path]:
-    """Build the named FMUs (default: both, and then the SSP system of both) into ``out_dir``, with
-    ``manifest.json``: all in a stage first, then each moved onto its target, the manifest last."""
+    """Build the named FMUs (default: both, the SSP system of both, and the native FMUs and their SSP in
+    ``out_dir/native/``, :mod:`.native_build`) into ``out_dir``, with ``manifest.json``: all in a stage
+    first, then each moved onto its target, the manifest last."""
     version = project_version()
     out_dir = Path(out_dir)
     with staged(out_dir) as stage:
         built = {name: _build(FMUS[name], stage, version) for name in (names or list(FMUS))}
         staged_files = [path for path, _ in built.values()]
+        entries = {name: entry for name, (_, entry) in built.items()}
+        names_out = [path.name for path in staged_files]
         if not names:
+            from .native_build import FOLDER, build_native
             from .ssp import write_ssp
 
-            staged_files.append(write_ssp(stage, *staged_files))
-        manifest = write_manifest(stage, out_dir, version, {name: entry for name, (_, entry) in built.items()})
-        published = publish(stage, out_dir, [path.name for path in (*staged_files, manifest)])
-    return published[:-1]  # the FMUs and the SSP, not the manifest
+            names_out.append(write_ssp(stage, *staged_files).name)
+            native_files, native_entries = build_native(stage, version)
+            entries.update(native_entries)
+            names_out.extend(path.as_posix() for path in native_files)
+            (out_dir / FOLDER).mkdir(exist_ok=True)
+        manifest = write_manifest(stage, out_dir, version, entries)
+        published = publish(stage, out_dir, [*names_out, manifest.name])
+    return published[:-1]  # the FMUs and the SSPs, not the manifest
 
 
 def main(argv: list[str] | None = None) -> int:
