@@ -21,8 +21,8 @@ import os
 import subprocess
 import tempfile
 import uuid
-import zipfile
 import xml.etree.ElementTree as ET
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 

@@ -14,10 +14,10 @@ import tempfile
 import pytest
 
 import tests.properties  # noqa: F401  (loads the hypothesis profile before the test modules)
-from tests.conformance.fixtures import conformance_fmus  # noqa: F401  (the session fixture: the C test FMUs)
-
 from ballscrew_cosim.cosim.fmi.fmu import FmuFile
 from ballscrew_cosim.fmu_build.build import build_all
+from tests.conformance.fixtures import conformance_fmus  # noqa: F401  (the session fixture: the C test FMUs)
+from tests.fmi_helpers import FMU_FILES
 
 
 @pytest.hookimpl(tryfirst=True)  # before pytest's own pytest_configure reads --basetemp
@@ -70,3 +70,40 @@ def plant_file(plant_fmu):
 @pytest.fixture(scope="session")
 def controller_file(controller_fmu):
     yield from _shared_file(controller_fmu)
+
+
+# -- the native FMUs (issue 20), built by the same build into dist/native/ ------------------------------
+@pytest.fixture(scope="session")
+def native_plant_fmu(fmu_dir):
+    return fmu_dir / "native" / "BallScrewPlant.fmu"
+
+
+@pytest.fixture(scope="session")
+def native_controller_fmu(fmu_dir):
+    return fmu_dir / "native" / "BallScrewController.fmu"
+
+
+@pytest.fixture(scope="session")
+def native_plant_file(native_plant_fmu):
+    yield from _shared_file(native_plant_fmu)
+
+
+@pytest.fixture(scope="session")
+def native_controller_file(native_controller_fmu):
+    yield from _shared_file(native_controller_fmu)
+
+
+@pytest.fixture(params=list(FMU_FILES))
+def any_fmu(request):
+    """Each of the four FMUs (a test over every kind, parametrized rather than copied)."""
+    return request.getfixturevalue(FMU_FILES[request.param])
+
+
+@pytest.fixture(params=["plant", "native-plant"])
+def any_plant(request):
+    return request.getfixturevalue(FMU_FILES[request.param])
+
+
+@pytest.fixture(params=["controller", "native-controller"])
+def any_controller(request):
+    return request.getfixturevalue(FMU_FILES[request.param])

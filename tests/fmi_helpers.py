@@ -91,3 +91,20 @@ def assert_imports_only_stdlib_and_own_package(fmu_path) -> None:
             for root in roots:
                 assert root in sys.stdlib_module_names or root == "pythonfmu" or root.startswith("bscosim_"), (
                     f"{name} imports {root}")
+
+
+#: The session fixtures of the FMU files by kind: the pythonfmu FMUs and the native ones (tests/conftest.py).
+FMU_FILES = {"plant": "plant_file", "controller": "controller_file", "native-plant": "native_plant_file",
+             "native-controller": "native_controller_file"}
+
+
+def is_native(fmu_file) -> bool:
+    """Whether ``fmu_file`` is one of the native FMUs (``fmu_build/native_build.py``) or a pythonfmu one."""
+    return "native_build" in (fmu_file.model_description.generationTool or "")
+
+
+def call_refusal(fmu_file) -> str:
+    """The status of a refused call (an invalid parameter at exitInitializationMode, a call out of
+    order, a refused value or state): fmi2Error, as FMI 2.0 means it, from a native FMU; fmi2Fatal from
+    a pythonfmu one, which turns every exception into fatal (issue 20 item 9)."""
+    return "error" if is_native(fmu_file) else "fatal"

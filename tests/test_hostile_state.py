@@ -14,7 +14,7 @@ from fmpy.fmi1 import FMICallException
 
 from ballscrew_cosim.fmu_build.slaves import state_format
 from ballscrew_cosim.model.params import PRESETS
-from tests.fmi_helpers import initialized, refused, run_child
+from tests.fmi_helpers import FMU_FILES, call_refusal, initialized, refused, run_child
 
 HOSTILE_BLOBS = {  # name: (blob, what the refusal names)
     "deep list of the issue": (b"[" * 100_000, "100000 bytes, more than the limit of 65536 bytes"),
@@ -23,15 +23,17 @@ HOSTILE_BLOBS = {  # name: (blob, what the refusal names)
     "deep in a valid object": (b'{"a": ' + b"[" * 9 + b"]" * 9 + b"}", "nested 10 deep"),
     "long integer": (b'{"a": ' + b"9" * 5000 + b"}", "a number of 5000 characters"),
     "long float": (b'{"a": 0.' + b"1" * 5000 + b"}", "a number of 5002 characters"),
-    "oversized": (b" " * (state_format.MAX_BYTES + 1) + b"{}", f"more than the limit of {state_format.MAX_BYTES} bytes"),
+    "oversized": (b" " * (state_format.MAX_BYTES + 1) + b"{}",
+                  f"more than the limit of {state_format.MAX_BYTES} bytes"),
     "not utf-8": (b"\xff\xfe{}", "UnicodeDecodeError"),
     "not an object": (b"[1, 2, 3]", "a JSON list, not an object"),
 }
 
 
-@pytest.fixture(params=["plant", "controller"])
-def fmu(request, plant_file, controller_file):
-    return {"plant": plant_file, "controller": controller_file}[request.param]
+@pytest.fixture
+def fmu(any_fmu):
+    """Each FMU, the pythonfmu and the native ones (the same matrix for both kinds, issue 20 item 3)."""
+    return any_fmu
 
 
 def _state(inst) -> bytes:
@@ -198,14 +200,14 @@ def test_refused_controller_state_leaves_the_instance_untouched(controller_file,
     _end(inst)
 
 
-def test_state_with_an_invalid_pending_tunable_restores_as_fmi2set_would(plant_file):
+def test_state_with_an_invalid_pending_tunable_restores_as_fmi2set_would(any_plant):
     """A tunable set to an invalid value between steps is a real state (fmi2SetReal defers the check):
     it restores, and the next step discards the value as it would have."""
-    inst = initialized(plant_file, "pending")
+    inst = initialized(any_plant, "pending")
     inst.slave.doStep(0.0, 1e-3)
     inst.slave.setReal([inst.vr("B")], [-1.0])
     blob = _state(inst)
-    other = initialized(plant_file, "pending_b")
+    other = initialized(any_plant, "pending_b")
     _restore(other, blob)
     for i in (inst, other):
         refused(i.slave.doStep, 1e-3, 1e-3, status="discard")
@@ -245,17 +247,17 @@ _RATE = "stick-mode rate (B+Br)/J + sqrt(Kr*(1+A)/J) = {} is out of range (must 
     ("B", 1e300, _RATE.format("4e+303")), ("Kr", 1e300, _RATE.format("6.48074069840786e+151")),
     ("B", 2e5, None),  # rate 8.0e8 1/s: accepted, just below the limit
 ])
-def test_extreme_parameters_never_give_non_finite_outputs_with_ok(plant_file, name, value, refusal):
+def test_extreme_parameters_never_give_non_finite_outputs_with_ok(any_plant, name, value, refusal):
     """Either the parameter limits refuse the value at initialization (fmi2Fatal with the limit's exact
     message, the rate of the other parameters at Table 1), or every step is OK with finite outputs or
     discarded: never NaN with fmi2OK."""
-    inst = plant_file.instantiate("extreme")
+    inst = any_plant.instantiate("extreme")
     s = inst.slave
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
     s.setReal([inst.vr(name)], [value])
     if refusal is not None:
-        refused(s.exitInitializationMode, status="fatal")
+        refused(s.exitInitializationMode, status=call_refusal(any_plant))
         assert inst.last_message() == refusal, inst.last_message()
         inst.free()
         return
@@ -279,11 +281,11 @@ def _assert_steps_finite_or_discarded(inst):
 
 
 @pytest.mark.parametrize("name,value", [("B", 1e300), ("Br", 1e300), ("Kr", 1e300), ("A", 1e300)])
-def test_tunable_set_mid_run_to_an_extreme_value_is_discarded_and_the_old_one_kept(plant_file, name, value):
+def test_tunable_set_mid_run_to_an_extreme_value_is_discarded_and_the_old_one_kept(any_plant, name, value):
     """Mid-run ``B = 1e300`` gave omega = NaN with fmi2OK: now the step is discarded (by the
     parameter limits or by the non-finite guard), the value rejected, the state unchanged."""
     params = PRESETS["table1"].as_dict()
-    inst = initialized(plant_file, "midrun", **params)
+    inst = initialized(any_plant, "midrun", **params)
     inst.slave.setReal([inst.vr("torque")], [1.5 * PRESETS["table1"].breakaway_torque])
     inst.slave.doStep(0.0, 1e-3)
     before = _state(inst)
@@ -297,10 +299,10 @@ def test_tunable_set_mid_run_to_an_extreme_value_is_discarded_and_the_old_one_ke
     _end(inst)
 
 
-def test_tunables_of_a_step_with_non_finite_result_are_rejected(plant_file):
+def test_tunables_of_a_step_with_non_finite_result_are_rejected(any_plant):
     """Valid new tunables whose step overflows (a finite torque beyond the float range): the step is
     discarded, the values rejected and the previous ones kept, as for an invalid tunable."""
-    inst = initialized(plant_file, "tuned_overflow")
+    inst = initialized(any_plant, "tuned_overflow")
     inst.slave.doStep(0.0, 1e-3)
     inst.slave.setReal([inst.vr("torque")], [1.7e308])
     before = _state(inst)
@@ -316,8 +318,8 @@ def test_tunables_of_a_step_with_non_finite_result_are_rejected(plant_file):
     _end(inst)
 
 
-def test_controller_step_with_non_finite_state_discarded(controller_file):
-    inst = initialized(controller_file, "coverflow", gamma0=1e300, amplitude=400e-9)
+def test_controller_step_with_non_finite_state_discarded(any_controller):
+    inst = initialized(any_controller, "coverflow", gamma0=1e300, amplitude=400e-9)
     inst.slave.doStep(0.0, 1e-3)
     inst.slave.setReal([inst.vr("theta")], [-1e300])  # w0 += gamma0*theta_ref*h*e overflows
     before = _state(inst)
@@ -360,7 +362,7 @@ def test_life_cycle_calls_out_of_order_refused_while_stepping(fmu, call, needle)
     inst = initialized(fmu, "order")
     inst.slave.doStep(0.0, 1e-3)
     before = _state(inst)
-    refused(getattr(inst.slave, call), *((0.0,) if call == "setupExperiment" else ()), status="fatal")
+    refused(getattr(inst.slave, call), *((0.0,) if call == "setupExperiment" else ()), status=call_refusal(fmu))
     assert needle in inst.last_message(), inst.last_message()
     assert _state(inst) == before
     inst.slave.doStep(1e-3, 1e-3)
@@ -370,17 +372,18 @@ def test_life_cycle_calls_out_of_order_refused_while_stepping(fmu, call, needle)
 def test_life_cycle_calls_out_of_order_refused_before_stepping(fmu):
     inst = fmu.instantiate("order0")
     s = inst.slave
-    refused(s.exitInitializationMode, status="fatal")  # without enterInitializationMode
+    refused(s.exitInitializationMode, status=call_refusal(fmu))  # without enterInitializationMode
     assert "the FMU is instantiated" in inst.last_message()
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
     for call in (lambda: s.setupExperiment(startTime=5.0), s.enterInitializationMode):
-        refused(call, status="fatal")
+        refused(call, status=call_refusal(fmu))
         assert "the FMU is initialization" in inst.last_message()
     s.exitInitializationMode()
     s.doStep(0.0, 1e-3)  # the refused setupExperiment did not move the start time
     s.terminate()
-    refused(s.setReal, [inst.vr("Kc" if fmu.model_identifier != "BallScrewPlant" else "B")], [1.0], status="fatal")
+    refused(s.setReal, [inst.vr("Kc" if fmu.model_identifier != "BallScrewPlant" else "B")], [1.0],
+            status=call_refusal(fmu))
     assert "cannot be set: the FMU is terminated" in inst.last_message()
     inst.free()
 
@@ -403,16 +406,17 @@ def test_reset_starts_over(fmu):
         _end(i)
 
 
+@pytest.mark.parametrize("native", [False, True], ids=["pythonfmu", "native"])
 @pytest.mark.parametrize("which,name,kind", [("plant", "theta", "Real"), ("plant", "friction_torque", "Real"),
                                              ("plant", "sticking", "Boolean"), ("controller", "torque", "Real"),
                                              ("controller", "w2", "Real")])
-def test_setting_an_output_refused_naming_it(plant_file, controller_file, which, name, kind):
-    fmu = {"plant": plant_file, "controller": controller_file}[which]
+def test_setting_an_output_refused_naming_it(request, native, which, name, kind):
+    fmu = request.getfixturevalue(FMU_FILES[("native-" if native else "") + which])
     inst = initialized(fmu, "set_output")
     inst.slave.doStep(0.0, 1e-3)
     before = _state(inst)
     setter = getattr(inst.slave, f"set{kind}")
-    refused(setter, [inst.vr(name)], [True if kind == "Boolean" else 1.0], status="fatal")
+    refused(setter, [inst.vr(name)], [True if kind == "Boolean" else 1.0], status=call_refusal(fmu))
     assert inst.last_message() == f"value reference {inst.vr(name)} ({name}) cannot be set: its causality is output"
     assert _state(inst) == before
     inst.slave.doStep(1e-3, 1e-3)
@@ -420,11 +424,11 @@ def test_setting_an_output_refused_naming_it(plant_file, controller_file, which,
 
 
 # -- 13. a model constructor's arithmetic, and the owner of an in-process FMU state ------------------------
-def test_quintic_with_a_tiny_time_scale_runs_as_a_step_reference(controller_file):
+def test_quintic_with_a_tiny_time_scale_runs_as_a_step_reference(any_controller):
     """``ballscrew run --profile quintic --time-scale 1e-200`` was fmi2Fatal "ZeroDivisionError"
     (``/(T*T)`` with ``T*T`` underflowing to 0): now the move is over before the first communication
     point, so the reference is a step to the amplitude, and every step is OK with finite outputs."""
-    inst = initialized(controller_file, "tiny_time_scale", integers={"trajectory": 1}, time_scale=1e-200,
+    inst = initialized(any_controller, "tiny_time_scale", integers={"trajectory": 1}, time_scale=1e-200,
                        amplitude=400e-9)
     s = inst.slave
     for k in range(3):

@@ -15,11 +15,11 @@ from tests.fmi_helpers import initialized
 DUAL = PRESETS["dual-mode"]
 
 
-def test_200_instances_stay_independent(plant_file):
+def test_200_instances_stay_independent(any_plant):
     """200 live plant instances with different Kr and theta0, stepped in turn, each equal to its own
     stepper run (identical: same code, same arithmetic)."""
     scales = [0.5 + k / 200.0 for k in range(200)]
-    instances = [initialized(plant_file, f"many{k}", Kr=DUAL.Kr * s, theta0=DUAL.theta0 * s)
+    instances = [initialized(any_plant, f"many{k}", Kr=DUAL.Kr * s, theta0=DUAL.theta0 * s)
                  for k, s in enumerate(scales)]
     plants = [Plant(DUAL.scaled(Kr=s, theta0=s)) for s in scales]
     states = [PlantState() for _ in scales]
@@ -30,7 +30,7 @@ def test_200_instances_stay_independent(plant_file):
             inst.slave.setReal([inst.vr("torque")], [u * scales[j]])
             inst.slave.doStep(k * h, h)
             states[j] = plants[j].advance(states[j], u * scales[j], h)
-    for inst, state in zip(instances, states):
+    for inst, state in zip(instances, states, strict=True):
         assert inst.slave.getReal([inst.vr("theta"), inst.vr("p")]) == [state.theta, state.p]
         inst.slave.terminate()
         inst.free()

@@ -55,13 +55,15 @@ def _run(inst, outputs, input_name, signal, boolean_outputs=()) -> list:
     return rows
 
 
+@pytest.mark.parametrize("native", [False, True], ids=["pythonfmu", "native"])
 @pytest.mark.parametrize("case", [PLANT, CONTROLLER], ids=["plant", "controller"])
 @pytest.mark.parametrize("second_with_defaults", [False, True], ids=["same-parameters", "defaults"])
-def test_reset_instance_equals_a_fresh_one(request, case, second_with_defaults):
+def test_reset_instance_equals_a_fresh_one(request, case, second_with_defaults, native):
     name, outputs, input_name, signal, reals, integers, booleans = case
     booleans_out = ("sticking",) if name == "BallScrewPlant" else ()
     target = ({}, {}, {}) if second_with_defaults else (reals, integers, booleans)
-    fmu = request.getfixturevalue("plant_file" if name == "BallScrewPlant" else "controller_file")
+    fmu = request.getfixturevalue(("native_" if native else "") + ("plant_file" if name == "BallScrewPlant"
+                                                                   else "controller_file"))
     fresh = fmu.instantiate("fresh")
     initialize(fresh, *target)
     expected = _run(fresh, outputs, input_name, signal, booleans_out)
@@ -80,7 +82,7 @@ def test_reset_instance_equals_a_fresh_one(request, case, second_with_defaults):
     used.slave.terminate()
     used.free()
     assert len(got) == len(expected) == STEPS + 1
-    for k, (a, b) in enumerate(zip(got, expected)):
+    for k, (a, b) in enumerate(zip(got, expected, strict=True)):
         assert a == b, (k, a, b)
     if name == "BallScrewPlant" and not second_with_defaults:
         assert {row[-1] for row in expected} == {True, False}  # the run sticks and slips

@@ -9,7 +9,7 @@ from fmpy.fmi1 import FMICallException
 
 from ballscrew_cosim.model.params import PRESETS, PlantParams
 from ballscrew_cosim.model.plant import Plant, PlantState
-from tests.fmi_helpers import initialized, refused
+from tests.fmi_helpers import FMU_FILES, call_refusal, initialized, refused
 
 PLANT_LIMITS = {"J": "> 0", "theta0": "> 0", "lead": "> 0", "B": ">= 0", "Br": ">= 0", "Kr": ">= 0", "A": ">= 0"}
 CONTROLLER_LIMITS = {"Kc": ">= 0", "tau": "> 0", "gamma0": ">= 0", "gamma1": ">= 0", "gamma2": ">= 0",
@@ -27,24 +27,26 @@ def _cases(limits):
             yield name, 0.0, "is out of range (must be > 0)"
 
 
-@pytest.fixture(params=["plant", "controller"])
-def fmu(request, plant_file, controller_file):
-    return {"plant": plant_file, "controller": controller_file}[request.param]
+@pytest.fixture
+def fmu(any_fmu):
+    """Each FMU, the pythonfmu and the native ones (the same matrix for both kinds, issue 20 item 3)."""
+    return any_fmu
 
 
-PARAMETER_CASES = [("plant", *c) for c in _cases(PLANT_LIMITS)] + [("controller", *c) for c in _cases(CONTROLLER_LIMITS)]
+PARAMETER_CASES = [(kind, *c) for kind in ("plant", "native-plant") for c in _cases(PLANT_LIMITS)] + [
+    (kind, *c) for kind in ("controller", "native-controller") for c in _cases(CONTROLLER_LIMITS)]
 
 
 @pytest.mark.parametrize("which,name,value,needle", PARAMETER_CASES)
-def test_every_parameter_refused_at_initialization(plant_file, controller_file, which, name, value, needle):
-    fmu = {"plant": plant_file, "controller": controller_file}[which]
+def test_every_parameter_refused_at_initialization(request, which, name, value, needle):
+    fmu = request.getfixturevalue(FMU_FILES[which])
     inst = fmu.instantiate(f"m_{name}")
     s = inst.slave
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
     default = s.getReal([inst.vr(name)])[0]
     s.setReal([inst.vr(name)], [value])
-    refused(s.exitInitializationMode, status="fatal")
+    refused(s.exitInitializationMode, status=call_refusal(fmu))
     message = inst.last_message()
     assert message.startswith(f"{name} = {value!r} ") and needle in message, message
     s.setReal([inst.vr(name)], [default])
@@ -58,7 +60,7 @@ def test_unknown_value_reference_refused(fmu):
     inst = initialized(fmu, "unknown_vr")
     for call, args in ((inst.slave.setReal, ([4242], [1.0])), (inst.slave.getReal, ([4242],)),
                        (inst.slave.getBoolean, ([4242],)), (inst.slave.setInteger, ([4242], [1]))):
-        refused(call, *args, status="fatal")
+        refused(call, *args, status=call_refusal(fmu))
         assert "value reference 4242 is unknown" in inst.last_message()
     inst.slave.doStep(0.0, 1e-3)
     inst.slave.terminate()
@@ -68,7 +70,7 @@ def test_unknown_value_reference_refused(fmu):
 def test_fixed_parameter_after_initialization_refused(fmu):
     inst = initialized(fmu, "fixed_after")
     name = "J" if fmu.model_identifier == "BallScrewPlant" else "J_model"
-    refused(inst.slave.setReal, [inst.vr(name)], [1.0], status="fatal")
+    refused(inst.slave.setReal, [inst.vr(name)], [1.0], status=call_refusal(fmu))
     assert f"{name} is a fixed parameter and cannot be set after initialization" in inst.last_message()
     inst.slave.doStep(0.0, 1e-3)
     inst.slave.terminate()
@@ -121,7 +123,12 @@ def test_state_from_another_instance_refused(fmu):
     (b"\xff\xfe garbage", "not a valid serialized state"), (b"[1, 2, 3]", "not a valid serialized state"),
     (b'{"_model": "Other"}', "not a BallScrew"), (b'{"_model": "MODEL"}', "keys differ"),
 ])
-def test_corrupted_serialized_state_refused_instance_still_usable(fmu, blob, needle):
+def test_corrupted_serialized_state_refused_instance_still_usable(plant_file, controller_file, blob, needle):
+    for fmu in (plant_file, controller_file):  # the JSON states of pythonfmu (native: test_native_state.py)
+        _corrupted(fmu, blob, needle)
+
+
+def _corrupted(fmu, blob, needle):
     inst = initialized(fmu, "corrupt")
     inst.slave.doStep(0.0, 1e-3)
     before = inst.slave.serializeFMUstate(inst.slave.getFMUstate())
@@ -156,12 +163,12 @@ def test_tampered_state_values_refused(plant_file):
 
 
 @pytest.mark.parametrize("preset", ["table1", "dual-mode"])
-def test_a_1000_second_step_is_accurate(plant_file, preset):
+def test_a_1000_second_step_is_accurate(any_plant, preset):
     """One doStep of 1e3 s under a torque above breakaway equals the stepper's 1e3 s step, and that
     equals 1e5 steps of 1e-2 s to 1e-9 relative (the per-mode solution is exact for any step)."""
     params = PRESETS[preset]
     u = 1.5 * params.breakaway_torque
-    inst = initialized(plant_file, "long", **params.as_dict())
+    inst = initialized(any_plant, "long", **params.as_dict())
     inst.slave.setReal([inst.vr("torque")], [u])
     inst.slave.doStep(0.0, 1e3)
     theta = inst.slave.getReal([inst.vr("theta")])[0]
@@ -177,8 +184,8 @@ def test_a_1000_second_step_is_accurate(plant_file, preset):
 
 
 @pytest.mark.parametrize("name,value", [("torque", math.nan), ("torque", math.inf)])
-def test_plant_non_finite_input(plant_file, name, value):
-    inst = initialized(plant_file, "nonfinite")
+def test_plant_non_finite_input(any_plant, name, value):
+    inst = initialized(any_plant, "nonfinite")
     inst.slave.setReal([inst.vr(name)], [value])
     refused(inst.slave.doStep, 0.0, 1e-3, status="discard")
     assert f"input {name} = {value!r} is not finite" in inst.last_message()
@@ -189,8 +196,8 @@ def test_plant_non_finite_input(plant_file, name, value):
 
 
 @pytest.mark.parametrize("name", ["theta", "theta_ref_in", "dtheta_ref_in", "ddtheta_ref_in"])
-def test_controller_non_finite_inputs(controller_file, name):
-    inst = initialized(controller_file, "cnonfinite")
+def test_controller_non_finite_inputs(any_controller, name):
+    inst = initialized(any_controller, "cnonfinite")
     inst.slave.setReal([inst.vr(name)], [math.nan])
     refused(inst.slave.doStep, 0.0, 1e-3, status="discard")
     assert f"input {name} = nan is not finite" in inst.last_message()
@@ -200,8 +207,8 @@ def test_controller_non_finite_inputs(controller_file, name):
     inst.free()
 
 
-def test_defaults_are_table1(plant_file):
-    inst = initialized(plant_file, "defaults")
+def test_defaults_are_table1(any_plant):
+    inst = initialized(any_plant, "defaults")
     names = list(PlantParams().as_dict())
     assert inst.slave.getReal([inst.vr(n) for n in names]) == list(PlantParams().as_dict().values())
     inst.slave.terminate()

@@ -46,8 +46,10 @@ void log_message(Instance *inst, fmi2Status status, const char *category, const 
     inst->functions.logger(inst->functions.componentEnvironment, inst->name, status, category, "%s", message);
 }
 
+/* Log the refusal in inst->message and return status. The message is logged with status fmi2Error also
+ * when the call returns fmi2Discard (a refused step), as the pythonfmu slaves log it. */
 static fmi2Status refuse(Instance *inst, fmi2Status status) {
-    log_message(inst, status, "logStatusError", inst->message);
+    log_message(inst, status == fmi2Discard ? fmi2Error : status, "logStatusError", inst->message);
     return status;
 }
 
