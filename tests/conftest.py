@@ -107,3 +107,11 @@ def any_plant(request):
 @pytest.fixture(params=["controller", "native-controller"])
 def any_controller(request):
     return request.getfixturevalue(FMU_FILES[request.param])
+
+
+@pytest.fixture(scope="session")
+def native_core(tmp_path_factory):
+    """The C core of the native FMUs as a ctypes library (tests/native_core.py), built once."""
+    from tests.native_core import Core, build_core
+
+    return Core(build_core(tmp_path_factory.mktemp("native_core")))
