@@ -1,0 +1,201 @@
+"""The native FMUs as artifacts and in use (issue 20 items 2, 3, 4, 6): the modelDescription equals the
+pythonfmu FMU's field by field, the archive holds a binary that needs no Python and sources that
+compile with plain ``cc`` into a binary giving the same numbers, the manifest and the SSP list them,
+instances run from several threads, and the closed loop through the master equals the pythonfmu
+pair's for every controller, preset, amplitude and stepping mode.
+
+The behaviour call by call (refusals, statuses, messages, FMU states, reset, many instances) is the
+shared matrix of test_robustness, test_hostile_state, test_reset and test_instances, parametrized over
+both kinds; the serialized state format is test_native_state.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import shutil
+import subprocess
+import threading
+import xml.etree.ElementTree as ET
+import zipfile
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from ballscrew_cosim.cosim.fmi.fmu import FmuFile
+from ballscrew_cosim.cosim.fmi.ssp_schema import validate_ssp
+from ballscrew_cosim.cosim.loop.controlled_loop import run_controlled_loop
+from ballscrew_cosim.cosim.loop.scenario import Scenario, run_scenario
+from ballscrew_cosim.model.params import PRESETS
+from tests.fmi_helpers import initialized
+
+KINDS = ("plant", "controller")
+VARIABLE_FIELDS = ("name", "valueReference", "description", "causality", "variability", "initial", "type", "start",
+                   "unit", "displayUnit", "declaredType")
+
+
+@pytest.fixture(params=KINDS)
+def pair(request, fmu_dir):
+    """(pythonfmu FMU path, native FMU path) of one model."""
+    name = {"plant": "BallScrewPlant.fmu", "controller": "BallScrewController.fmu"}[request.param]
+    return fmu_dir / name, fmu_dir / "native" / name
+
+
+def _root(fmu) -> ET.Element:
+    with zipfile.ZipFile(fmu) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    ET.indent(root)  # the same layout for both writers
+    return root
+
+
+def test_model_description_is_the_pythonfmu_ones_field_by_field(pair):
+    """Names, value references, descriptions, causality, variability, types, start values, units,
+    display units, unit definitions, ModelStructure and DefaultExperiment: the same tables."""
+    python, native = (read_model_description(str(path)) for path in pair)
+    assert python.modelName == native.modelName
+    assert len(python.modelVariables) == len(native.modelVariables)
+    for a, b in zip(python.modelVariables, native.modelVariables, strict=True):
+        for name in VARIABLE_FIELDS:
+            assert getattr(a, name) == getattr(b, name), (a.name, name)
+    for kind in ("outputs", "initialUnknowns", "derivatives"):
+        assert [(u.variable.name, [d.name for d in u.dependencies or []]) for u in getattr(python, kind)] == \
+            [(u.variable.name, [d.name for d in u.dependencies or []]) for u in getattr(native, kind)], kind
+    units, experiments = ({ET.tostring(_root(path).find(tag)) for path in pair} for tag in ("UnitDefinitions",
+                                                                                          "DefaultExperiment"))
+    assert len(units) == 1 and len(experiments) == 1
+    cs = native.coSimulation
+    assert cs.modelIdentifier == python.coSimulation.modelIdentifier
+    assert cs.canHandleVariableCommunicationStepSize and cs.canGetAndSetFMUstate and cs.canSerializeFMUstate
+    assert not cs.needsExecutionTool and not cs.canBeInstantiatedOnlyOncePerProcess
+
+
+def test_archive_binary_needs_no_python_and_sources_are_listed(pair, tmp_path):
+    """``binaries/linux64/<id>.so`` whose dynamic section needs libc and libm only (no libpython),
+    ``sources/`` holding exactly the ``<SourceFiles>`` of the modelDescription and of
+    ``buildDescription.xml`` (plus their headers); fmpy's validation finds no problem."""
+    native = pair[1]
+    md = read_model_description(str(native))
+    identifier = md.coSimulation.modelIdentifier
+    with zipfile.ZipFile(native) as z:
+        names = set(z.namelist())
+        binary = tmp_path / f"{identifier}.so"
+        binary.write_bytes(z.read(f"binaries/linux64/{identifier}.so"))
+        build = ET.fromstring(z.read("sources/buildDescription.xml"))
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    dynamic = subprocess.run(["readelf", "-d", str(binary)], capture_output=True, text=True, check=True).stdout
+    needed = sorted(line.split("[")[1].rstrip("]") for line in dynamic.splitlines() if "(NEEDED)" in line)
+    assert needed == ["libc.so.6", "libm.so.6"], needed
+    listed = [f.get("name") for f in root.findall("CoSimulation/SourceFiles/File")]
+    assert listed == [f.get("name") for f in build.findall("BuildConfiguration/SourceFileSet/SourceFile")]
+    sources = {n.removeprefix("sources/") for n in names if n.startswith("sources/")}
+    assert {n for n in sources if n.endswith(".c")} == set(listed)
+    assert {"fmi2Functions.h", "variables.h", "core.h", "framework.h", "buildDescription.xml"} <= sources
+    assert validate_fmu(str(native)) == []
+
+
+def test_manifest_lists_the_native_fmus_and_the_ssp_holds_them(fmu_dir):
+    """``manifest.json`` has an entry per native FMU with its GUID and the archive's sha256; the SSP
+    of the native pair is valid SSP 1.0 and holds exactly those archives."""
+    manifest = json.loads((fmu_dir / "manifest.json").read_text())
+    for key, name in (("native-plant", "BallScrewPlant"), ("native-controller", "BallScrewController")):
+        entry = manifest["fmus"][key]
+        path = fmu_dir / entry["file"]
+        assert entry["file"] == f"native/{name}.fmu" and entry["model_identifier"] == name
+        assert entry["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+        assert entry["guid"] == read_model_description(str(path)).guid
+        with zipfile.ZipFile(fmu_dir / "native" / "BallScrewSystem.ssp") as ssp:
+            assert ssp.read(f"resources/{name}.fmu") == path.read_bytes()
+    assert validate_ssp(fmu_dir / "native" / "BallScrewSystem.ssp") == []
+
+
+def _run_plant(fmu: FmuFile, steps: int = 3000) -> list[list[float]]:
+    P = PRESETS["dual-mode"]
+    inst = initialized(fmu, "numbers", Kr=P.Kr, theta0=P.theta0)
+    rows = []
+    for k in range(steps):
+        inst.slave.setReal([inst.vr("torque")], [2.0 * P.breakaway_torque * math.sin(2 * math.pi * 2.5 * k * 1e-3)])
+        inst.slave.doStep(k * 1e-3, 1e-3)
+        rows.append(inst.slave.getReal([inst.vr(n) for n in ("theta", "omega", "x", "friction_torque", "p")]))
+    inst.slave.terminate()
+    inst.free()
+    return rows
+
+
+def test_source_fmu_compiles_with_plain_cc_and_gives_the_same_numbers(native_plant_fmu, native_plant_file, tmp_path):
+    """What an importer on another platform does: unpack ``sources/``, compile every ``.c`` with plain
+    ``cc -shared -fPIC ... -lm`` (none of the build's flags), put the library in place of the binary,
+    load it and step it: the same numbers as the shipped binary, bit for bit (x86-64 has no fused
+    multiply-add in its baseline, so plain cc does not contract either)."""
+    sources = tmp_path / "sources"
+    with zipfile.ZipFile(native_plant_fmu) as z:
+        for name in z.namelist():
+            if name.startswith("sources/"):
+                z.extract(name, tmp_path)
+        entries = {info.filename: z.read(info) for info in z.infolist()}
+    c_files = sorted(p.name for p in sources.glob("*.c"))
+    library = tmp_path / "BallScrewPlant.so"
+    run = subprocess.run(["cc", "-shared", "-fPIC", "-o", str(library), *(str(sources / c) for c in c_files), "-lm"],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    rebuilt = tmp_path / "BallScrewPlant.fmu"
+    entries["binaries/linux64/BallScrewPlant.so"] = library.read_bytes()
+    with zipfile.ZipFile(rebuilt, "w") as z:
+        for name, data in entries.items():
+            z.writestr(name, data)
+    with FmuFile(rebuilt) as fmu:
+        assert _run_plant(fmu) == _run_plant(native_plant_file)
+    shutil.rmtree(sources)
+
+
+def test_instances_stepped_from_several_threads(native_plant_file):
+    """8 instances, each stepped in its own thread at once (ctypes releases the GIL in the FMU's calls):
+    each equals the same run alone, bit for bit (no shared state in the FMU)."""
+    alone = _run_plant(native_plant_file, 1000)
+    results: dict[int, list] = {}
+    errors: list[BaseException] = []
+
+    def work(k: int) -> None:
+        try:
+            results[k] = _run_plant(native_plant_file, 1000)
+        except BaseException as exc:  # noqa: BLE001  (reported by the test)
+            errors.append(exc)
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors, errors
+    assert all(results[k] == alone for k in range(8))
+
+
+LOOPS = [(controller, preset, amplitude) for controller in ("pi", "ff", "aff") for preset in ("table1", "dual-mode")
+         for amplitude in (25e-9, 400e-9)]
+LOOP_TOLERANCE = 1e-9  # x the amplitude: the target of issue 20 item 4
+
+
+@pytest.mark.parametrize("controlled", [False, True], ids=["fixed", "controlled"])
+@pytest.mark.parametrize("controller,preset,amplitude", LOOPS)
+def test_closed_loop_native_pair_equals_pythonfmu_pair(plant_file, controller_file, native_plant_file,
+                                                       native_controller_file, controller, preset, amplitude,
+                                                       controlled):
+    """The master's closed loop (1 s of the rise-return move, step 1 ms; controlled: 0.25 s, tolerance
+    1e-3 of the amplitude, with rollback through the FMU states) with the native pair and with the
+    pythonfmu pair: every recorded signal at every point within 1e-9 of its scale (the amplitude for the
+    positions; measured: identical, deviation 0)."""
+    scenario = Scenario(preset=preset, controller=controller, amplitude=amplitude,
+                        stop_time=0.25 if controlled else 1.0, step=1e-3)
+
+    def run(plant, ctrl):
+        if controlled:
+            return run_controlled_loop(scenario, plant, ctrl, 1e-3, {"plant.x": amplitude})[0]
+        return run_scenario(scenario, plant, ctrl)[0]
+
+    python, native = run(plant_file, controller_file), run(native_plant_file, native_controller_file)
+    assert len(python) == len(native) > 100
+    for name in python.dtype.names:
+        scale = amplitude if name in ("x", "x_ref", "error") else max(float(np.max(np.abs(python[name]))), 1e-300)
+        deviation = float(np.max(np.abs(python[name] - native[name])))
+        assert deviation <= LOOP_TOLERANCE * scale, (name, deviation, scale)
