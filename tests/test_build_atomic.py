@@ -10,9 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from ballscrew_cosim.fmu_build import build, ssp
+from ballscrew_cosim.fmu_build import build, native_build, ssp
 
-OUTPUTS = ("BallScrewPlant.fmu", "BallScrewController.fmu", "BallScrewSystem.ssp", "manifest.json")
+OUTPUTS = ("BallScrewPlant.fmu", "BallScrewController.fmu", "BallScrewSystem.ssp", "manifest.json",
+           "native/BallScrewPlant.fmu", "native/BallScrewController.fmu", "native/BallScrewSystem.ssp")
 
 
 @pytest.fixture
@@ -24,7 +25,8 @@ def umask():
 
 
 def _snapshot(folder: Path) -> dict[str, bytes]:
-    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+    """Every file under ``folder`` (the native FMUs are in ``native/``) by its relative path."""
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 def _guid(fmu: Path) -> str:
@@ -48,7 +50,8 @@ def test_outputs_get_the_umasks_normal_mode(tmp_path, umask, mask, mode):
     build.build_all(tmp_path)
     assert {name: oct(os.stat(tmp_path / name).st_mode & 0o777) for name in OUTPUTS} == \
         {name: oct(mode) for name in OUTPUTS}
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(OUTPUTS)  # no stage folder left
+    assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")) == sorted(
+        [*OUTPUTS, "native"])  # no stage folder left
 
 
 def test_outputs_are_replaced_not_rewritten_in_place(tmp_path):
@@ -73,9 +76,12 @@ def test_outputs_are_replaced_not_rewritten_in_place(tmp_path):
 
 
 def _different_sources(monkeypatch) -> None:
-    """Make the next build bundle one more file, so its fingerprints and GUIDs differ from the last."""
+    """Make the next build bundle one more file (and the native FMUs one more source), so its
+    fingerprints and GUIDs differ from the last."""
     bundle = build.bundle
     monkeypatch.setattr(build, "bundle", lambda spec, version: {**bundle(spec, version), "changed.txt": b"new"})
+    sources = native_build.NativeSpec.sources
+    monkeypatch.setattr(native_build.NativeSpec, "sources", lambda spec: {**sources(spec), "changed.txt": b"new"})
 
 
 def test_failed_build_of_the_second_fmu_leaves_dist_unchanged(tmp_path, monkeypatch):
@@ -122,4 +128,21 @@ def test_completed_rebuild_is_consistent(tmp_path, monkeypatch):
     build.build_all(tmp_path)
     new = json.loads((tmp_path / "manifest.json").read_text())
     assert all(new["fmus"][n]["guid"] != old["fmus"][n]["guid"] for n in old["fmus"])
+    _assert_consistent(tmp_path)
+
+
+def test_failed_native_compile_leaves_dist_unchanged(tmp_path, monkeypatch):
+    """A native FMU that does not compile (after both pythonfmu FMUs and their SSP are staged): the
+    compiler's ``BuildError`` and nothing of the build published."""
+    build.build_all(tmp_path)
+    before = _snapshot(tmp_path)
+    _different_sources(monkeypatch)
+
+    def failing(*args, **kwargs):
+        raise native_build.BuildError("cc exited 1: model.c:1: error")
+
+    monkeypatch.setattr(native_build, "compile_library", failing)
+    with pytest.raises(native_build.BuildError, match="cc exited 1"):
+        build.build_all(tmp_path)
+    assert _snapshot(tmp_path) == before
     _assert_consistent(tmp_path)
