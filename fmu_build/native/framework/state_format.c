@@ -19,7 +19,7 @@
 
 #include "state_format.h"
 
-#define STATE_MAGIC 0x42535354UL   /* "BSST" */
+#define STATE_MAGIC 0x54535342UL   /* the bytes "BSST" read as a little-endian u32 */
 
 struct FmuState {
     FmuState *next;
