@@ -228,9 +228,9 @@ def write_manifest(stage: Path, out_dir: Path, version: str, entries: dict[str, 
 
 
 def build_all(out_dir: Path, names: list[str] | None = None) -> list[Path]:
-    """Build the named FMUs (default: both, the SSP system of both, and the native FMUs and their SSP in
-    ``out_dir/native/``, :mod:`.native_build`) into ``out_dir``, with ``manifest.json``: all in a stage
-    first, then each moved onto its target, the manifest last."""
+    """Build the named FMUs (default: both, the SSP system of both, and the native FMUs, their SSP and
+    their own ``manifest.json`` in ``out_dir/native/``, :mod:`.native_build`) into ``out_dir``, with
+    ``manifest.json``: all in a stage first, then each moved onto its target, the manifest last."""
     version = project_version()
     out_dir = Path(out_dir)
     with staged(out_dir) as stage:
@@ -244,8 +244,8 @@ def build_all(out_dir: Path, names: list[str] | None = None) -> list[Path]:
 
             names_out.append(write_ssp(stage, *staged_files).name)
             native_files, native_entries = build_native(stage, version)
-            entries.update(native_entries)
-            names_out.extend(path.as_posix() for path in native_files)
+            native_manifest = write_manifest(stage / FOLDER, out_dir / FOLDER, version, native_entries)
+            names_out.extend(path.relative_to(stage).as_posix() for path in (*native_files, native_manifest))
             (out_dir / FOLDER).mkdir(exist_ok=True)
         manifest = write_manifest(stage, out_dir, version, entries)
         published = publish(stage, out_dir, [*names_out, manifest.name])

@@ -28,14 +28,14 @@ from pathlib import Path
 
 import fmpy
 
+from .slaves.slave import ModelSlave
 from .slaves.variables import Var
 
 NATIVE = Path(__file__).resolve().parent / "native"
 FOLDER = "native"  # the native FMUs' folder in the build's output
 PROJECT = "ballscrew-cosim"
 CC = os.environ.get("CC", "cc")
-CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-fno-fast-math", "-ffp-contract=off", "-fPIC",
-          "-fvisibility=default")
+CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-fno-fast-math", "-ffp-contract=off", "-fPIC")
 COMPILE_TIMEOUT = 300  # s
 ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
@@ -59,11 +59,12 @@ class NativeSpec:
     slave_module: str
     slave_class: str
 
-    def slave(self):
+    def slave(self) -> type[ModelSlave]:
         from importlib import import_module
 
         module = import_module(f"{__package__}.slaves.{self.slave_module}")
-        return getattr(module, self.slave_class)
+        slave: type[ModelSlave] = getattr(module, self.slave_class)
+        return slave
 
     def sources(self) -> dict[str, bytes]:
         """The hand-written C files of this FMU: archive name in ``sources/`` -> content."""
@@ -82,7 +83,7 @@ def fmi_headers() -> Path:
     return Path(fmpy.__file__).resolve().parent / "c-code"
 
 
-def _c_double(value) -> str:
+def _c_double(value: float | int | bool) -> str:
     return repr(float(value))
 
 
@@ -134,6 +135,8 @@ def model_description(spec: NativeSpec, guid: str, version: str, c_files: list[s
     root.set("generationTool", f"{PROJECT} {version} fmu_build.native_build")
     root.attrib.pop("generationDateAndTime", None)  # reproducible archives
     cs = root.find("CoSimulation")
+    if cs is None:
+        raise BuildError(f"{spec.slave_class}.to_xml() wrote no CoSimulation element")
     cs.attrib.update({"modelIdentifier": spec.model_identifier, "needsExecutionTool": "false",
                       "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
                       "canNotUseMemoryManagementFunctions": "false", "canBeInstantiatedOnlyOncePerProcess": "false"})
@@ -192,20 +195,20 @@ def build_native_fmu(spec: NativeSpec, out_dir: Path, version: str) -> tuple[Pat
             info.external_attr = 0o644 << 16
             info.compress_type = zipfile.ZIP_DEFLATED
             archive.writestr(info, members[name])
-    entry = {"file": f"{FOLDER}/{target.name}", "model_identifier": spec.model_identifier, "guid": guid,
+    entry = {"file": target.name, "model_identifier": spec.model_identifier, "guid": guid,
              "fingerprint": source_fingerprint, "sha256": hashlib.sha256(target.read_bytes()).hexdigest()}
     return target, entry
 
 
 def build_native(stage: Path, version: str) -> tuple[list[Path], dict[str, dict[str, str]]]:
-    """Both native FMUs and the SSP of the pair in ``stage/native/``; the staged files (relative to
-    ``stage``) and the manifest entries (``native-plant``, ``native-controller``)."""
+    """Both native FMUs and the SSP of the pair in ``stage/native/``; the staged files and the entries of
+    that folder's manifest (``plant``, ``controller``: the native folder is an FMU folder like ``dist/``,
+    which the runtime's manifest check reads unchanged)."""
     from .ssp import write_ssp
 
     folder = Path(stage) / FOLDER
     folder.mkdir(exist_ok=True)
     built = {name: build_native_fmu(spec, folder, version) for name, spec in NATIVE_FMUS.items()}
     ssp = write_ssp(folder, built["plant"][0], built["controller"][0])
-    paths = [path.relative_to(stage) for path in (built["plant"][0], built["controller"][0], ssp)]
-    return paths, {f"native-{name}": entry for name, (_, entry) in built.items()}
+    return [built["plant"][0], built["controller"][0], ssp], {name: entry for name, (_, entry) in built.items()}
 

@@ -13,7 +13,8 @@ import pytest
 from ballscrew_cosim.fmu_build import build, native_build, ssp
 
 OUTPUTS = ("BallScrewPlant.fmu", "BallScrewController.fmu", "BallScrewSystem.ssp", "manifest.json",
-           "native/BallScrewPlant.fmu", "native/BallScrewController.fmu", "native/BallScrewSystem.ssp")
+           "native/BallScrewPlant.fmu", "native/BallScrewController.fmu", "native/BallScrewSystem.ssp",
+           "native/manifest.json")
 
 
 @pytest.fixture
@@ -37,10 +38,11 @@ def _guid(fmu: Path) -> str:
 
 
 def _assert_consistent(dist: Path) -> None:
-    """Every FMU's GUID is its manifest entry's."""
-    manifest = json.loads((dist / "manifest.json").read_text())
-    for entry in manifest["fmus"].values():
-        assert _guid(dist / entry["file"]) == entry["guid"], entry
+    """Every FMU's GUID is its manifest entry's (in ``dist/`` and in ``dist/native/``)."""
+    for folder in (dist, dist / "native"):
+        manifest = json.loads((folder / "manifest.json").read_text())
+        for entry in manifest["fmus"].values():
+            assert _guid(folder / entry["file"]) == entry["guid"], entry
 
 
 @pytest.mark.parametrize("mask,mode", [(0o022, 0o644), (0o002, 0o664)], ids=["umask-022", "umask-002"])
@@ -124,10 +126,12 @@ def test_completed_rebuild_is_consistent(tmp_path, monkeypatch):
     and a manifest that names them."""
     build.build_all(tmp_path)
     old = json.loads((tmp_path / "manifest.json").read_text())
+    old_native = json.loads((tmp_path / "native" / "manifest.json").read_text())
     _different_sources(monkeypatch)
     build.build_all(tmp_path)
     new = json.loads((tmp_path / "manifest.json").read_text())
     assert all(new["fmus"][n]["guid"] != old["fmus"][n]["guid"] for n in old["fmus"])
+    assert json.loads((tmp_path / "native" / "manifest.json").read_text()) != old_native
     _assert_consistent(tmp_path)
 
 

@@ -27,9 +27,10 @@ from fmpy.validation import validate_fmu
 from ballscrew_cosim.cosim.fmi.fmu import FmuFile
 from ballscrew_cosim.cosim.fmi.ssp_schema import validate_ssp
 from ballscrew_cosim.cosim.loop.controlled_loop import run_controlled_loop
+from ballscrew_cosim.cosim.loop.manifest import MANIFEST, load_fmu
 from ballscrew_cosim.cosim.loop.scenario import Scenario, run_scenario
 from ballscrew_cosim.model.params import PRESETS
-from tests.fmi_helpers import initialized
+from tests.fmi_helpers import initialized, is_native
 
 KINDS = ("plant", "controller")
 VARIABLE_FIELDS = ("name", "valueReference", "description", "causality", "variability", "initial", "type", "start",
@@ -96,19 +97,22 @@ def test_archive_binary_needs_no_python_and_sources_are_listed(pair, tmp_path):
 
 
 def test_manifest_lists_the_native_fmus_and_the_ssp_holds_them(fmu_dir):
-    """``manifest.json`` has an entry per native FMU with its GUID and the archive's sha256; the SSP
-    of the native pair is valid SSP 1.0 and holds exactly those archives."""
-    manifest = json.loads((fmu_dir / "manifest.json").read_text())
-    for key, name in (("native-plant", "BallScrewPlant"), ("native-controller", "BallScrewController")):
-        entry = manifest["fmus"][key]
-        path = fmu_dir / entry["file"]
-        assert entry["file"] == f"native/{name}.fmu" and entry["model_identifier"] == name
+    """``native/manifest.json`` has an entry per native FMU with its GUID and the archive's sha256, which
+    the runtime's check (``load_fmu``) accepts as for the pythonfmu FMUs; the SSP of the native pair is
+    valid SSP 1.0 and holds exactly those archives."""
+    folder = fmu_dir / "native"
+    manifest = json.loads((folder / MANIFEST).read_text())
+    assert manifest["version"] == json.loads((fmu_dir / MANIFEST).read_text())["version"]
+    for which, name in (("plant", "BallScrewPlant"), ("controller", "BallScrewController")):
+        entry = manifest["fmus"][which]
+        path = folder / entry["file"]
+        assert entry["file"] == f"{name}.fmu" and entry["model_identifier"] == name
         assert entry["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
-        assert entry["guid"] == read_model_description(str(path)).guid
-        with zipfile.ZipFile(fmu_dir / "native" / "BallScrewSystem.ssp") as ssp:
+        with load_fmu(path, which) as fmu:
+            assert fmu.guid == entry["guid"] and is_native(fmu)
+        with zipfile.ZipFile(folder / "BallScrewSystem.ssp") as ssp:
             assert ssp.read(f"resources/{name}.fmu") == path.read_bytes()
-    assert validate_ssp(fmu_dir / "native" / "BallScrewSystem.ssp") == []
-
+    assert validate_ssp(folder / "BallScrewSystem.ssp") == []
 
 def _run_plant(fmu: FmuFile, steps: int = 3000) -> list[list[float]]:
     P = PRESETS["dual-mode"]
