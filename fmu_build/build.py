@@ -249,7 +249,7 @@ def build_all(out_dir: Path, names: list[str] | None = None) -> list[Path]:
             (out_dir / FOLDER).mkdir(exist_ok=True)
         manifest = write_manifest(stage, out_dir, version, entries)
         published = publish(stage, out_dir, [*names_out, manifest.name])
-    return published[:-1]  # the FMUs and the SSPs, not the manifest
+    return [path for path in published if path.name != MANIFEST]  # the FMUs and the SSPs, not the manifests
 
 
 def main(argv: list[str] | None = None) -> int:

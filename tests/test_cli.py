@@ -76,7 +76,11 @@ def test_build_command(tmp_path):
     run = ballscrew("build", "--out", str(tmp_path))
     assert run.returncode == 0, run.stderr
     assert {p.name for p in tmp_path.iterdir()} == {"BallScrewPlant.fmu", "BallScrewController.fmu", "BallScrewSystem.ssp",
-                                                  "manifest.json"}
+                                                  "manifest.json", "native"}
+    assert {p.name for p in (tmp_path / "native").iterdir()} == {"BallScrewPlant.fmu", "BallScrewController.fmu",
+                                                               "BallScrewSystem.ssp", "manifest.json"}
+    archives = sorted(str(p) for p in tmp_path.rglob("*") if p.suffix in (".fmu", ".ssp"))
+    assert sorted(run.stdout.split()) == archives  # the FMUs and the SSPs it built, not the manifests
 
 
 def _rewrite(src, dest, edit):
