@@ -75,8 +75,8 @@ def test_failed_run_writes_partial_csv_and_exits_1(fmu_dir, tmp_path):
 def test_build_command(tmp_path):
     run = ballscrew("build", "--out", str(tmp_path))
     assert run.returncode == 0, run.stderr
-    assert {p.name for p in tmp_path.iterdir()} == {"BallScrewPlant.fmu", "BallScrewController.fmu", "BallScrewSystem.ssp",
-                                                  "manifest.json", "native"}
+    assert {p.name for p in tmp_path.iterdir()} == {"BallScrewPlant.fmu", "BallScrewController.fmu",
+                                                  "BallScrewSystem.ssp", "manifest.json", "native"}
     assert {p.name for p in (tmp_path / "native").iterdir()} == {"BallScrewPlant.fmu", "BallScrewController.fmu",
                                                                "BallScrewSystem.ssp", "manifest.json"}
     archives = sorted(str(p) for p in tmp_path.rglob("*") if p.suffix in (".fmu", ".ssp"))
