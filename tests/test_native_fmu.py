@@ -30,6 +30,7 @@ from ballscrew_cosim.cosim.loop.controlled_loop import run_controlled_loop
 from ballscrew_cosim.cosim.loop.manifest import MANIFEST, load_fmu
 from ballscrew_cosim.cosim.loop.scenario import Scenario, run_scenario
 from ballscrew_cosim.model.params import PRESETS
+from ballscrew_cosim.model.plant import Plant, PlantState
 from tests.fmi_helpers import initialized, is_native
 
 KINDS = ("plant", "controller")
@@ -203,3 +204,53 @@ def test_closed_loop_native_pair_equals_pythonfmu_pair(plant_file, controller_fi
         scale = amplitude if name in ("x", "x_ref", "error") else max(float(np.max(np.abs(python[name]))), 1e-300)
         deviation = float(np.max(np.abs(python[name] - native[name])))
         assert deviation <= LOOP_TOLERANCE * scale, (name, deviation, scale)
+
+
+def test_c_host_runs_the_native_plant_with_no_python_in_its_environment(native_plant_fmu, tmp_path):
+    """The C host (cosim/studies/interop/fmi2_host.c) runs the native plant with an environment of
+    PATH only (no LD_PRELOAD of libpython, no PYTHONHOME): exit 0 and the angles of
+    ``model.plant.Plant``, bit for bit (17 significant digits read back exactly)."""
+    from fmpy import extract
+
+    from ballscrew_cosim.cosim.studies.interop.c_host import compiled_host
+
+    P, h = PRESETS["dual-mode"], 1e-3
+    torques = [2.0 * P.breakaway_torque * math.sin(2 * math.pi * 2.5 * k * h) for k in range(500)]
+    (tmp_path / "torque.txt").write_text("".join(f"{u!r}\n" for u in torques))
+    md = read_model_description(str(native_plant_fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    folder = extract(str(native_plant_fmu), unzipdir=str(tmp_path / "plant"))
+    with compiled_host() as exe:
+        run = subprocess.run([str(exe), "--fmu", folder, "--model", "BallScrewPlant", "--guid", md.guid, "--step",
+                              repr(h), "--torque", str(tmp_path / "torque.txt"), "--vr-torque", str(vr["torque"]),
+                              "--vr-theta", str(vr["theta"]), "--vr-x", str(vr["x"]), "--vr-sticking",
+                              str(vr["sticking"]), "--set", f"{vr['Kr']}={P.Kr!r}", "--set",
+                              f"{vr['theta0']}={P.theta0!r}"],
+                             env={"PATH": "/usr/bin:/bin"}, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    theta = [float(line.split(",")[1]) for line in run.stdout.strip().splitlines()[1:]]
+    plant, state, expected = Plant(P), PlantState(), []
+    for u in torques:
+        state = plant.advance(state, u, h)
+        expected.append(state.theta)
+    assert theta[-len(expected):] == expected
+
+
+@pytest.mark.parametrize("tiny", [1e-300, 1e-20, 5e-324])
+def test_steps_below_the_time_resolution_as_pythonfmu(any_plant, tiny):
+    """A step too short to move the time (t + h == t) is accepted by both kinds alike: the state
+    advances as the stepper's over ``h``, the FMU's time stays, and the next step starts there."""
+    P = PRESETS["dual-mode"]
+    u = 1.5 * P.breakaway_torque
+    inst = initialized(any_plant, "tiny", Kr=P.Kr, theta0=P.theta0)
+    inst.slave.setReal([inst.vr("torque")], [u])
+    plant, state = Plant(P), PlantState()
+    inst.slave.doStep(0.0, 1e-3)
+    state = plant.advance(state, u, 1e-3)
+    inst.slave.doStep(1e-3, tiny)
+    state = plant.advance(state, u, tiny)
+    inst.slave.doStep(1e-3, 1e-3)
+    state = plant.advance(state, u, 1e-3)
+    assert inst.slave.getReal([inst.vr(n) for n in ("theta", "omega", "p")]) == [state.theta, state.omega, state.p]
+    inst.slave.terminate()
+    inst.free()
