@@ -119,6 +119,11 @@ static void calls(void) {
     fmi2SetString(c, unknown, 3, strings);
     fmi2GetReal(c, NULL, 3, reals);
     fmi2SetReal(c, unknown, 3, NULL);
+    fmi2ValueReference first = 0;
+    fmi2GetReal(c, &first, 1, NULL);
+    fmi2GetInteger(c, &first, 1, NULL);
+    fmi2GetBoolean(c, &first, 1, NULL);
+    fmi2SetBoolean(c, &first, 1, NULL);
     fmi2SetInteger(c, NULL, 100000, NULL);
     fmi2ValueReference many[1000];
     fmi2Integer many_ints[1000];

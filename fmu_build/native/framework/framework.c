@@ -245,10 +245,10 @@ static int null_arguments(Instance *inst, const void *vr, const void *values, si
 }
 
 static fmi2Status get_values(Instance *inst, const fmi2ValueReference vr[], size_t nvr, VariableType type,
-                             double out[], size_t count, const char *function) {
+                             double out[], const char *function) {
     if (inst == NULL) return fmi2Error;
     if (null_arguments(inst, vr, out, nvr, function)) return refuse(inst, fmi2Error);
-    for (size_t i = 0; i < nvr && i < count; ++i) {
+    for (size_t i = 0; i < nvr; ++i) {
         const Variable *v = lookup(inst, vr[i], type);
         if (v == NULL) return refuse(inst, fmi2Error);
         out[i] = v->causality == CAUSALITY_OUTPUT ? model_output(inst, (int)vr[i]) : inst->d.values[vr[i]];
@@ -260,14 +260,14 @@ static fmi2Status get_values(Instance *inst, const fmi2ValueReference vr[], size
 #define CHUNK 64
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
-    return get_values(c, vr, nvr, TYPE_REAL, value, nvr, "fmi2GetReal");
+    return get_values(c, vr, nvr, TYPE_REAL, value, "fmi2GetReal");
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
     double buffer[CHUNK];
     for (size_t i = 0; i < nvr; i += CHUNK) {
         size_t n = nvr - i < CHUNK ? nvr - i : CHUNK;
-        fmi2Status status = get_values(c, vr ? vr + i : NULL, n, TYPE_INTEGER, buffer, n, "fmi2GetInteger");
+        fmi2Status status = get_values(c, vr ? vr + i : NULL, n, TYPE_INTEGER, value ? buffer : NULL, "fmi2GetInteger");
         if (status != fmi2OK) return status;
         for (size_t k = 0; k < n; ++k) value[i + k] = (fmi2Integer)buffer[k];
     }
@@ -278,7 +278,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     double buffer[CHUNK];
     for (size_t i = 0; i < nvr; i += CHUNK) {
         size_t n = nvr - i < CHUNK ? nvr - i : CHUNK;
-        fmi2Status status = get_values(c, vr ? vr + i : NULL, n, TYPE_BOOLEAN, buffer, n, "fmi2GetBoolean");
+        fmi2Status status = get_values(c, vr ? vr + i : NULL, n, TYPE_BOOLEAN, value ? buffer : NULL, "fmi2GetBoolean");
         if (status != fmi2OK) return status;
         for (size_t k = 0; k < n; ++k) value[i + k] = buffer[k] != 0.0 ? fmi2True : fmi2False;
     }
