@@ -12,7 +12,9 @@ Each archive holds ``binaries/linux64/<id>.so``, compiled by the system ``cc`` w
 reference) and linked against libm only, and ``sources/`` (every C file and header, the FMI 2.0 headers
 fmpy ships, the generated table and ``buildDescription.xml``): ``cc -shared -fPIC sources/*.c -lm``
 builds it on any platform. The archive is reproducible: sorted entries, fixed timestamps, a GUID derived
-from the sources.
+from the sources. The native folder is an FMU folder like ``dist/``: the two FMUs, the SSP of the pair
+and its own ``manifest.json`` (written by ``build.build_all``), which the runtime's manifest check
+reads unchanged.
 """
 from __future__ import annotations
 
@@ -28,13 +30,13 @@ from pathlib import Path
 
 import fmpy
 
+from .build import PROJECT
 from .slaves.slave import ModelSlave
 from .slaves.variables import Var
 
 NATIVE = Path(__file__).resolve().parent / "native"
 FOLDER = "native"  # the native FMUs' folder in the build's output
-PROJECT = "ballscrew-cosim"
-CC = os.environ.get("CC", "cc")
+CC = os.environ.get("CC", "cc")  # the system C compiler, or $CC
 CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-fno-fast-math", "-ffp-contract=off", "-fPIC")
 COMPILE_TIMEOUT = 300  # s
 ZIP_TIME = (1980, 1, 1, 0, 0, 0)
