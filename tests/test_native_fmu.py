@@ -31,7 +31,7 @@ from ballscrew_cosim.cosim.loop.manifest import MANIFEST, load_fmu
 from ballscrew_cosim.cosim.loop.scenario import Scenario, run_scenario
 from ballscrew_cosim.model.params import PRESETS
 from ballscrew_cosim.model.plant import Plant, PlantState
-from tests.fmi_helpers import initialized, is_native
+from tests.fmi_helpers import FMU_FILES, initialized, is_native, refused
 
 KINDS = ("plant", "controller")
 VARIABLE_FIELDS = ("name", "valueReference", "description", "causality", "variability", "initial", "type", "start",
@@ -254,3 +254,28 @@ def test_steps_below_the_time_resolution_as_pythonfmu(any_plant, tiny):
     assert inst.slave.getReal([inst.vr(n) for n in ("theta", "omega", "p")]) == [state.theta, state.omega, state.p]
     inst.slave.terminate()
     inst.free()
+
+
+@pytest.mark.parametrize("which,name,value", [("plant", "J", -1.0), ("plant", "theta0", math.nan),
+                                              ("controller", "tau", 0.0), ("controller", "Kr_model", math.inf)])
+def test_refused_parameter_is_fmi2error_from_native_and_fatal_from_pythonfmu(request, which, name, value):
+    """Issue 20 item 9: the same refusal at fmi2ExitInitializationMode, word for word, with the status
+    FMI 2.0 means (fmi2Error: the call failed, the instance is usable) from the native FMU and the
+    fmi2Fatal pythonfmu can only give; both then initialize with the value corrected."""
+    messages = []
+    for kind, status in ((which, "fatal"), (f"native-{which}", "error")):
+        fmu = request.getfixturevalue(FMU_FILES[kind])
+        inst = fmu.instantiate("item9")
+        s = inst.slave
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        default = s.getReal([inst.vr(name)])[0]
+        s.setReal([inst.vr(name)], [value])
+        refused(s.exitInitializationMode, status=status)
+        messages.append(inst.last_message())
+        s.setReal([inst.vr(name)], [default])
+        s.exitInitializationMode()
+        s.doStep(0.0, 1e-3)
+        s.terminate()
+        inst.free()
+    assert messages[0] == messages[1] and messages[0].startswith(f"{name} = {value!r} "), messages
