@@ -37,7 +37,10 @@ from .slaves.variables import Var
 NATIVE = Path(__file__).resolve().parent / "native"
 FOLDER = "native"  # the native FMUs' folder in the build's output
 CC = os.environ.get("CC", "cc")  # the system C compiler, or $CC
-CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-fno-fast-math", "-ffp-contract=off", "-fPIC")
+#: ``-fvisibility=hidden``: the binary exports the fmi2 functions only (FMI2_Export), so that two native FMUs
+#: in one process never bind each other's model functions (a host loading with RTLD_GLOBAL would).
+CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-fno-fast-math", "-ffp-contract=off", "-fPIC",
+          "-fvisibility=hidden")
 COMPILE_TIMEOUT = 300  # s
 ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
@@ -118,7 +121,7 @@ def build_description(spec: NativeSpec, c_files: list[str]) -> bytes:
     config = ET.SubElement(root, "BuildConfiguration", modelIdentifier=spec.model_identifier,
                            description="cc -std=c99 -shared -fPIC -ffp-contract=off *.c -lm")
     files = ET.SubElement(config, "SourceFileSet", language="C99", compiler="cc",
-                          compilerOptions="-std=c99 -O2 -fno-fast-math -ffp-contract=off")
+                          compilerOptions="-std=c99 -O2 -fno-fast-math -ffp-contract=off -fvisibility=hidden")
     for name in c_files:
         ET.SubElement(files, "SourceFile", name=name)
     ET.SubElement(files, "IncludeDirectory", name=".")

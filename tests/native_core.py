@@ -40,10 +40,11 @@ class CControllerState(ctypes.Structure):
 
 
 def build_core(out_dir: Path) -> Path:
-    """``out_dir/libballscrew_core.so`` from the core's sources, with the FMUs' compiler flags."""
+    """``out_dir/libballscrew_core.so`` from the core's sources, with the FMUs' compiler flags (and its
+    functions exported, which the FMUs hide)."""
     core = NATIVE / "core"
     target = Path(out_dir) / "libballscrew_core.so"
-    compile_library(core, target, list(CORE_SOURCES))
+    compile_library(core, target, list(CORE_SOURCES), extra=("-fvisibility=default",))  # the core's functions
     return target
 
 

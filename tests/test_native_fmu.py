@@ -74,7 +74,8 @@ def test_model_description_is_the_pythonfmu_ones_field_by_field(pair):
 
 
 def test_archive_binary_needs_no_python_and_sources_are_listed(pair, tmp_path):
-    """``binaries/linux64/<id>.so`` whose dynamic section needs libc and libm only (no libpython),
+    """``binaries/linux64/<id>.so`` whose dynamic section needs libc and libm only (no libpython) and
+    that exports the fmi2 functions only,
     ``sources/`` holding exactly the ``<SourceFiles>`` of the modelDescription and of
     ``buildDescription.xml`` (plus their headers); fmpy's validation finds no problem."""
     native = pair[1]
@@ -89,6 +90,9 @@ def test_archive_binary_needs_no_python_and_sources_are_listed(pair, tmp_path):
     dynamic = subprocess.run(["readelf", "-d", str(binary)], capture_output=True, text=True, check=True).stdout
     needed = sorted(line.split("[")[1].rstrip("]") for line in dynamic.splitlines() if "(NEEDED)" in line)
     assert needed == ["libc.so.6", "libm.so.6"], needed
+    symbols = subprocess.run(["nm", "-D", "--defined-only", str(binary)], capture_output=True, text=True,
+                             check=True).stdout.split()[2::3]
+    assert symbols and all(name.startswith("fmi2") for name in symbols), symbols  # nothing else to collide
     listed = [f.get("name") for f in root.findall("CoSimulation/SourceFiles/File")]
     assert listed == [f.get("name") for f in build.findall("BuildConfiguration/SourceFileSet/SourceFile")]
     sources = {n.removeprefix("sources/") for n in names if n.startswith("sources/")}
