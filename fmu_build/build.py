@@ -33,7 +33,7 @@ from pythonfmu.builder import FmuBuilder
 
 from .staging import publish, staged
 
-PACKAGE = Path(__file__).resolve().parent.parent  # ballscrew_cosim: the repository root, or site-packages/ballscrew_cosim
+PACKAGE = Path(__file__).resolve().parent.parent  # ballscrew_cosim: the repository root, or site-packages/...
 SLAVES = Path(__file__).resolve().parent / "slaves"
 MANIFEST = "manifest.json"
 PROJECT = "ballscrew-cosim"
@@ -112,7 +112,8 @@ def _relative_imports(path: Path) -> list[Path]:
         target = base.joinpath(*node.module.split(".")) if node.module else base
         module = _module_file(target)
         if node.module and module is None:
-            raise ValueError(f"{path}: 'from {'.' * node.level}{node.module} import ...' names no module of the package")
+            raise ValueError(f"{path}: 'from {'.' * node.level}{node.module} import ...' names no module of the "
+                             "package")
         if module is not None:
             found.append(module)
         # ``from . import name``: name may be a submodule
@@ -227,20 +228,28 @@ def write_manifest(stage: Path, out_dir: Path, version: str, entries: dict[str, 
 
 
 def build_all(out_dir: Path, names: list[str] | None = None) -> list[Path]:
-    """Build the named FMUs (default: both, and then the SSP system of both) into ``out_dir``, with
+    """Build the named FMUs (default: both, the SSP system of both, and the native FMUs, their SSP and
+    their own ``manifest.json`` in ``out_dir/native/``, :mod:`.native_build`) into ``out_dir``, with
     ``manifest.json``: all in a stage first, then each moved onto its target, the manifest last."""
     version = project_version()
     out_dir = Path(out_dir)
     with staged(out_dir) as stage:
         built = {name: _build(FMUS[name], stage, version) for name in (names or list(FMUS))}
         staged_files = [path for path, _ in built.values()]
+        entries = {name: entry for name, (_, entry) in built.items()}
+        names_out = [path.name for path in staged_files]
         if not names:
+            from .native_build import FOLDER, build_native
             from .ssp import write_ssp
 
-            staged_files.append(write_ssp(stage, *staged_files))
-        manifest = write_manifest(stage, out_dir, version, {name: entry for name, (_, entry) in built.items()})
-        published = publish(stage, out_dir, [path.name for path in (*staged_files, manifest)])
-    return published[:-1]  # the FMUs and the SSP, not the manifest
+            names_out.append(write_ssp(stage, *staged_files).name)
+            native_files, native_entries = build_native(stage, version)
+            native_manifest = write_manifest(stage / FOLDER, out_dir / FOLDER, version, native_entries)
+            names_out.extend(path.relative_to(stage).as_posix() for path in (*native_files, native_manifest))
+            (out_dir / FOLDER).mkdir(exist_ok=True)
+        manifest = write_manifest(stage, out_dir, version, entries)
+        published = publish(stage, out_dir, [*names_out, manifest.name])
+    return [path for path in published if path.name != MANIFEST]  # the FMUs and the SSPs, not the manifests
 
 
 def main(argv: list[str] | None = None) -> int:
