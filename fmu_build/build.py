@@ -31,6 +31,7 @@ from pathlib import Path
 
 from pythonfmu.builder import FmuBuilder
 
+from ..model.system import CONTROLLER, MODEL_NAMES, PLANT, SSP_NAME
 from .staging import publish, staged
 
 PACKAGE = Path(__file__).resolve().parent.parent  # ballscrew_cosim: the repository root, or site-packages/ballscrew_cosim
@@ -68,11 +69,13 @@ class FmuSpec:
 
 
 FMUS: dict[str, FmuSpec] = {
-    "plant": FmuSpec("BallScrewPlant", "plant", "BallScrewPlantSlave"),
-    "controller": FmuSpec("BallScrewController", "controller", "BallScrewControllerSlave"),
+    PLANT: FmuSpec(MODEL_NAMES[PLANT], "plant", "BallScrewPlantSlave"),
+    CONTROLLER: FmuSpec(MODEL_NAMES[CONTROLLER], "controller", "BallScrewControllerSlave"),
 }
 #: Built on demand by the benchmark only (not part of ``make fmu``).
 PASSTHROUGH = FmuSpec("Passthrough", "passthrough", "PassthroughSlave")
+#: Every FMU the build can make, by the name its command line takes.
+SPECS: dict[str, FmuSpec] = {**FMUS, "passthrough": PASSTHROUGH}
 
 
 def project_version() -> str:
@@ -227,12 +230,13 @@ def write_manifest(stage: Path, out_dir: Path, version: str, entries: dict[str, 
 
 
 def build_all(out_dir: Path, names: list[str] | None = None) -> list[Path]:
-    """Build the named FMUs (default: both, and then the SSP system of both) into ``out_dir``, with
-    ``manifest.json``: all in a stage first, then each moved onto its target, the manifest last."""
+    """Build the FMUs named by keys of :data:`SPECS` (default: both of the loop, and then the SSP
+    system of both) into ``out_dir``, with ``manifest.json``: all in a stage first, then each moved
+    onto its target, the manifest last."""
     version = project_version()
     out_dir = Path(out_dir)
     with staged(out_dir) as stage:
-        built = {name: _build(FMUS[name], stage, version) for name in (names or list(FMUS))}
+        built = {name: _build(SPECS[name], stage, version) for name in (names or list(FMUS))}
         staged_files = [path for path, _ in built.values()]
         if not names:
             from .ssp import write_ssp
@@ -244,10 +248,23 @@ def build_all(out_dir: Path, names: list[str] | None = None) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The build's command line (run by ``ballscrew build``, ``ssp`` and ``bench`` as a child process, so
+    that no co-simulation loads the build machinery): prints each path written, one a line."""
     parser = argparse.ArgumentParser(prog="python -m ballscrew_cosim.fmu_build", description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("dist"), help="output folder (default: ./dist)")
-    parser.add_argument("names", nargs="*", choices=[[], *FMUS], help="FMUs to build (default: all)")
+    parser.add_argument("--ssp-only", action="store_true",
+                        help=f"only write {SSP_NAME} from the FMUs already in --out (no FMU rebuilt)")
+    parser.add_argument("names", nargs="*", choices=[[], *SPECS],
+                        help="FMUs to build (default: plant and controller, then the SSP; passthrough: the "
+                             "benchmark's trivial FMU)")
     args = parser.parse_args(argv)
+    if args.ssp_only:
+        if args.names:
+            parser.error("--ssp-only builds no FMU: give no names")
+        from .ssp import build_ssp
+
+        print(build_ssp(args.out, *(args.out / f"{MODEL_NAMES[n]}.fmu" for n in (PLANT, CONTROLLER))))
+        return 0
     for path in build_all(args.out, args.names or None):
         print(path)
     return 0

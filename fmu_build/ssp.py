@@ -37,14 +37,12 @@ from pathlib import Path
 from xml.dom import minidom
 
 from ..model import checks
-from ..model.system import COMPONENTS as INSTANCES, CONNECTIONS, CONTROLLER, PLANT, LoopSetup
+from ..model.system import COMPONENTS as INSTANCES, CONNECTIONS, MODEL_NAMES, SSP_NAME, LoopSetup
 from .staging import publish, staged
 
-SSP_NAME = "BallScrewSystem.ssp"
 SYSTEM_NAME = "BallScrewSystem"
 DEFAULT_PRESET = "dual-mode"
 START_TIME, STOP_TIME, STEP = 0.0, 4.0, 1e-4
-MODEL_NAMES = {PLANT: "BallScrewPlant", CONTROLLER: "BallScrewController"}
 #: The system's components (instance name, model name of its FMU), in the description's order.
 COMPONENTS = tuple((name, MODEL_NAMES[name]) for name in INSTANCES)
 

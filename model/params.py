@@ -117,8 +117,19 @@ PRESETS: dict[str, PlantParams] = {
 
 
 def preset(name: str) -> PlantParams:
-    """Return the preset ``name``; ``ValueError`` naming the known ones (like every refused value: a
-    ``KeyError`` made callers that refuse input catch it too, and with it every internal one)."""
+    """The plant parameters of the preset ``name``.
+
+    Parameters
+    ----------
+    name
+        A key of :data:`PRESETS` (``table1``, ``dual-mode``).
+
+    Returns
+    -------
+    PlantParams
+        The preset; an unknown name is a ``ValueError`` naming the known ones (a refused value, never a
+        ``KeyError``, which stays an internal error).
+    """
     if name not in PRESETS:
         raise ValueError(f"preset {name!r} is unknown (known: {', '.join(PRESETS)})")
     return PRESETS[name]

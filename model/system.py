@@ -2,7 +2,8 @@
 
 * :data:`COMPONENTS` and :data:`CONNECTIONS`: the instances ``plant`` and ``controller`` and their
   wiring by variable name, ``controller.torque -> plant.torque`` (u of Eq. 6) and
-  ``plant.theta -> controller.theta`` (the measured angle);
+  ``plant.theta -> controller.theta`` (the measured angle); :data:`MODEL_NAMES` and :data:`SSP_NAME`:
+  the file names the build writes and the runtime reads (neither imports the other);
 * :data:`SIGNALS`: the signal table (column name, unit, FMU output it is read from, plot label and
   SI-to-display scale); it generates the outputs the master records (:data:`RECORD`), the CSV
   columns (:data:`COLUMNS`) and the plot labels;
@@ -31,6 +32,10 @@ CONNECTIONS: tuple[tuple[str, str], ...] = ((f"{CONTROLLER}.torque", f"{PLANT}.t
                                              (f"{PLANT}.theta", f"{CONTROLLER}.theta"))
 #: The master's own time axis in a recorded run (not an FMU output).
 TIME = "time"
+#: Model identifier of each instance's FMU; the build writes it as ``<model identifier>.fmu``.
+MODEL_NAMES: dict[str, str] = {PLANT: "BallScrewPlant", CONTROLLER: "BallScrewController"}
+#: The SSP 1.0 archive of the closed loop, written beside the FMUs.
+SSP_NAME = "BallScrewSystem.ssp"
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,9 @@ still an arrow). May import (besides its own folder):
 * ``cosim/fmi``: ``files`` and ``model`` (the general FMI master; nothing of the ball-screw loop);
 * ``cosim/loop``: ``fmi``, ``files``, ``model`` (the ball-screw closed loop on the master);
 * ``cosim/studies``: ``loop``, ``fmi``, ``files``, ``model``;
-* ``cosim/cli`` and ``cosim/__main__``: every ``cosim`` layer and ``model``.
+* ``cosim/cli`` and ``cosim/__main__``: every ``cosim`` layer and ``model``;
+* ``cosim`` (the package's ``__init__``, its public API): ``fmi``, ``files``, ``loop`` and ``model``
+  (never ``studies`` or ``cli``: ``import ballscrew_cosim.cosim`` loads no study and no parser).
 
 ``cosim`` and ``fmu_build`` never import each other (a co-simulation never loads the build machinery;
 ``ballscrew build`` runs the build as a child process), and a private ``_name`` is never imported from
@@ -41,7 +43,7 @@ ALLOWED = {
     "cosim.loop": {"cosim.fmi", "cosim.files", "model", "model.system"},
     "cosim.studies": {"cosim.loop", "cosim.fmi", "cosim.files", "model", "model.system"},
     "cosim.cli": {"cosim.studies", "cosim.loop", "cosim.fmi", "cosim.files", "cosim", "model", "model.system"},
-    "cosim": set(),  # the package's own __init__ (its public API is the cli layer's business, not a layer)
+    "cosim": {"cosim.fmi", "cosim.files", "cosim.loop", "model", "model.system"},  # the __init__: the public API
 }
 
 

@@ -113,10 +113,10 @@ def test_internal_error_keeps_its_traceback_and_exits_1(fmu_dir, tmp_path):
     (the command line used to turn every ValueError and KeyError into a one-line usage error)."""
     script = (
         "import sys\n"
-        "from ballscrew_cosim.cosim.cli import main as cli\nfrom ballscrew_cosim.cosim.loop import scenario\n"
+        "from ballscrew_cosim.cosim.cli import main as cli\nfrom ballscrew_cosim.cosim.loop import run as door\n"
         "def broken(*args, **kwargs):\n"
         "    raise ValueError('internal bug')\n"
-        "scenario.run_scenario = broken\n"
+        "door.run_scenario = broken\n"
         "sys.exit(cli.main(sys.argv[1:]))\n")
     run = subprocess.run([sys.executable, "-c", script, "run", "--stop-time", "0.01", "--out",
                           str(tmp_path / "x.csv"), *_fmus(fmu_dir)], capture_output=True, text=True, timeout=120)
@@ -124,14 +124,15 @@ def test_internal_error_keeps_its_traceback_and_exits_1(fmu_dir, tmp_path):
     assert "Traceback" in run.stderr and "ValueError: internal bug" in run.stderr, run.stderr
 
 
-@pytest.mark.parametrize("target", ["scenario.Scenario.plant_params", "cli._overrides"])
+@pytest.mark.parametrize("target", ["scenario.Scenario.plant_params", "cli_run.overrides"])
 def test_internal_key_error_keeps_its_traceback_and_exits_1(fmu_dir, tmp_path, target):
-    """A ``KeyError`` inside the checks of the user's input (``plant_params()``, ``_overrides``) is a
+    """A ``KeyError`` inside the checks of the user's input (``plant_params()``, ``overrides``) is a
     bug, not a refusal: ``refused`` turned it into a one-line usage error with exit status 2."""
     module, _, attribute = target.rpartition(".")
     script = (
         "import sys\n"
-        "from ballscrew_cosim.cosim.cli import main as cli\nfrom ballscrew_cosim.cosim.loop import scenario\n"
+        "from ballscrew_cosim.cosim.cli import main as cli, run as cli_run\n"
+        "from ballscrew_cosim.cosim.loop import scenario\n"
         "def broken(*args, **kwargs):\n"
         "    raise KeyError('internal bug')\n"
         f"setattr({module}, {attribute!r}, broken)\n"

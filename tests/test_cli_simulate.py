@@ -14,7 +14,8 @@ import sys
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim.cli.main import UsageError, _system
+from ballscrew_cosim.cosim.cli.simulate import start_values
+from ballscrew_cosim.cosim.fmi.system import System
 from ballscrew_cosim.cosim.files.table import read_table, read_table_and_note
 from ballscrew_cosim.cosim.loop.scenario import Scenario, read_csv
 from ballscrew_cosim.cosim.fmi.ssp_reader import read_ssp
@@ -186,21 +187,28 @@ def test_ssp_with_overrides(fmu_dir, tmp_path):
 
 def test_system_rules_with_an_ssp(plant_file, controller_file):
     """--connect to an input the SSP connects replaces that connection; others are added; --set
-    overrides the SSP's start value; the text becomes the variable's type."""
-    class Ssp:
-        connections = [("plant.theta", "controller.theta"), ("controller.torque", "plant.torque")]
-        start_values = {"plant.J": 1.0, "controller.Kc": 2.0}
-
+    overrides the SSP's start value; the text becomes the variable's type (:meth:`System.extended`, the
+    rule of ``ballscrew simulate`` on top of an SSP's system)."""
+    ssp = System({"plant": "p.fmu", "controller": "c.fmu"},
+                 (("plant.theta", "controller.theta"), ("controller.torque", "plant.torque")),
+                 {"plant.J": 1.0, "controller.Kc": 2.0}, 0.0, 4.0)
     files = {"plant": plant_file, "controller": controller_file}
-    connect = [["plant.x", "controller.theta"], ["plant.omega", "controller.dtheta_ref_in"]]
-    connections, values = _system(Ssp, files, connect, ["controller.Kc=3", "plant.B=0.5"])
-    assert connections == [("plant.x", "controller.theta"), ("controller.torque", "plant.torque"),
-                           ("plant.omega", "controller.dtheta_ref_in")]
-    assert values == {"plant.J": 1.0, "controller.Kc": 3.0, "plant.B": 0.5}
-    assert type(values["controller.Kc"]) is float
-    assert _system(None, files, [], []) == ([], {})
-    with pytest.raises(UsageError, match="is connected twice"):
-        _system(None, files, [["plant.x", "controller.theta"], ["plant.theta", "controller.theta"]], [])
+    connect = [("plant.x", "controller.theta"), ("plant.omega", "controller.dtheta_ref_in")]
+    system = ssp.extended(fmus={"plant": plant_file, "extra": "e.fmu"}, connections=connect,
+                          start_values=start_values(["controller.Kc=3", "plant.B=0.5"], files), stop_time=1.0)
+    assert system.connections == (("plant.x", "controller.theta"), ("controller.torque", "plant.torque"),
+                                  ("plant.omega", "controller.dtheta_ref_in"))
+    assert system.start_values == {"plant.J": 1.0, "controller.Kc": 3.0, "plant.B": 0.5}
+    assert type(system.start_values["controller.Kc"]) is float
+    assert system.fmus == {"plant": plant_file, "controller": "c.fmu", "extra": "e.fmu"}
+    assert list(system.fmus) == ["plant", "controller", "extra"]  # replaced in place, the new one after
+    assert (system.start_time, system.stop_time) == (0.0, 1.0)
+    assert system.arguments(step=1e-3, record=None) == {
+        "fmus": system.fmus, "connections": list(system.connections), "start_values": system.start_values,
+        "start_time": 0.0, "stop_time": 1.0, "step": 1e-3}
+    assert System().extended() == System()
+    with pytest.raises(ValueError, match="^plant.theta controller.theta: controller.theta is connected twice$"):
+        System().extended(connections=[("plant.x", "controller.theta"), ("plant.theta", "controller.theta")])
 
 
 def test_every_type_from_the_command_line(conformance_fmus, tmp_path):

@@ -21,8 +21,8 @@ import pytest
 import xmlschema
 
 from ballscrew_cosim.cosim.studies.interop import InteropError, c_host, fmpy_simulators, libcosim
-from ballscrew_cosim.cosim.studies.interop.artifacts import Artifacts
-from ballscrew_cosim.cosim.studies.interop.checks import CLOSED_LOOP_TOLERANCE, PLANT_TOLERANCE, START_STEPS
+from ballscrew_cosim.cosim.studies.interop.files_under_test import Artifacts
+from ballscrew_cosim.cosim.studies.interop.importer_checks import CLOSED_LOOP_TOLERANCE, PLANT_TOLERANCE, START_STEPS
 from ballscrew_cosim.cosim.studies.interop.reference import (PLANT_STEP, STEP, STEP_NS, closed_loop_deviation,
                                                      first_divergence, master_run, plant_reference,
                                                      relative_deviation, sine_torques)
@@ -326,9 +326,9 @@ def test_c_host_environment_comes_from_sysconfig():
     assert env["PYTHONPATH"].split(os.pathsep) == [sysconfig.get_path("stdlib"), sysconfig.get_config_var("DESTSHARED")]
 
 
-# -- python -m ballscrew_cosim.cosim.studies.interop ----------------------------------------------------------
+# -- ballscrew interop ------------------------------------------------------------------------------------------
 
-COMMAND = [sys.executable, "-m", "ballscrew_cosim.cosim.studies.interop"]
+COMMAND = [sys.executable, "-m", "ballscrew_cosim.cosim", "interop"]
 
 
 def _run_with_fresh_tmpdir(*options: str, timeout: float = 300) -> tuple[subprocess.CompletedProcess, list[str]]:
@@ -359,5 +359,5 @@ def test_interop_command_prints_the_table_and_passes(fmu_dir, dist):
 def test_interop_command_refuses_a_dist_without_the_fmus(tmp_path):
     run = subprocess.run([*COMMAND, "--dist", str(tmp_path)], capture_output=True, text=True, timeout=120)
     assert run.returncode == 2, run.stdout + run.stderr[-3000:]
-    assert run.stderr.strip() == (f"python -m ballscrew_cosim.cosim.studies.interop: {tmp_path / 'BallScrewPlant.fmu'} "
-                                  f"does not exist (python -m ballscrew_cosim.fmu_build --out {tmp_path})")
+    assert run.stderr.strip() == (f"ballscrew: error: {tmp_path / 'BallScrewPlant.fmu'} "
+                                  f"does not exist (ballscrew build --out {tmp_path})")

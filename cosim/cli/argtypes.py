@@ -7,12 +7,12 @@ from __future__ import annotations
 import argparse
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Callable
 
 from ...model import checks
 
-#: [nm] The smallest amplitude of a move: 1 pm, a hundredth of an atom's diameter. Below it the
-#: adaptation gains (``model.system.adaptation_gains``, proportional to 1/amplitude^2) overflowed:
-#: ``--amplitude-nm 1e-300`` ended in a ZeroDivisionError.
+#: [nm] The smallest amplitude of a move: 1 pm, a hundredth of an atom's diameter (the adaptation gains,
+#: ``model.system.adaptation_gains``, grow as 1/amplitude^2 and overflow below it).
 MIN_AMPLITUDE_NM = 1e-3
 
 
@@ -76,7 +76,7 @@ def natural(text: str) -> int:
 
 
 def output_path(text: str) -> Path:
-    """A path to write; not empty (``Path("")`` is the current folder: ``--out ''`` wrote there)."""
+    """A path to write; not empty (``Path("")`` would be the current folder)."""
     if not text:
         raise argparse.ArgumentTypeError(f"{text!r} is not a file or folder name")
     return Path(text)
@@ -85,3 +85,20 @@ def output_path(text: str) -> Path:
 def count(text: str) -> int:
     """An integer >= 1."""
     return _checked(text, checks.positive, "an integer >= 1", int)
+
+
+def positive_pairs(items: list[str], option: str, valid: Callable[[str], bool], expected: str) -> dict[str, float]:
+    """``NAME=VALUE`` items of ``option`` with ``valid(NAME)`` and a finite ``VALUE > 0``, each name once;
+    :class:`UsageError` naming the item (``expected`` when its form or name is wrong)."""
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not valid(name):
+            raise UsageError(f"{option} {item!r}: {expected}")
+        if name in out:
+            raise UsageError(f"{option} {item!r}: {name} is scaled twice")
+        try:
+            out[name] = positive(text)
+        except argparse.ArgumentTypeError as exc:
+            raise UsageError(f"{option} {item!r}: {exc}") from None
+    return out

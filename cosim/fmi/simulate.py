@@ -99,11 +99,24 @@ def run_system(fmus: Mapping[str, str | Path | FmuFile], connections: Iterable[t
                stop: Callable[[], bool] | None = None, tolerance: float | None = None,
                error_scales: Mapping[str, float] | None = None, min_step: float | None = None,
                max_step: float | None = None, refine: Mapping[str, float | None] | None = None) -> Result:
-    """:func:`simulate_system`, returning the master's :class:`~.master.Result` (the rows, the steps
-    taken, the error that ended the run or ``None``, the FMU that asked to stop or ``None``, the logs;
-    with ``tolerance`` the controlled mode's ``summary``, module docstring) instead of raising for a
-    failed step; ``stop()``, asked every few thousand steps, ends the run early with the rows so far
-    (:meth:`.master.Master.run`)."""
+    """Co-simulate like :func:`simulate_system`, and return the master's result instead of raising for
+    a failed step.
+
+    Parameters
+    ----------
+    fmus, connections, start_values, input, interpolation, start_time, stop_time, step, algorithm, record,
+    loop_iterations, loop_tolerance, integer_to_real, tolerance, error_scales, min_step, max_step, refine
+        As :func:`simulate_system`.
+    stop
+        Asked every few thousand steps; ``True`` ends the run early with the rows so far
+        (:meth:`.master.Master.run`).
+
+    Returns
+    -------
+    Result
+        The rows, the steps taken, the error that ended the run or ``None``, the FMU that asked to stop
+        or ``None``, the logs; with ``tolerance`` the controlled mode's ``summary`` (module docstring).
+    """
     from .inputs import InputTable
 
     if not isinstance(fmus, Mapping):
@@ -159,18 +172,41 @@ def simulate_system(fmus: Mapping[str, str | Path | FmuFile], connections: Itera
                     loop_tolerance: float = 1e-10, integer_to_real: bool = False, tolerance: float | None = None,
                     error_scales: Mapping[str, float] | None = None, min_step: float | None = None,
                     max_step: float | None = None, refine: Mapping[str, float | None] | None = None) -> np.ndarray:
-    """Co-simulate the FMUs ``fmus`` (instance name -> FMU file; the Gauss-Seidel order) joined by
-    ``connections`` (``("a.y", "b.u")``); the structured array of ``time`` and the recorded variables
-    (Real ``f8``, Integer and Enumeration ``i4``, Boolean ``?``, String ``O``).
+    """Co-simulate FMI 2.0 Co-Simulation FMUs joined by name.
 
-    ``start_values`` by ``instance.variable``; ``input`` a time table (a structured array or a CSV
-    file: ``time`` and ``instance.variable`` columns) with ``interpolation`` ``"linear"`` or ``"hold"``;
-    the experiment from the FMUs when not given (:func:`experiment`); ``algorithm`` ``"gauss-seidel"``
-    or ``"jacobi"``; ``record`` (default every output); ``loop_iterations``/``loop_tolerance`` for
-    algebraic loops; ``integer_to_real`` lets Integer outputs feed Real inputs; ``tolerance``,
-    ``error_scales``, ``min_step``, ``max_step``: the controlled mode (module docstring). An FMU that asks to stop
-    ends the rows at its last successful time. Bad arguments raise ``FmuError`` (one line, the value and
-    the limit); a failed FMI call or an unconverged loop ``CosimError``."""
+    Parameters
+    ----------
+    fmus
+        Instance name -> FMU file (a path or an :class:`~.fmu.FmuFile`); the order is the Gauss-Seidel
+        order.
+    connections
+        ``("a.y", "b.u")`` pairs: output ``y`` of ``a`` feeds input ``u`` of ``b``.
+    start_values
+        By ``instance.variable``.
+    input
+        A time table (a structured array or a CSV file: ``time`` and ``instance.variable`` columns),
+        with ``interpolation`` ``"linear"`` or ``"hold"``.
+    start_time, stop_time, step
+        [s]; when not given, from the FMUs (:func:`experiment`).
+    algorithm
+        ``"gauss-seidel"`` or ``"jacobi"``.
+    record
+        The variables to record (default: every output).
+    loop_iterations, loop_tolerance
+        For algebraic loops (0: refuse them).
+    integer_to_real
+        Let Integer outputs feed Real inputs.
+    tolerance, error_scales, min_step, max_step, refine
+        The accuracy-controlled mode (module docstring); without ``tolerance`` every step is ``step``.
+
+    Returns
+    -------
+    numpy.ndarray
+        The structured array of ``time`` and the recorded variables (Real ``f8``, Integer and
+        Enumeration ``i4``, Boolean ``?``, String ``O``). An FMU that asks to stop ends the rows at its
+        last successful time. Bad arguments raise ``FmuError`` (one line, the value and the limit); a
+        failed FMI call or an unconverged loop ``CosimError``.
+    """
     result = run_system(fmus, connections, start_values, input, interpolation, start_time, stop_time, step,
                         algorithm, record, loop_iterations, loop_tolerance, integer_to_real,
                         tolerance=tolerance, error_scales=error_scales, min_step=min_step, max_step=max_step,

@@ -52,6 +52,7 @@ from fmpy.ssp.ssd import ns as NS
 
 from .fmu import FmuError, check_archive, one_line
 from .ssp_schema import validate_ssp
+from .system import System
 
 DEFAULT_SSD = "SystemStructure.ssd"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
@@ -62,8 +63,22 @@ _INTEGER = re.compile(r"[+-]?[0-9]+")
 
 
 def read_ssp(path: str | Path, parameter_set: str | None = None) -> "SspSystem":
-    """The system of the SSP archive ``path`` with ``parameter_set`` (``None``: the default bindings);
-    close it (or use it as a context manager) when the run is done."""
+    """Read the SSP 1.0 archive ``path`` (module docstring: what is read and what is refused).
+
+    Parameters
+    ----------
+    path
+        The ``.ssp`` archive.
+    parameter_set
+        The name of the parameter sets to apply; ``None``: the bindings of ``SystemStructure.ssd``.
+
+    Returns
+    -------
+    SspSystem
+        Its components (extracted FMUs), connections, start values and experiment times; close it (or
+        use it as a context manager) when the run is done. ``FmuError`` (one line) for an archive it
+        refuses, ``ValueError`` for an unknown parameter set.
+    """
     return SspSystem(path, parameter_set)
 
 
@@ -308,13 +323,15 @@ class SspSystem:
                                       "(unit conversions are not supported)")
 
     # -- use ----------------------------------------------------------------------------------------
-    def arguments(self, **overrides) -> dict[str, object]:
+    def system(self) -> System:
+        """The archive's system: its components, connections, start values and experiment times."""
+        return System(dict(self.fmus), tuple(self.connections), dict(self.start_values), self.start_time,
+                      self.stop_time)
+
+    def arguments(self, **overrides: object) -> dict[str, object]:
         """The keyword arguments of :func:`.simulate.simulate_system` for this system, with
         ``overrides`` (e.g. ``step=1e-4``) added; an override of ``None`` keeps the SSP's value."""
-        args = {"fmus": dict(self.fmus), "connections": list(self.connections),
-                "start_values": dict(self.start_values), "start_time": self.start_time, "stop_time": self.stop_time}
-        args.update({key: value for key, value in overrides.items() if value is not None})
-        return args
+        return self.system().arguments(**overrides)
 
     def close(self) -> None:
         """Remove the extracted FMUs (once; later calls do nothing); call after the run."""

@@ -1,10 +1,9 @@
-"""The closed loop of ``ballscrew run`` in the accuracy-controlled mode, the metrics of a run with
-variable steps, and the numerical error of each metric.
+"""The closed loop with accuracy-controlled steps, the metrics of a run with variable steps, and the
+numerical error of the RMS tracking error.
 
-Modes: without a tolerance :func:`.scenario.run_scenario` steps by ``h`` (the fixed-rate mode: a
-digital controller sampled at ``1/h``, unchanged); with one, :func:`run_controlled_loop` runs the same
-loop (:mod:`..model.system`) through :func:`.simulate.run_system` in the controlled mode
-(:mod:`.controlled`), ``step`` the initial step, the rows at the accepted communication points.
+:func:`run_controlled_loop` runs the loop of :mod:`...model.system` through :func:`.simulate.run_system`
+in the controlled mode (:mod:`.controlled`): ``scenario.step`` the initial step, the rows at the
+accepted communication points, the step capped while the plant slips (:data:`REFINE`).
 
 Metrics of a controlled run (:func:`weighted_metrics`) are time-weighted (trapezoid rule over the rows):
 the accepted points are dense where the steps are short (the slip phases), and the plain mean over the
@@ -14,17 +13,16 @@ by the half weight of the two end points.
 Numerical error of the RMS tracking error without a rerun (:func:`rms_error_bound`): the reference
 ``x_ref`` is a function of time only, so the tracking error ``e = x_ref - x`` deviates from its converged
 value ``e*`` exactly as ``x`` does, and by Minkowski's inequality ``|RMS(e) - RMS(e*)| <= RMS(e - e*) =
-RMS(x - x*)``, which the master estimates: ``error_estimate["plant.x"]`` times its scale (the
-companion's Richardson estimate, within a factor 3 of the true deviation where measured: 0.97x-1.32x on
-the 400 nm case, 0.55x-2.8x over all the settings measured, see :mod:`.controlled`: an estimate of the
-bound, not a bound). The maximum error, the time in stick and the switches have no such bound (a
-breakaway shifted in time moves them by a jump): ``--check-convergence`` reruns finer (:func:`refined`)
-and gives each metric's change.
+RMS(x - x*)``, which the master estimates: ``error_estimate["plant.x"]`` times its scale (an estimate of
+the bound, not a bound: the companion's Richardson estimate, :mod:`.controlled`). The maximum error, the
+time in stick and the switches have no such bound (a breakaway shifted in time moves them by a jump):
+a rerun at the finer resolution of :func:`refined` gives each metric's change.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import Callable, Mapping
 
 import numpy as np
 
@@ -34,23 +32,25 @@ from ..fmi.fmu import FmuFile
 from ..fmi.master import Result
 from .scenario import Metrics, Scenario, table
 
-
 #: The controlled loop's refinement (:mod:`.controlled`): the step capped while the plant slips.
 REFINE = {f"{PLANT}.sticking": None}
 
 
-def run_controlled_loop(scenario: Scenario, plant: FmuFile, controller: FmuFile, tolerance: float,
-                        error_scales: dict[str, float], min_step: float | None = None,
-                        max_step: float | None = None, stop=None) -> tuple[np.ndarray, Result]:
-    """``scenario``'s loop with controlled steps (``scenario.step`` the initial step): the table of the
-    accepted points and the result, whose ``summary`` is the controlled mode's. ``FmuError`` (one line)
-    before any FMU is instantiated for a tolerance, a scale or steps it cannot run with."""
+def run_controlled_loop(scenario: Scenario, plant: FmuFile, controller: FmuFile,
+                        stop: Callable[[], bool] | None = None) -> tuple[np.ndarray, Result]:
+    """``scenario``'s loop with controlled steps (``scenario.tolerance``, its :meth:`~.Scenario.scales`,
+    ``min_step``, ``max_step``; ``scenario.step`` the initial step): the table of the accepted points
+    and the result, whose ``summary`` is the controlled mode's. ``FmuError`` (one line) before any FMU
+    is instantiated for a tolerance, a scale or steps it cannot run with."""
     from ..fmi.simulate import run_system
 
+    if scenario.tolerance is None:
+        raise ValueError("run_controlled_loop needs a scenario with a tolerance")
     result = run_system({PLANT: plant, CONTROLLER: controller}, CONNECTIONS, scenario.start_values(),
                         start_time=0.0, stop_time=scenario.stop_time, step=scenario.step,
-                        algorithm=scenario.algorithm, record=RECORD, stop=stop, tolerance=tolerance,
-                        error_scales=error_scales, min_step=min_step, max_step=max_step, refine=REFINE)
+                        algorithm=scenario.algorithm, record=RECORD, stop=stop, tolerance=scenario.tolerance,
+                        error_scales=scenario.scales(), min_step=scenario.min_step, max_step=scenario.max_step,
+                        refine=REFINE)
     return table(result.data), result
 
 
@@ -70,7 +70,7 @@ def weighted_metrics(rows: np.ndarray) -> Metrics:
     return Metrics(rms, peak, float(np.sum(weights * stick)) / total, int(np.count_nonzero(stick[1:] != stick[:-1])))
 
 
-def rms_error_bound(summary, error_scales: dict[str, float], output: str = f"{PLANT}.x") -> float | None:
+def rms_error_bound(summary, error_scales: Mapping[str, float], output: str = f"{PLANT}.x") -> float | None:
     """[m] The estimated numerical error of the RMS tracking error (module docstring), ``None`` if
     ``output`` (the nut position) is not error-scaled."""
     if output not in error_scales:
@@ -78,9 +78,14 @@ def rms_error_bound(summary, error_scales: dict[str, float], output: str = f"{PL
     return summary.error_estimate[output] * error_scales[output]
 
 
-def refined(scenario: Scenario, tolerance: float | None) -> tuple[Scenario, float | None]:
-    """The resolution of ``--check-convergence``: half the step, and in the controlled mode also a tenth
-    of the tolerance (the initial step halved halves the default largest step and the slip cap with it:
-    at the tolerances of ``make run`` those caps bind, and a tenth of the tolerance alone changed the
-    RMS error by 5e-4 nm while its estimated error was 0.53 nm: the rerun was no finer)."""
-    return replace(scenario, step=scenario.step / 2), (None if tolerance is None else tolerance / 10)
+def refined(scenario: Scenario) -> Scenario:
+    """The finer resolution of a convergence check: half the step; in the controlled mode also a tenth
+    of the tolerance and half the smallest and largest step (the initial step halved halves the default
+    largest step and the slip cap with it: where those caps bind, a tenth of the tolerance alone gives
+    no finer run)."""
+    def half(h: float | None) -> float | None:
+        return None if h is None else h / 2
+
+    tolerance = None if scenario.tolerance is None else scenario.tolerance / 10
+    return replace(scenario, step=scenario.step / 2, tolerance=tolerance, min_step=half(scenario.min_step),
+                   max_step=half(scenario.max_step))

@@ -1,19 +1,21 @@
-"""One closed-loop run of the paper: the plant FMU and the controller FMU, assembled and run by the
-master (:func:`closed_loop`, the one place that does it), and its recorded outputs as a table.
+"""One closed-loop run: the plant FMU and the controller FMU, assembled and run by the master
+(:func:`closed_loop`, the one place that does it), its recorded outputs as a table and their metrics.
 
 The loop (components, connections, start values, recorded signals) is the system description
-:mod:`..model.system`; a :class:`Scenario` adds the experiment: stop time, communication step,
-algorithm and start values overridden by name.
+:mod:`...model.system`; a :class:`Scenario` adds the experiment: stop time, communication step (or a
+tolerance for accuracy-controlled steps, :mod:`.controlled_loop`), algorithm and start values
+overridden by name (:func:`qualified`).
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import Callable, Iterable, Mapping
 
 import numpy as np
 
+from ...model.params import PARAMETER_NAMES, PlantParams
 from ...model.system import COLUMNS, COMPONENTS, CONNECTIONS, CONTROLLER, PLANT, RECORD, SIGNALS, LoopSetup
 
 from ..files import csv_text
@@ -23,21 +25,61 @@ from ..fmi.grid import Grid
 from ..fmi.master import Algorithm, Component, Master, Result
 from ..fmi.memory import available_memory, refusal
 
+#: The start values a :class:`Scenario` sets from its own fields (variable -> field): an override of one
+#: would run something other than what the scenario (and a summary of it) says.
+SCENARIO_VARIABLES = {f"{CONTROLLER}.mode": "controller", f"{CONTROLLER}.trajectory": "profile",
+                      f"{CONTROLLER}.amplitude": "amplitude", f"{CONTROLLER}.time_scale": "time_scale"}
+
 
 @dataclass(frozen=True)
 class Scenario(LoopSetup):
     """One closed-loop run: the loop of :class:`LoopSetup` (amplitude in metres), ``stop_time`` and
-    ``step`` [s], the master's ``algorithm``, and ``overrides`` of start values by ``instance.variable``."""
+    ``step`` [s], the master's ``algorithm``, and ``overrides`` of start values by ``instance.variable``.
+
+    With ``tolerance`` the steps are accuracy-controlled (:mod:`.controlled_loop`): ``step`` is the
+    initial step, ``min_step``/``max_step`` [s] bound it (``None``: the master's defaults), and
+    ``error_scales`` (``instance.variable`` -> scale in its units; empty: ``plant.x`` at the amplitude)
+    are the outputs whose error is controlled and estimated."""
 
     stop_time: float = 4.0
     step: float = 1e-4
     algorithm: str = "gauss-seidel"
-    overrides: dict[str, float] = field(default_factory=dict)
+    overrides: dict[str, float | bool] = field(default_factory=dict)
+    tolerance: float | None = None
+    error_scales: dict[str, float] = field(default_factory=dict)
+    min_step: float | None = None
+    max_step: float | None = None
 
     def start_values(self) -> dict[str, float | int | bool]:
         values = super().start_values()
         values.update(self.overrides)
         return values
+
+    def scales(self) -> dict[str, float]:
+        """The error scales of the controlled mode: :attr:`error_scales`, or ``plant.x`` at ``|amplitude|``."""
+        return dict(self.error_scales) or {f"{PLANT}.x": abs(self.amplitude)}
+
+    def run_params(self) -> PlantParams:
+        """The plant parameters the run uses: :meth:`plant_params` with the ``plant.*`` overrides of
+        plant parameters applied (a breakaway torque reported for the run follows them)."""
+        plant = {name.split(".", 1)[1]: value for name, value in self.overrides.items()
+                 if name.startswith(f"{PLANT}.") and name.split(".", 1)[1] in PARAMETER_NAMES}
+        return replace(self.plant_params(), **plant)
+
+
+def qualified(name: str, fmus: Mapping[str, FmuFile]) -> str:
+    """``name`` as ``instance.variable``: a name with a ``.`` as it is, a bare one the parameter or
+    input of exactly one of ``fmus`` (instance -> FMU; ``Kc`` is ``controller.Kc``). ``ValueError``
+    (one line) for a bare name of several or of none."""
+    if "." in name:
+        return name
+    owners = [f"{instance}.{name}" for instance, fmu in fmus.items()
+              if name in fmu.variables and fmu.variables[name].causality in ("parameter", "input")]
+    if len(owners) > 1:
+        raise ValueError(f"{name!r} is ambiguous ({' or '.join(owners)})")
+    if not owners:
+        raise ValueError(f"no parameter {name!r} in the {' or the '.join(fmus)} FMU")
+    return owners[0]
 
 
 def closed_loop(scenario: Scenario, plant_fmu: FmuFile, controller_fmu: FmuFile,
@@ -52,8 +94,12 @@ def closed_loop(scenario: Scenario, plant_fmu: FmuFile, controller_fmu: FmuFile,
 def run_scenario(scenario: Scenario, plant_fmu: FmuFile, controller_fmu: FmuFile,
                  progress: Callable[[int], None] | None = None,
                  stop: Callable[[], bool] | None = None) -> tuple[np.ndarray, Result]:
-    """Run ``scenario``; return the table of :data:`COLUMNS` (a structured array) and the raw result.
-    ``stop()``: :meth:`.master.Master.run` (the command line stops on Ctrl-C with it)."""
+    """Run ``scenario`` with fixed steps; return the table of :data:`COLUMNS` (a structured array) and
+    the raw result. ``stop()``: :meth:`.master.Master.run` (the command line stops on Ctrl-C with it).
+    A scenario with a tolerance is a ``ValueError``: :func:`.run.run_loop` runs either mode."""
+    if scenario.tolerance is not None:
+        raise ValueError(f"tolerance = {scenario.tolerance!r}: run_scenario steps by scenario.step; run_loop "
+                         "runs the controlled mode")
     result = closed_loop(scenario, plant_fmu, controller_fmu).run(scenario.stop_time, progress=progress, stop=stop)
     return table(result.data), result
 
@@ -92,9 +138,10 @@ def metrics(rows: np.ndarray) -> Metrics:
 
 #: Bytes held per recorded row while a run's results exist (:func:`check_memory`): the master's raw
 #: buffers (the recorded outputs, 8 B each, and the step index), its structured result (time and
-#: the outputs) and the table of :data:`SIGNALS`, 8 B per field: 320 B, against 235 B measured (peak
-#: RSS of a 300,001-row run, divided by the rows).
+#: the outputs) and the table of :data:`SIGNALS`, 8 B per field.
 BYTES_PER_ROW = 2 * 8 * (len(RECORD) + 1) + 8 * len(SIGNALS)
+
+
 def check_memory(rows: int, what: str, processes: int = 1) -> None:
     """Refuse (``ValueError``, one line) recording ``rows`` rows in each of ``processes`` processes when
     that needs more than :data:`~.memory.MEMORY_SHARE` of the available memory (:mod:`.memory`), before

@@ -1,6 +1,6 @@
 """``ballscrew bench``: the cost of one communication step, against its floor and another engine.
 
-Every figure is the median over repeated runs (with min and max) of the wall time per communication
+Every timing is the median over repeated runs (with min and max) of the wall time per communication
 step, measured in this process on this machine (libcosim in a subprocess of its own, since pythonfmu
 FMUs share one interpreter per process):
 
@@ -9,14 +9,14 @@ FMUs share one interpreter per process):
 * floor, master: the same pair through the project's master;
 * project: plant + controller through the master (Gauss-Seidel, Jacobi), the default scenario and one
   with many stick/slip switches, recording every step as ``ballscrew run`` does;
-* ``ballscrew run`` end to end: the default scenario's run and its CSV written (issue 12: at most 1.8x
+* ``ballscrew run`` end to end: the default scenario's run and its CSV written (target: at most 1.8x
   the direct floor per step);
 * libcosim: the same plant + controller pair and step, run by libcosim;
-* physics alone: the same loop on the ``model`` classes (``cosim.direct``), no FMI;
+* physics alone: the same loop on the ``model`` classes (:mod:`..loop.reference_loop`), no FMI;
 * accuracy against cost (:mod:`.accuracy_cost`): fixed and controlled stepping of the PI+AFF 400 nm
   loop, RMS deviation from a converged reference against wall time, and ``accuracy_cost.png``;
 * worst single step: the slowest ``Plant.advance`` and its peak extra traced memory over the grid of
-  extreme accepted parameters x steps 1e-6..1e6 s of ``cosim.step_cost`` (target: 10 ms, 50 MB).
+  extreme accepted parameters x steps 1e-6..1e6 s of :mod:`.step_cost` (target: 10 ms, 50 MB).
 """
 from __future__ import annotations
 
@@ -33,12 +33,13 @@ from pathlib import Path
 
 from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
-from ...fmu_build.build import FMUS, PASSTHROUGH, build_fmu
 from ...model.system import COMPONENTS, CONNECTIONS, CONTROLLER, PLANT
 
 from . import accuracy_cost
 from ..files.atomic import replacing
+from ..loop.child_build import run_build
 from ..loop.reference_loop import run_direct
+from ..loop.run import run_loop
 from ..fmi.fmu import FmuFile
 from ..fmi.master import Component, Master
 from ..loop.scenario import Scenario, closed_loop, metrics, run_scenario, write_csv
@@ -50,7 +51,9 @@ END_TO_END = "ballscrew run end to end: 13 outputs recorded and the CSV written"
 
 
 @dataclass
-class Figure:
+class Timing:
+    """One measured case: wall time per communication step [us], median, min and max over the repeats."""
+
     name: str
     median_us: float
     min_us: float
@@ -59,8 +62,8 @@ class Figure:
     note: str = ""
 
 
-def _figure(name: str, per_step_us: list[float], steps: int, note: str = "") -> Figure:
-    return Figure(name, statistics.median(per_step_us), min(per_step_us), max(per_step_us), steps, note)
+def _timing(name: str, per_step_us: list[float], steps: int, note: str = "") -> Timing:
+    return Timing(name, statistics.median(per_step_us), min(per_step_us), max(per_step_us), steps, note)
 
 
 def _time(fn, steps: int, repeats: int) -> list[float]:
@@ -113,10 +116,10 @@ def _connections_only(plant: FmuFile, controller: FmuFile, algorithm: str) -> No
 
 
 def _run_end_to_end(plant: FmuFile, controller: FmuFile, out: Path) -> None:
-    """What ``ballscrew run`` does once the FMUs are loaded: the default scenario with its 13 outputs
-    recorded, and the CSV of its table written to ``out``."""
-    rows, _ = run_scenario(DEFAULT, plant, controller)
-    write_csv(rows, out)
+    """What ``ballscrew run`` does once the FMUs are loaded: the default scenario through its door
+    (:func:`..loop.run.run_loop`: 13 outputs recorded, the metrics), and the CSV of its table written
+    to ``out``."""
+    write_csv(run_loop(DEFAULT, plant, controller).rows, out)
 
 
 _LIBCOSIM = '''
@@ -182,27 +185,27 @@ def _sweep_throughput(fmus: dict[str, Path], workers: int, samples: int) -> floa
     return samples / elapsed
 
 
-def _worst_step() -> Figure:
+def _worst_step() -> Timing:
     """The slowest single step over the extreme grid (each timed as the least of a few runs)."""
     records = [(name, r) for name, P in PARAMETER_SETS.items() for r in measure_steps(P)]
     name, worst = max(records, key=lambda nr: nr[1]["s"])
     times = [r["s"] * 1e6 for _, r in records]
     peak = max(r["bytes"] for _, r in records)
-    return Figure("physics alone: worst single step, extreme parameters x steps 1e-6..1e6 s", max(times),
+    return Timing("physics alone: worst single step, extreme parameters x steps 1e-6..1e6 s", max(times),
                   min(times), max(times), len(records),
                   f"{name}, h = {worst['h']:g} s; peak extra memory {peak / 1024:.1f} kB; target < 10 ms, < 50 MB")
 
 
 def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
-    """Measure every figure, write ``bench.md``, ``bench.json`` and ``accuracy_cost.png`` into ``out_dir``,
+    """Measure every timing, write ``bench.md``, ``bench.json`` and ``accuracy_cost.png`` into ``out_dir``,
     return the data.
 
     The in-process cases are measured in rounds (each case once per round), so that a slow spell of
     the machine affects the floor and the project alike rather than one of them."""
     with tempfile.TemporaryDirectory(prefix="bench_") as tmp:
         tmp = Path(tmp)
-        passthrough = FmuFile(build_fmu(PASSTHROUGH, tmp))
-        plant_path, controller_path = (build_fmu(FMUS[n], tmp) for n in ("plant", "controller"))
+        passthrough_path, plant_path, controller_path = run_build(tmp, ["passthrough", PLANT, CONTROLLER])
+        passthrough = FmuFile(passthrough_path)
         plant, controller = FmuFile(plant_path), FmuFile(controller_path)
         n = round(DEFAULT.stop_time / DEFAULT.step)
         cases = [("floor: trivial pair, direct ctypes loop", lambda: _direct_floor(passthrough, steps), steps, "")]
@@ -223,49 +226,49 @@ def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
             cases.append((f"physics alone (model/ classes, no FMI), {label}",
                           lambda sc=scenario: run_direct(sc), n, ""))
         cases.append((END_TO_END, lambda: _run_end_to_end(plant, controller, tmp / "run.csv"), n,
-                      "run_scenario and write_csv of its table (default scenario, gauss-seidel)"))
+                      "run_loop and write_csv of its table (default scenario, gauss-seidel)"))
         times: dict[str, list[float]] = {name: [] for name, _, _, _ in cases}
         for _ in range(repeats):
             for name, fn, count, _ in cases:
                 times[name] += _time(fn, count, 1)
-        figures = [_figure(name, times[name], count, note) for name, _, count, note in cases]
+        timings = [_timing(name, times[name], count, note) for name, _, count, note in cases]
         n = round(DEFAULT.stop_time / DEFAULT.step)
         cosim = _libcosim(plant_path, controller_path, DEFAULT, n, repeats)
         if isinstance(cosim, str):
-            figures.append(Figure("libcosim: plant + controller, default scenario", float("nan"), float("nan"),
+            timings.append(Timing("libcosim: plant + controller, default scenario", float("nan"), float("nan"),
                                   float("nan"), n, cosim))
         else:
-            figures.append(_figure("libcosim: plant + controller, default scenario", cosim, n))
-        figures.append(_worst_step())
+            timings.append(_timing("libcosim: plant + controller, default scenario", cosim, n))
+        timings.append(_worst_step())
         accuracy = accuracy_cost.measure(plant, controller)
         for f in (plant, controller, passthrough):
             f.close()
         fmus = {"plant": plant_path, "controller": controller_path}
         throughput = {w: _sweep_throughput(fmus, w, samples=24) for w in (1, 2)}
-    data = {"machine": _machine(), "figures": [asdict(f) for f in figures], "ratios": _ratios(figures),
+    data = {"machine": _machine(), "timings": [asdict(f) for f in timings], "ratios": _ratios(timings),
             "sweep": {"runs per second, 1 worker": {"value": throughput[1], "target": ""},
                       "runs per second, 2 workers": {"value": throughput[2], "target": ""},
                       "2 workers / 1 worker": {"value": throughput[2] / throughput[1], "target": ">= 1.7"}},
             "accuracy_cost": accuracy}
     accuracy_cost.plot(accuracy, out_dir / "accuracy_cost.png")
     for name, text in (("bench.json", json.dumps(data, indent=2)), ("bench.md", _markdown(data))):
-        with replacing(out_dir / name) as temporary:  # whole or not at all (cosim.atomic)
+        with replacing(out_dir / name) as temporary:  # whole or not at all (files.atomic)
             temporary.write_text(text)
     return data
 
 
-def _by_name(figures: list[Figure], prefix: str) -> float:
-    return next(f.median_us for f in figures if f.name.startswith(prefix))
+def _by_name(timings: list[Timing], prefix: str) -> float:
+    return next(f.median_us for f in timings if f.name.startswith(prefix))
 
 
-def _ratios(figures: list[Figure]) -> dict[str, dict]:
-    floor = _by_name(figures, "floor: trivial pair, direct")
-    master = _by_name(figures, "floor: trivial pair, project master (gauss-seidel)")
-    project = _by_name(figures, "project: plant + controller, default scenario, connections only (gauss-seidel)")
-    recorded = _by_name(figures, "project: plant + controller, default scenario, 13 outputs recorded (gauss-seidel)")
-    physics = _by_name(figures, "physics alone (model/ classes, no FMI), default")
-    end_to_end = _by_name(figures, END_TO_END)
-    libcosim = _by_name(figures, "libcosim")
+def _ratios(timings: list[Timing]) -> dict[str, dict]:
+    floor = _by_name(timings, "floor: trivial pair, direct")
+    master = _by_name(timings, "floor: trivial pair, project master (gauss-seidel)")
+    project = _by_name(timings, "project: plant + controller, default scenario, connections only (gauss-seidel)")
+    recorded = _by_name(timings, "project: plant + controller, default scenario, 13 outputs recorded (gauss-seidel)")
+    physics = _by_name(timings, "physics alone (model/ classes, no FMI), default")
+    end_to_end = _by_name(timings, END_TO_END)
+    libcosim = _by_name(timings, "libcosim")
     return {
         "master over trivial pair / direct floor": {"value": master / floor, "target": "<= 1.15"},
         "plant + controller step / direct floor": {"value": project / floor, "target": "<= 1.6"},
@@ -291,7 +294,7 @@ def _markdown(data: dict) -> str:
              f"Machine: {m['platform']}, Python {m['python']}, {m['cpus']} CPUs, {m['date']}. "
              "Median of repeated runs, min-max in brackets; written by `ballscrew bench`.", "",
              "| what | us per step | min-max | steps | note |", "| --- | ---: | --- | ---: | --- |"]
-    for f in data["figures"]:
+    for f in data["timings"]:
         lines.append(f"| {f['name']} | {f['median_us']:.2f} | {f['min_us']:.2f}-{f['max_us']:.2f} | "
                      f"{f['steps']} | {f['note']} |")
     lines += ["", "| ratio | value | target |", "| --- | ---: | --- |"]

@@ -16,7 +16,7 @@ import numpy as np
 
 from ....model.system import CONNECTIONS
 from . import InteropError
-from .artifacts import Artifacts
+from .files_under_test import Artifacts
 from .reference import STEP_NS
 from .worker import run_worker
 

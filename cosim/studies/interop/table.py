@@ -2,7 +2,7 @@
 result, time; the first line of a check's note follows what was run, in brackets."""
 from __future__ import annotations
 
-from .checks import Check
+from .importer_checks import Check
 
 WHAT_WIDTH = 96  # [characters] the widest "what was run" cell before it wraps
 HEADER = ("importer", "what was run", "max deviation", "tolerance", "result", "time")

@@ -28,12 +28,12 @@ Modules, one job each:
 * :mod:`.figures`: the PNGs;
 * :mod:`.uncertainty`: the numerical uncertainty of every number (each run again at half the step,
   ``reproduce(..., check=True)``, as ``ballscrew paper`` runs it) and whether each verdict survives it;
-* :mod:`.report`: ``report.md``;
-* :mod:`.command`: the ``ballscrew paper`` subcommand (:func:`add_arguments`, :func:`command`).
+* :mod:`.report`: ``report.md``.
+
+The ``ballscrew paper`` command is :mod:`...cli.paper`.
 """
-from .command import add_arguments, command
 from .criteria import CLAIM_TEXT, EQUAL_FLOOR, POOR, RATES, RETUNE_KC, Claim, SweepPoint, choose_rate, judge_claims, run_metrics
 from .runs import reproduce, run_paper, total_steps
 
-__all__ = ["CLAIM_TEXT", "EQUAL_FLOOR", "POOR", "RATES", "RETUNE_KC", "Claim", "SweepPoint", "add_arguments",
-           "choose_rate", "command", "judge_claims", "reproduce", "run_metrics", "run_paper", "total_steps"]
+__all__ = ["CLAIM_TEXT", "EQUAL_FLOOR", "POOR", "RATES", "RETUNE_KC", "Claim", "SweepPoint",
+           "choose_rate", "judge_claims", "reproduce", "run_metrics", "run_paper", "total_steps"]

@@ -220,25 +220,3 @@ def _write_figure(path: Path, best: Screened, rows: dict, dual: dict) -> None:
     with replacing(path) as tmp:
         fig.savefig(tmp, dpi=100)
     plt.close(fig)
-
-
-def command(args) -> int:
-    """``ballscrew paper --readings``: the study into ``args.out``."""
-    from ...cli.argtypes import refused
-    from ...loop.manifest import load_fmu
-    from ...files.atomic import check_folder
-
-    with refused():  # before the runs: a bad folder fails now, not after them
-        check_folder(args.out, "--out")
-    try:
-        with load_fmu(args.plant, "plant") as plant, load_fmu(args.controller_fmu, "controller") as controller:
-            res = run_readings(args.out, plant, controller)
-    except KeyboardInterrupt:  # screening on the workers, or seen after a confirmation: nothing half-written
-        print("ballscrew: paper --readings interrupted; nothing written (the table needs every reading)",
-              file=sys.stderr)
-        return INTERRUPTED
-    best = res.screened[0]
-    print(f"best reading: {best.reading.name}: {best.met} of 7 statements "
-          f"({', '.join(f'S{v.number}' for v in best.verdicts if v.holds) or 'none'})")
-    print(f"report: {res.paths[0]} ({res.seconds:.0f} s)")
-    return 0

@@ -18,7 +18,7 @@ from ....model.params import PRESETS, PlantParams
 from ...fmi.fmu import FmuFile
 from ...loop.scenario import Scenario
 from . import InteropError, c_host, fmpy_simulators, libcosim
-from .artifacts import Artifacts
+from .files_under_test import Artifacts
 from .reference import PLANT_STEP, STEP, STEP_NS, closed_loop_deviation, first_divergence, master_run, plant_reference, relative_deviation, sine_torques
 
 CLOSED_LOOP_TOLERANCE = 1e-9  # of the amplitude (max |reference|) of x and of torque

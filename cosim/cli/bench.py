@@ -1,0 +1,27 @@
+"""``ballscrew bench``: the cost of a communication step (``bench.md``, ``bench.json``,
+``accuracy_cost.png`` in ``--out``)."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..files.atomic import check_folder
+from .argtypes import count, output_path, refused
+
+
+def add_parser(sub) -> None:
+    bench = sub.add_parser("bench", help="measure the cost of a communication step (writes bench.md, bench.json)")
+    bench.add_argument("--out", type=output_path, default=Path("results"))
+    bench.add_argument("--repeats", type=count, default=5)
+    bench.add_argument("--steps", type=count, default=20000)
+    bench.set_defaults(func=command)
+
+
+def command(args: argparse.Namespace) -> int:
+    from ..studies.bench import run_bench
+
+    with refused():
+        check_folder(args.out, "--out")
+    data = run_bench(args.out, repeats=args.repeats, steps=args.steps)
+    print((args.out / "bench.md").read_text())
+    return 0 if data else 1

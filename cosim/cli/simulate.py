@@ -1,0 +1,163 @@
+"""``ballscrew simulate``: any FMI 2.0 CS system from ``--fmu``/``--connect``/``--set`` or an SSP
+archive, whose components, connections, start values and start and stop times the options extend and
+override (:meth:`..fmi.system.System.extended`, the rule the SSP runner's system follows too).
+
+Ctrl-C writes the rows computed so far with a final comment line (exit 130)."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..fmi.interrupt import interrupt_flag
+from ..fmi.system import System, start_value
+from .argtypes import UsageError, finite, natural, output_path, positive, refused
+from .common import add_controlled_options, check_outputs, controlled_options, write_summary
+
+
+def add_parser(sub) -> None:
+    simulate = sub.add_parser("simulate", help="co-simulate any FMI 2.0 CS FMUs, or an SSP file (fixed or "
+                                               "accuracy-controlled steps)")
+    simulate.add_argument("system", nargs="?", type=Path, default=None, metavar="SYSTEM.ssp",
+                          help="an SSP 1.0 archive: components, connections, parameter bindings, start and stop "
+                               "time; --fmu, --connect, --set, --start-time and --stop-time extend or override it")
+    simulate.add_argument("--fmu", action="append", default=[], metavar="NAME=PATH",
+                          help="an FMU instance (repeatable; the order is the Gauss-Seidel order; with an SSP: "
+                               "replaces the FMU of an instance of that name, else is added after its components)")
+    simulate.add_argument("--connect", action="append", nargs=2, default=[], metavar=("SRC", "DST"),
+                          help="connect output SRC to input DST, as NAME.VAR (repeatable; replaces an SSP's "
+                               "connection to DST)")
+    simulate.add_argument("--set", action="append", default=[], metavar="NAME.VAR=VALUE",
+                          help="a start value (repeatable): Real a number, Integer an integer, Boolean "
+                               "true/false/1/0, String the text, Enumeration an item name or value; overrides an SSP's")
+    simulate.add_argument("--input", type=Path, default=None, metavar="TABLE.csv",
+                          help="a time table of inputs: a time column and NAME.VAR columns")
+    simulate.add_argument("--interpolation", choices=["linear", "hold"], default="linear",
+                          help="of the table's Real inputs (others always hold; default linear)")
+    simulate.add_argument("--parameter-set", default=None, metavar="NAME", help="the SSP's parameter set to apply")
+    simulate.add_argument("--start-time", type=finite, default=None, metavar="T0",
+                          help="[s] (default: the SSP's, else the FMUs' DefaultExperiment, else 0)")
+    simulate.add_argument("--stop-time", type=finite, default=None, metavar="T",
+                          help="[s] (default: the SSP's, else the earliest DefaultExperiment stop time, else T0 + 1)")
+    simulate.add_argument("--step", type=positive, default=None, metavar="H",
+                          help="communication step [s] (default: the smallest DefaultExperiment step size)")
+    simulate.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel")
+    simulate.add_argument("--loop-iterations", type=natural, default=0, metavar="N",
+                          help="iterate algebraic loops (Gauss-Seidel) at most N times per step "
+                               "(default 0: refuse them)")
+    simulate.add_argument("--loop-tolerance", type=positive, default=1e-10, metavar="TOL",
+                          help="of the loop iteration, relative to max(1, |value|) (default 1e-10)")
+    simulate.add_argument("--integer-to-real", action="store_true", help="let Integer outputs feed Real inputs")
+    simulate.add_argument("--record", action="append", default=None, metavar="NAME.VAR",
+                          help="a variable to record (repeatable; default: every output)")
+    simulate.add_argument("--out", type=output_path, required=True, metavar="FILE", help=".csv or .parquet")
+    simulate.add_argument("--plot", type=output_path, default=None, metavar="FILE.png",
+                          help="PNG of every recorded numeric variable against time")
+    add_controlled_options(simulate, "at least one with --tolerance")
+    simulate.add_argument("--refine", action="append", default=[], metavar="NAME.VAR",
+                          help="with --tolerance: the step at most max-step/8 while this recorded Boolean output "
+                               "is false (repeatable; ballscrew run refines so while plant.sticking is false)")
+    simulate.set_defaults(func=command)
+
+
+def command(args: argparse.Namespace) -> int:
+    from contextlib import ExitStack
+
+    from ..files.table import write_table
+    from ..fmi.fmu import FmuFile
+    from ..fmi.simulate import run_system
+    from ..fmi.ssp_reader import read_ssp
+    from ..loop.plots import plot_table
+
+    if args.system is None and not args.fmu:
+        raise UsageError("give a system: SYSTEM.ssp or at least one --fmu NAME=PATH")
+    if args.parameter_set is not None and args.system is None:
+        raise UsageError(f"--parameter-set {args.parameter_set!r}: needs SYSTEM.ssp")
+    with refused():
+        fmu_paths = fmu_options(args.fmu)
+    check_outputs(args, [p for p in (args.system, args.input, *fmu_paths.values()) if p is not None],
+                  (".csv", ".parquet"))
+    error_scales = controlled_options(args)
+    with ExitStack() as stack:
+        system = System()
+        if args.system is not None:
+            with refused():  # an unknown parameter set is a ValueError
+                system = stack.enter_context(read_ssp(args.system, args.parameter_set)).system()
+        paths = {**system.fmus, **fmu_paths}
+        files = {name: stack.enter_context(FmuFile(path)) for name, path in paths.items()}
+        with refused("--connect "):
+            system = system.extended(fmus=files, connections=[(src, dst) for src, dst in args.connect])
+        system = system.extended(start_values=start_values(args.set, files), start_time=args.start_time,
+                                 stop_time=args.stop_time)
+        with interrupt_flag() as interrupted:
+            with refused():  # run_system's ValueError is a refused argument (the input table's)
+                result = run_system(**system.arguments(
+                    input=args.input, interpolation=args.interpolation, step=args.step, algorithm=args.algorithm,
+                    record=args.record, loop_iterations=args.loop_iterations, loop_tolerance=args.loop_tolerance,
+                    integer_to_real=args.integer_to_real, stop=interrupted.is_set, tolerance=args.tolerance,
+                    error_scales=error_scales or None, min_step=args.min_step, max_step=args.max_step,
+                    refine=dict.fromkeys(args.refine) or None))
+            data = result.data
+            t_end = f"t = {data['time'][-1]:.9g} s"
+            stopped = (f"stopped by FMU {result.stopped_by} at {t_end}" if result.stopped_by
+                       else f"run interrupted at {t_end}" if interrupted.is_set() and not result.error else None)
+            note = f"run stopped: {result.error}" if result.error else stopped
+            write_table(data, args.out, note)
+            if args.plot is not None and not interrupted.is_set():
+                plot_table(data, args.plot, f"{', '.join(files)}: {args.algorithm}, {result.steps} steps")
+            if args.summary is not None:
+                write_summary(args.summary, result.summary)
+    components = ", ".join(f"{n} = {f.model_identifier}" for n, f in files.items())
+    connections = system.connections
+    print(f"simulate: {len(files)} component{'s' if len(files) > 1 else ''} ({components}), "
+          f"{len(connections)} connection{'' if len(connections) == 1 else 's'}, {args.algorithm}")
+    print(f"  {result.steps} steps from t = {data['time'][0]:.9g} s to {t_end}, {len(data)} rows of "
+          f"{len(data.dtype.names) - 1} recorded variables" + (f"; {stopped}" if stopped else ""))
+    if result.summary is not None:
+        print(f"  tolerance {args.tolerance:g}: {result.summary.rejected_steps} rejected steps; estimated RMS "
+              "deviation from the converged solution / scale: "
+              + ", ".join(f"{name} {v:.3g}" for name, v in result.summary.error_estimate.items()))
+    print(f"  results: {args.out}" + (f", plot: {args.plot}" if args.plot is not None else "")
+          + (f", summary: {args.summary}" if args.summary is not None else ""))
+    if result.error:
+        print(f"ballscrew: error: {result.error}", file=sys.stderr)
+        return 1
+    if interrupted.is_set():
+        print(f"ballscrew: interrupted at {t_end}: {len(data)} rows written to {args.out}", file=sys.stderr)
+        return interrupted.status
+    return 0
+
+
+def fmu_options(items: list[str]) -> dict[str, Path]:
+    """``--fmu NAME=PATH`` values: instance name -> path, in the order given (the Gauss-Seidel order).
+    A name has no ``.`` (``NAME.VAR`` names a variable) and is given once."""
+    out: dict[str, Path] = {}
+    for item in items:
+        name, sep, path = item.partition("=")
+        if not sep or not name or not path or "." in name:
+            raise UsageError(f"--fmu {item!r}: expected NAME=PATH with a NAME without '.', "
+                             "e.g. plant=dist/BallScrewPlant.fmu")
+        if name in out:
+            raise UsageError(f"--fmu {item!r}: the instance {name!r} is given twice")
+        out[name] = Path(path)
+    return out
+
+
+def start_values(items: list[str], files: dict) -> dict[str, object]:
+    """``--set NAME.VAR=VALUE`` items as start values of the variables' types (:func:`..fmi.system.start_value`)."""
+    out: dict[str, object] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        instance, dot, variable = name.partition(".")
+        if not sep or not dot or not instance or not variable:
+            raise UsageError(f"--set {item!r}: expected NAME.VAR=VALUE, e.g. controller.Kc=1800")
+        if instance not in files:
+            raise UsageError(f"--set {item!r}: no component {instance!r} (known: {', '.join(files)})")
+        if name in out:
+            raise UsageError(f"--set {item!r}: {name} is set twice")
+        var = files[instance].variable(variable)  # FmuError naming the variables it has
+        try:
+            out[name] = start_value(var, text)
+        except ValueError as exc:
+            raise UsageError(f"--set {item!r}: {exc}") from None
+    return out

@@ -1,0 +1,70 @@
+"""The one door of a closed-loop run (``ballscrew run``): either mode, its rows, result and metrics.
+
+:func:`run_loop` runs a :class:`.scenario.Scenario` with fixed steps (no tolerance: a digital
+controller sampled at ``1/step``, :func:`.scenario.run_scenario`) or accuracy-controlled steps
+(:func:`.controlled_loop.run_controlled_loop`) and returns a :class:`RunReport` whose metrics are
+those of the mode: over the rows on the fixed grid, time-weighted over the accepted points.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..fmi.fmu import FmuFile
+from ..fmi.master import Result
+from .controlled_loop import rms_error_bound, run_controlled_loop, weighted_metrics
+from .scenario import Metrics, Scenario, metrics, run_scenario
+
+
+@dataclass(frozen=True)
+class RunReport:
+    """One run of a scenario: the signal table ``rows`` (a structured array of :data:`~...model.system.COLUMNS`),
+    the master's ``result`` (steps, error, summary of the controlled mode) and the ``metrics`` of the rows."""
+
+    scenario: Scenario
+    rows: np.ndarray
+    result: Result
+    metrics: Metrics
+
+    @property
+    def controlled(self) -> bool:
+        """Whether the steps were accuracy-controlled."""
+        return self.scenario.tolerance is not None
+
+    @property
+    def rms_error_bound(self) -> float | None:
+        """[m] The estimated numerical error of the RMS tracking error (controlled mode with ``plant.x``
+        error-scaled, :func:`.controlled_loop.rms_error_bound`), else ``None``."""
+        if not self.controlled or self.result.summary is None:
+            return None
+        return rms_error_bound(self.result.summary, self.scenario.scales())
+
+
+def run_loop(scenario: Scenario, plant: FmuFile, controller: FmuFile,
+             progress: Callable[[int], None] | None = None, stop: Callable[[], bool] | None = None) -> RunReport:
+    """Run the closed loop of ``scenario`` on the FMU files ``plant`` and ``controller``.
+
+    Parameters
+    ----------
+    scenario
+        The loop and the experiment; with ``scenario.tolerance`` the controlled mode.
+    plant, controller
+        The two FMU files (opened once; a run instantiates them).
+    progress
+        Called with the number of steps taken (fixed mode only: the controlled mode's steps are not
+        known in advance).
+    stop
+        Asked between steps; ``True`` ends the run early with the rows so far.
+
+    Returns
+    -------
+    RunReport
+        The rows, the result and the metrics of the mode (time-weighted for variable steps).
+    """
+    if scenario.tolerance is None:
+        rows, result = run_scenario(scenario, plant, controller, progress, stop=stop)
+        return RunReport(scenario, rows, result, metrics(rows))
+    rows, result = run_controlled_loop(scenario, plant, controller, stop=stop)
+    return RunReport(scenario, rows, result, weighted_metrics(rows))
