@@ -42,7 +42,7 @@ paper: fmu
 	$(BIN)/ballscrew paper --out results/paper
 
 interop: fmu
-	$(BIN)/python -m ballscrew_cosim.cosim.studies.interop --dist dist
+	$(BIN)/ballscrew interop --dist dist
 
 bench: fmu
 	$(BIN)/ballscrew bench --out results

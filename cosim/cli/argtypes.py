@@ -5,9 +5,9 @@ after parsing (a scenario, an output path) are :class:`UsageError`, through :fun
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable
 
 from ...model import checks
 

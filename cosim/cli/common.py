@@ -7,7 +7,6 @@ import json
 from pathlib import Path
 
 from ...model.system import CONTROLLER, MODEL_NAMES, PLANT
-
 from ..files.atomic import check_file, replacing
 from .argtypes import UsageError, output_path, positive, positive_pairs, refused
 

@@ -6,9 +6,10 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
-from ...model.params import PRESETS, preset as get_preset
-
+from ...model.params import PRESETS
+from ...model.params import preset as get_preset
 from ..files.atomic import check_folder
 from ..fmi.interrupt import INTERRUPTED, interrupt_flag
 from ..loop.manifest import load_fmu
@@ -69,10 +70,11 @@ def command(args: argparse.Namespace) -> int:
                   f"and its CSVs need every run)", file=sys.stderr)
             return interrupted.status
     for p in paper.presets:
+        check: Any = p.check  # the rerun at half the step (reproduce(..., check=True)): an uncertainty.Check
         for c in p.claims:
-            survives = "survives" if p.check.survival(c).survives else "does NOT survive"
+            survives = "survives" if check.survival(c).survives else "does NOT survive"
             print(f"{c.preset}: claim {c.number} {'holds' if c.holds else 'does not hold'}: {claim_numbers(c)}; "
-                  f"the verdict {survives} the numerical uncertainty (h/2: {p.check.step:g} s)")
+                  f"the verdict {survives} the numerical uncertainty (h/2: {check.step:g} s)")
     print(f"report: {paper.report} ({paper.seconds:.0f} s)")
     return 0
 

@@ -5,7 +5,6 @@ import argparse
 from pathlib import Path
 
 from ...model.params import PRESETS, preset
-
 from ..fmi.grid import Grid
 from .argtypes import positive, refused
 from .common import PLANT_FMU

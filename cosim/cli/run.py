@@ -7,11 +7,11 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 from ...model.params import PARAMETER_NAMES, PRESETS, PlantParams
 from ...model.system import PLANT
 from ...model.trajectories import PROFILES
-
 from ..fmi.interrupt import interrupt_flag
 from ..loop.manifest import load_fmu
 from ..loop.run import RunReport, run_loop
@@ -102,8 +102,8 @@ def command(args: argparse.Namespace) -> int:
                                 max_step=args.max_step)
             params = scenario.run_params()
             if args.tolerance is None:  # the controlled mode's rows are not known in advance
-                rows = (total_steps(scenario) + 1) * (3 if args.check_convergence else 1)  # + the rerun at h/2
-                check_memory(rows, f"--stop-time {args.stop_time:g} with --step {args.step:g}")
+                expected = (total_steps(scenario) + 1) * (3 if args.check_convergence else 1)  # + the rerun at h/2
+                check_memory(expected, f"--stop-time {args.stop_time:g} with --step {args.step:g}")
 
         def run(scenario: Scenario, stop) -> RunReport:
             if scenario.tolerance is not None:
@@ -153,9 +153,11 @@ def command(args: argparse.Namespace) -> int:
 def _print_report(args: argparse.Namespace, report: RunReport, params: PlantParams, checked: bool) -> None:
     """The run's mode, the plant's breakaway and the metrics (with the controlled mode's error estimates)."""
     result, m, scenario = report.result, report.metrics, report.scenario
+    summary: Any = result.summary  # the controlled mode's Summary, or None
+    scales = ", ".join(f"{n}={v:g}" for n, v in scenario.scales().items())
     mode = (f"step {args.step:g} s, {result.steps} steps" if not report.controlled else
-            f"tolerance {args.tolerance:g} (error scales {', '.join(f'{n}={v:g}' for n, v in scenario.scales().items())}), "
-            f"initial step {args.step:g} s, {result.summary.steps} accepted and {result.summary.rejected_steps} "
+            f"tolerance {args.tolerance:g} (error scales {scales}), "
+            f"initial step {args.step:g} s, {summary.steps} accepted and {summary.rejected_steps} "
             f"rejected steps, {len(report.rows)} rows")
     print(f"{LABELS[args.controller]} tracking {args.amplitude_nm:g} nm ({args.profile}), preset {args.preset}, "
           f"{args.algorithm}, {mode}")
@@ -168,7 +170,7 @@ def _print_report(args: argparse.Namespace, report: RunReport, params: PlantPara
           f"({100 * m.rms_error / scenario.amplitude:.3g} % of amplitude), max {m.max_error * 1e9:.4g} nm")
     print(f"  time in stick {100 * m.stick_fraction:.1f} %, stick/slip switches {m.switches}")
     if report.controlled:
-        print("  " + ", ".join(f"{name} {v:.3g}" for name, v in result.summary.error_estimate.items())
+        print("  " + ", ".join(f"{name} {v:.3g}" for name, v in summary.error_estimate.items())
               + " (estimated RMS deviation from the converged solution / scale)"
               + ("" if checked else "; the max error, stick time and switches: --check-convergence"))
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 from ..fmi.interrupt import interrupt_flag
 from ..fmi.system import System, start_value
@@ -79,11 +80,12 @@ def command(args: argparse.Namespace) -> int:
                   (".csv", ".parquet"))
     error_scales = controlled_options(args)
     with ExitStack() as stack:
-        system = System()
+        system, paths = System(), {}
         if args.system is not None:
             with refused():  # an unknown parameter set is a ValueError
-                system = stack.enter_context(read_ssp(args.system, args.parameter_set)).system()
-        paths = {**system.fmus, **fmu_paths}
+                ssp = stack.enter_context(read_ssp(args.system, args.parameter_set))
+            system, paths = ssp.system(), dict(ssp.fmus)
+        paths.update(fmu_paths)
         files = {name: stack.enter_context(FmuFile(path)) for name, path in paths.items()}
         with refused("--connect "):
             system = system.extended(fmus=files, connections=[(src, dst) for src, dst in args.connect])
@@ -112,11 +114,12 @@ def command(args: argparse.Namespace) -> int:
     print(f"simulate: {len(files)} component{'s' if len(files) > 1 else ''} ({components}), "
           f"{len(connections)} connection{'' if len(connections) == 1 else 's'}, {args.algorithm}")
     print(f"  {result.steps} steps from t = {data['time'][0]:.9g} s to {t_end}, {len(data)} rows of "
-          f"{len(data.dtype.names) - 1} recorded variables" + (f"; {stopped}" if stopped else ""))
-    if result.summary is not None:
-        print(f"  tolerance {args.tolerance:g}: {result.summary.rejected_steps} rejected steps; estimated RMS "
+          f"{len(data.dtype.names or ()) - 1} recorded variables" + (f"; {stopped}" if stopped else ""))
+    summary: Any = result.summary  # the controlled mode's Summary, or None
+    if summary is not None:
+        print(f"  tolerance {args.tolerance:g}: {summary.rejected_steps} rejected steps; estimated RMS "
               "deviation from the converged solution / scale: "
-              + ", ".join(f"{name} {v:.3g}" for name, v in result.summary.error_estimate.items()))
+              + ", ".join(f"{name} {v:.3g}" for name, v in summary.error_estimate.items()))
     print(f"  results: {args.out}" + (f", plot: {args.plot}" if args.plot is not None else "")
           + (f", summary: {args.summary}" if args.summary is not None else ""))
     if result.error:

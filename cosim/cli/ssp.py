@@ -6,7 +6,6 @@ import argparse
 import sys
 
 from ...model.system import CONTROLLER, MODEL_NAMES, PLANT
-
 from ..fmi.ssp_schema import validate_ssp
 from ..loop.child_build import BuildFailed, run_build
 from ..loop.manifest import load_fmu

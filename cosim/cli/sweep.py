@@ -10,7 +10,6 @@ from pathlib import Path
 
 from ...model.params import PRESETS
 from ...model.system import CONTROLLERS
-
 from ..files.atomic import check_file
 from ..fmi.interrupt import INTERRUPTED
 from ..loop.manifest import load_fmu
@@ -44,8 +43,17 @@ def add_parser(sub) -> None:
 def command(args: argparse.Namespace) -> int:
     from ..fmi.progress import progress_bar
     from ..loop.scenario import Scenario, check_memory, total_steps
-    from ..studies.sweep import (Range, SchedulerUnreachable, SweepInterrupted, check_sweep_size, plot_rows, read_rows,
-                                 run_sweep, sweep_size, write_rows)
+    from ..studies.sweep import (
+        Range,
+        SchedulerUnreachable,
+        SweepInterrupted,
+        check_sweep_size,
+        plot_rows,
+        read_rows,
+        run_sweep,
+        sweep_size,
+        write_rows,
+    )
 
     inputs = [args.plant, args.controller_fmu]
     if args.plot_only:
@@ -69,7 +77,8 @@ def command(args: argparse.Namespace) -> int:
         raise UsageError(f"--vary: a parameter is varied twice ({', '.join(args.vary)})")
     unknown = [c for c in controllers if c not in CONTROLLERS]
     if unknown:
-        raise UsageError(f"--controller {args.controller!r}: {unknown[0]!r} is unknown (known: {', '.join(CONTROLLERS)})")
+        raise UsageError(f"--controller {args.controller!r}: {unknown[0]!r} is unknown "
+                         f"(known: {', '.join(CONTROLLERS)})")
     total = sweep_size(len(controllers), len(ranges), args.samples, args.method)
     workers = (args.workers or os.cpu_count() or 1) if args.scheduler is None else 0  # 0: a remote cluster's own
     with refused():

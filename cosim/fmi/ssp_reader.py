@@ -44,6 +44,7 @@ import weakref
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
+from typing import Any
 
 from fmpy import read_model_description
 from fmpy.model_description import ScalarVariable
@@ -328,7 +329,7 @@ class SspSystem:
         return System(dict(self.fmus), tuple(self.connections), dict(self.start_values), self.start_time,
                       self.stop_time)
 
-    def arguments(self, **overrides: object) -> dict[str, object]:
+    def arguments(self, **overrides: Any) -> dict[str, Any]:
         """The keyword arguments of :func:`.simulate.simulate_system` for this system, with
         ``overrides`` (e.g. ``step=1e-4``) added; an override of ``None`` keeps the SSP's value."""
         return self.system().arguments(**overrides)

@@ -7,9 +7,10 @@ Start values given as text (a command line) become the variable's FMI type by :f
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Iterable, Mapping
+from typing import Any
 
 from fmpy.model_description import ScalarVariable
 
@@ -49,10 +50,10 @@ class System:
                        start_time=self.start_time if start_time is None else start_time,
                        stop_time=self.stop_time if stop_time is None else stop_time)
 
-    def arguments(self, **overrides: object) -> dict[str, object]:
+    def arguments(self, **overrides: Any) -> dict[str, Any]:
         """The keyword arguments of :func:`.simulate.simulate_system` (and ``run_system``) for this
         system, with ``overrides`` (e.g. ``step=1e-4``) added; an override of ``None`` is not given."""
-        args: dict[str, object] = {"fmus": dict(self.fmus), "connections": list(self.connections),
+        args: dict[str, Any] = {"fmus": dict(self.fmus), "connections": list(self.connections),
                                    "start_values": dict(self.start_values), "start_time": self.start_time,
                                    "stop_time": self.stop_time}
         args.update({key: value for key, value in overrides.items() if value is not None})

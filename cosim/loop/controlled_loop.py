@@ -21,13 +21,12 @@ a rerun at the finer resolution of :func:`refined` gives each metric's change.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import replace
-from typing import Callable, Mapping
 
 import numpy as np
 
 from ...model.system import CONNECTIONS, CONTROLLER, PLANT, RECORD
-
 from ..fmi.fmu import FmuFile
 from ..fmi.master import Result
 from .scenario import Metrics, Scenario, table

@@ -3,12 +3,10 @@
 model identifier, GUID and the sha256 of the archive).
 
 The check needs no build machinery, no pythonfmu and no hashing of sources: it reads the manifest and
-hashes the FMU archive itself (about a millisecond for ours). An FMU is refused, in one line, when the
-manifest is missing or unreadable, when it was written by another project version, when the archive
-is not byte for byte the one recorded (a tampered or damaged FMU with the recorded GUID: without its
-``resources/slavemodule.txt`` pythonfmu's binary crashes the host, with a changed modelDescription it
-runs garbage; both measured), or when its model identifier or GUID is not the one recorded (a stale
-or foreign FMU).
+hashes the FMU archive itself. An FMU is refused, in one line, when the manifest is missing or
+unreadable, when it was written by another project version, when the archive is not byte for byte the
+one recorded (a tampered or damaged FMU with the recorded GUID can crash pythonfmu's binary in the host
+or run garbage), or when its model identifier or GUID is not the one recorded (a stale or foreign FMU).
 """
 from __future__ import annotations
 

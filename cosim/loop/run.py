@@ -7,8 +7,8 @@ those of the mode: over the rows on the fixed grid, time-weighted over the accep
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 

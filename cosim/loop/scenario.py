@@ -9,15 +9,14 @@ overridden by name (:func:`qualified`).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Callable, Iterable, Mapping
 
 import numpy as np
 
 from ...model.params import PARAMETER_NAMES, PlantParams
 from ...model.system import COLUMNS, COMPONENTS, CONNECTIONS, CONTROLLER, PLANT, RECORD, SIGNALS, LoopSetup
-
 from ..files import csv_text
 from ..files.atomic import replacing
 from ..fmi.fmu import FmuFile
@@ -87,8 +86,9 @@ def closed_loop(scenario: Scenario, plant_fmu: FmuFile, controller_fmu: FmuFile,
     """The master of ``scenario``'s closed loop: the FMUs as the components of the system description,
     its connections, the scenario's step, algorithm and start values; recording ``record``."""
     fmus = {PLANT: plant_fmu, CONTROLLER: controller_fmu}
+    start: dict[str, object] = dict(scenario.start_values())
     return Master([Component(name, fmus[name]) for name in COMPONENTS], CONNECTIONS, scenario.step,
-                  Algorithm(scenario.algorithm), scenario.start_values(), record)
+                  Algorithm(scenario.algorithm), start, record)
 
 
 def run_scenario(scenario: Scenario, plant_fmu: FmuFile, controller_fmu: FmuFile,
@@ -166,6 +166,7 @@ def read_csv(path: Path) -> np.ndarray:
     with open(path) as f:
         names = [h.split(" [")[0] for h in f.readline().strip().split(",")]
     data = np.loadtxt(path, delimiter=",", skiprows=1, comments="#", ndmin=2)
-    return np.rec.fromarrays(data.T, names=names) if data.size else np.zeros(0, dtype=[(n, "f8") for n in names])
+    dtype = [(n, "f8") for n in names]
+    return np.rec.fromarrays(list(data.T), dtype=dtype) if data.size else np.zeros(0, dtype=dtype)
 
 

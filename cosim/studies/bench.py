@@ -28,21 +28,22 @@ import sys
 import tempfile
 import textwrap
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
+from functools import partial
 from pathlib import Path
 
 from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
 from ...model.system import COMPONENTS, CONNECTIONS, CONTROLLER, PLANT
-
-from . import accuracy_cost
 from ..files.atomic import replacing
+from ..fmi.fmu import FmuFile
+from ..fmi.master import Component, Master
 from ..loop.child_build import run_build
 from ..loop.reference_loop import run_direct
 from ..loop.run import run_loop
-from ..fmi.fmu import FmuFile
-from ..fmi.master import Component, Master
 from ..loop.scenario import Scenario, closed_loop, metrics, run_scenario, write_csv
+from . import accuracy_cost
 from .step_cost import PARAMETER_SETS, measure_steps
 
 DEFAULT = Scenario(stop_time=2.0)  # PI+AFF, 400 nm, dual-mode, step 1e-4
@@ -202,29 +203,30 @@ def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
 
     The in-process cases are measured in rounds (each case once per round), so that a slow spell of
     the machine affects the floor and the project alike rather than one of them."""
-    with tempfile.TemporaryDirectory(prefix="bench_") as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory(prefix="bench_") as folder:
+        tmp = Path(folder)
         passthrough_path, plant_path, controller_path = run_build(tmp, ["passthrough", PLANT, CONTROLLER])
         passthrough = FmuFile(passthrough_path)
         plant, controller = FmuFile(plant_path), FmuFile(controller_path)
         n = round(DEFAULT.stop_time / DEFAULT.step)
-        cases = [("floor: trivial pair, direct ctypes loop", lambda: _direct_floor(passthrough, steps), steps, "")]
+        cases: list[tuple[str, Callable[[], object], int, str]] = [
+            ("floor: trivial pair, direct ctypes loop", lambda: _direct_floor(passthrough, steps), steps, "")]
         for algorithm in ("gauss-seidel", "jacobi"):
             cases.append((f"floor: trivial pair, project master ({algorithm})",
-                          lambda a=algorithm: _master_floor(passthrough, steps, a), steps, ""))
+                          partial(_master_floor, passthrough, steps, algorithm), steps, ""))
         for algorithm in ("gauss-seidel", "jacobi"):
             cases.append((f"project: plant + controller, default scenario, connections only ({algorithm})",
-                          lambda a=algorithm: _connections_only(plant, controller, a), n,
+                          partial(_connections_only, plant, controller, algorithm), n,
                           "no output recorded but the two connected ones"))
         for label, scenario in (("default scenario", DEFAULT), ("many switches", SWITCHING)):
             for algorithm in ("gauss-seidel", "jacobi"):
                 sc = replace(scenario, algorithm=algorithm)
                 rows, _ = run_scenario(sc, plant, controller)
                 cases.append((f"project: plant + controller, {label}, 13 outputs recorded ({algorithm})",
-                              lambda sc=sc: run_scenario(sc, plant, controller), n,
+                              partial(run_scenario, sc, plant, controller), n,
                               f"{metrics(rows).switches} stick/slip switches"))
             cases.append((f"physics alone (model/ classes, no FMI), {label}",
-                          lambda sc=scenario: run_direct(sc), n, ""))
+                          partial(run_direct, scenario), n, ""))
         cases.append((END_TO_END, lambda: _run_end_to_end(plant, controller, tmp / "run.csv"), n,
                       "run_loop and write_csv of its table (default scenario, gauss-seidel)"))
         times: dict[str, list[float]] = {name: [] for name, _, _, _ in cases}

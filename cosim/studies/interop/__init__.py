@@ -1,10 +1,11 @@
 """Interoperability checks: the FMUs and the SSP run by importers other than the project's master.
 
-``python -m ballscrew_cosim.cosim.studies.interop`` (``make interop``) builds the FMUs and ``BallScrewSystem.ssp`` into a
-temporary folder (or takes them from ``--dist DIR``), runs every check below and prints one line per
-check: importer, what was run, maximum deviation from the reference, tolerance, result. Results are
-``pass``, ``FAIL``, ``skip`` (a tool is missing) or ``known``: a difference that comes from the
-importer's own loop and whose cause the check verifies (see fmpy.ssp); only ``FAIL`` fails the run.
+``ballscrew interop`` (``make interop``, :mod:`...cli.interop`) builds the FMUs and
+``BallScrewSystem.ssp`` into a temporary folder (or takes them from ``--dist DIR``), runs every check
+below and prints one line per check: importer, what was run, maximum deviation from the reference,
+tolerance, result. Results are ``pass``, ``FAIL``, ``skip`` (a tool is missing) or ``known``: a
+difference that comes from the importer's own loop and whose cause the check verifies (see
+fmpy.ssp); only ``FAIL`` fails the run.
 
 * **libcosim (FMUs)**: libcosimpy's ``CosimExecution.from_step_size`` with both FMUs, the start values
   of the default scenario (PI+AFF, 400 nm, dual-mode) and the two connections, against the master with
@@ -38,12 +39,12 @@ calling process. The master references run in the calling process.
 
 The modules, one job each:
 
-* :mod:`.artifacts`: the FMUs and the SSP under test, built into a folder or taken from ``--dist``;
+* :mod:`.files_under_test`: the FMUs and the SSP under test, built into a folder or taken from ``--dist``;
 * :mod:`.reference`: the references (the master, ``model.plant.Plant``) and the deviation measures;
 * :mod:`.worker`: the subprocess protocol the importers run under;
 * :mod:`.libcosim`, :mod:`.fmpy_simulators`, :mod:`.c_host` (with ``fmi2_host.c``): the importer adapters;
-* :mod:`.checks`: the checks as data and :func:`~.checks.run_checks`;
-* :mod:`.table`: the printed table; ``__main__``: the command line.
+* :mod:`.importer_checks`: the checks as data and :func:`~.importer_checks.run_checks`;
+* :mod:`.table`: the printed table; ``__main__``: the worker's entry (:mod:`.worker`).
 
 Everything the checks write (extractions, the compiled host, the workers' files) lives in temporary
 folders that are removed when the check ends, also when it fails.

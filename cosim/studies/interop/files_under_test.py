@@ -5,7 +5,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ....model.system import COMPONENTS, CONTROLLER, MODEL_NAMES, PLANT, SSP_NAME
-
 from ...loop.child_build import run_build
 from . import InteropError
 

@@ -32,7 +32,18 @@ Modules, one job each:
 
 The ``ballscrew paper`` command is :mod:`...cli.paper`.
 """
-from .criteria import CLAIM_TEXT, EQUAL_FLOOR, POOR, RATES, RETUNE_KC, Claim, SweepPoint, choose_rate, judge_claims, run_metrics
+from .criteria import (
+           CLAIM_TEXT,
+           EQUAL_FLOOR,
+           POOR,
+           RATES,
+           RETUNE_KC,
+           Claim,
+           SweepPoint,
+           choose_rate,
+           judge_claims,
+           run_metrics,
+)
 from .runs import reproduce, run_paper, total_steps
 
 __all__ = ["CLAIM_TEXT", "EQUAL_FLOOR", "POOR", "RATES", "RETUNE_KC", "Claim", "SweepPoint",

@@ -8,16 +8,32 @@ import csv
 import io
 import itertools
 import math
-import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 from ...files.atomic import replacing
-from ...fmi.interrupt import INTERRUPTED, interrupt_flag
+from ...fmi.interrupt import interrupt_flag
 from . import readings_criteria as rc
-from .readings import AFF_RATE, COMMANDS, CONFIRM_STEPS, FF_COEFFICIENTS, INTEGRAL_FORMS, KR_VALUES, SCREEN_STEP, THETA0_VALUES, Job, Reading, Screened, confirm, deviation, grid, run_job, screen
+from .readings import (
+    AFF_RATE,
+    COMMANDS,
+    CONFIRM_STEPS,
+    FF_COEFFICIENTS,
+    INTEGRAL_FORMS,
+    KR_VALUES,
+    SCREEN_STEP,
+    THETA0_VALUES,
+    Job,
+    Reading,
+    Screened,
+    confirm,
+    deviation,
+    grid,
+    run_job,
+    screen,
+)
 
 CONFIRM_TOP = 2  # readings confirmed through the FMUs
 FIT_MIN = 5  # statements a reading must meet to become the paper-fit preset
@@ -157,7 +173,8 @@ def render_markdown(res: ReadingsResult) -> str:
         for h, (runs, _, verdicts) in by_step.items():
             met = sum(v.holds for v in verdicts)
             same = [v.holds for v in verdicts] == [v.holds for v in screened.verdicts]
-            lines.append(f"  - h = {h:g} s: {met} met ({', '.join(f'S{v.number}' for v in verdicts if v.holds) or 'none'}); "
+            held = ", ".join(f"S{v.number}" for v in verdicts if v.holds) or "none"
+            lines.append(f"  - h = {h:g} s: {met} met ({held}); "
                          f"verdicts {'equal to' if same else 'DIFFER from'} the screening; largest relative "
                          f"deviation of nRMS and rise times from the screening {deviation(runs, screened.runs):.3g}")
         steps = list(by_step)
