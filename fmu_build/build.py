@@ -34,7 +34,8 @@ from pythonfmu.builder import FmuBuilder
 from ..model.system import CONTROLLER, MODEL_NAMES, PLANT, SSP_NAME
 from .staging import publish, staged
 
-PACKAGE = Path(__file__).resolve().parent.parent  # ballscrew_cosim: the repository root, or site-packages/ballscrew_cosim
+#: ballscrew_cosim: the repository root, or site-packages/ballscrew_cosim
+PACKAGE = Path(__file__).resolve().parent.parent
 SLAVES = Path(__file__).resolve().parent / "slaves"
 MANIFEST = "manifest.json"
 PROJECT = "ballscrew-cosim"
@@ -115,7 +116,8 @@ def _relative_imports(path: Path) -> list[Path]:
         target = base.joinpath(*node.module.split(".")) if node.module else base
         module = _module_file(target)
         if node.module and module is None:
-            raise ValueError(f"{path}: 'from {'.' * node.level}{node.module} import ...' names no module of the package")
+            raise ValueError(f"{path}: 'from {'.' * node.level}{node.module} import ...' names no module of the "
+                             "package")
         if module is not None:
             found.append(module)
         # ``from . import name``: name may be a submodule

@@ -30,14 +30,15 @@ owns the schemas: its SSP runner validates what it reads, and the engine does no
 from __future__ import annotations
 
 import io
-import zipfile
 import xml.etree.ElementTree as ET
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from xml.dom import minidom
 
 from ..model import checks
-from ..model.system import COMPONENTS as INSTANCES, CONNECTIONS, MODEL_NAMES, SSP_NAME, LoopSetup
+from ..model.system import COMPONENTS as INSTANCES
+from ..model.system import CONNECTIONS, MODEL_NAMES, SSP_NAME, LoopSetup
 from .staging import publish, staged
 
 SYSTEM_NAME = "BallScrewSystem"

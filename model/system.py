@@ -99,7 +99,7 @@ def adaptation_gains(model: PlantParams, amplitude: float, rate: float = 1.0) ->
     e_ref = 0.01 * theta_amp
     scales = (model.K, model.B + model.Br, model.J, model.breakaway_torque)
     phis = (theta_amp, theta_amp, theta_amp, 1.0)
-    return tuple(rate * w / (phi * e_ref) for w, phi in zip(scales, phis))
+    return tuple(rate * w / (phi * e_ref) for w, phi in zip(scales, phis, strict=True))
 
 
 #: Default multiplier of :func:`adaptation_gains` per preset, chosen by the rule of the paper report

@@ -63,7 +63,7 @@ _TRANSFORMATIONS = ("LinearTransformation", "BooleanMappingTransformation", "Int
 _INTEGER = re.compile(r"[+-]?[0-9]+")
 
 
-def read_ssp(path: str | Path, parameter_set: str | None = None) -> "SspSystem":
+def read_ssp(path: str | Path, parameter_set: str | None = None) -> SspSystem:
     """Read the SSP 1.0 archive ``path`` (module docstring: what is read and what is refused).
 
     Parameters
@@ -113,7 +113,8 @@ class SspSystem:
         if problems:
             more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
             raise FmuError(f"{self.path}: not valid SSP 1.0: {problems[0]}{more}")
-        ssds = [DEFAULT_SSD] + sorted(n for n in self._names if n.endswith(".ssd") and "/" not in n and n != DEFAULT_SSD)
+        ssds = [DEFAULT_SSD] + sorted(n for n in self._names
+                                      if n.endswith(".ssd") and "/" not in n and n != DEFAULT_SSD)
         roots = {name: self._root(name) for name in ssds}
         systems = {name: self._system(name, root) for name, root in roots.items()}
         default = systems[DEFAULT_SSD]
@@ -252,7 +253,8 @@ class SspSystem:
             for connector in component.iterfind("ssd:Connectors/ssd:Connector", NS):
                 declared[f"{component.get('name')}.{connector.get('name')}"] = _connector_type(connector)[1]
         out = []
-        for connection, element in zip(system.connections, root.iterfind("ssd:System/ssd:Connections/ssd:Connection", NS)):
+        elements = root.iterfind("ssd:System/ssd:Connections/ssd:Connection", NS)
+        for connection, element in zip(system.connections, elements, strict=False):
             ends = (f"{connection.startElement}.{connection.startConnector}",
                     f"{connection.endElement}.{connection.endConnector}")
             label = f"{DEFAULT_SSD}: connection {ends[0]} -> {ends[1]}"
@@ -338,7 +340,7 @@ class SspSystem:
         """Remove the extracted FMUs (once; later calls do nothing); call after the run."""
         self._remove()
 
-    def __enter__(self) -> "SspSystem":
+    def __enter__(self) -> SspSystem:
         return self
 
     def __exit__(self, *exc) -> None:
