@@ -1,8 +1,8 @@
 """Reproduction of the paper's "Discussion of results": every experiment, through the FMUs.
 
 :func:`run_paper` runs, for each preset named, every closed-loop experiment of the paper with the
-plant and controller FMUs and the fmpy master (:func:`cosim.scenario.run_scenario`; one
-:class:`~cosim.fmu.FmuFile` per FMU for the whole report), writes one PNG per figure, the CSV of every
+plant and controller FMUs and the fmpy master (:func:`...loop.scenario.run_scenario`; one
+:class:`~...fmi.fmu.FmuFile` per FMU for the whole report), writes one PNG per figure, the CSV of every
 run and ``report.md`` with the metrics and, for each of the four claims of ``NOTES.md``, a verdict
 computed by the criteria fixed in :mod:`.criteria` (:data:`~.criteria.CRITERIA`: the thresholds suggested
 in the issue plus the 0.1 % equality floor, fixed before the reproduction was run and not tuned to make a

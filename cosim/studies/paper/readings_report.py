@@ -1,7 +1,7 @@
 """Issue 14: ``ballscrew paper --readings``: screen every reading of :mod:`.readings` on a local Dask
 cluster, confirm the best ones through the FMUs, and write ``readings.md``, ``readings.csv`` and
 ``readings_fig4_fig5.png`` (the best reading's Figures 4 and 5 beside ``dual-mode``'s), each atomically
-(:func:`..atomic.replacing`)."""
+(:func:`...files.atomic.replacing`)."""
 from __future__ import annotations
 
 import csv
