@@ -44,6 +44,7 @@ import weakref
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
+from typing import Any
 
 from fmpy import read_model_description
 from fmpy.model_description import ScalarVariable
@@ -53,6 +54,7 @@ from fmpy.ssp.ssd import ns as NS
 from ..files.values import INTEGER
 from .fmu import FmuError, check_archive, one_line
 from .ssp_schema import validate_ssp
+from .system import System
 
 DEFAULT_SSD = "SystemStructure.ssd"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
@@ -61,9 +63,23 @@ _TRANSFORMATIONS = ("LinearTransformation", "BooleanMappingTransformation", "Int
                     "EnumerationMappingTransformation")
 
 
-def read_ssp(path: str | Path, parameter_set: str | None = None) -> "SspSystem":
-    """The system of the SSP archive ``path`` with ``parameter_set`` (``None``: the default bindings);
-    close it (or use it as a context manager) when the run is done."""
+def read_ssp(path: str | Path, parameter_set: str | None = None) -> SspSystem:
+    """Read the SSP 1.0 archive ``path`` (module docstring: what is read and what is refused).
+
+    Parameters
+    ----------
+    path
+        The ``.ssp`` archive.
+    parameter_set
+        The name of the parameter sets to apply; ``None``: the bindings of ``SystemStructure.ssd``.
+
+    Returns
+    -------
+    SspSystem
+        Its components (extracted FMUs), connections, start values and experiment times; close it (or
+        use it as a context manager) when the run is done. ``FmuError`` (one line) for an archive it
+        refuses, ``ValueError`` for an unknown parameter set.
+    """
     return SspSystem(path, parameter_set)
 
 
@@ -97,7 +113,8 @@ class SspSystem:
         if problems:
             more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
             raise FmuError(f"{self.path}: not valid SSP 1.0: {problems[0]}{more}")
-        ssds = [DEFAULT_SSD] + sorted(n for n in self._names if n.endswith(".ssd") and "/" not in n and n != DEFAULT_SSD)
+        ssds = [DEFAULT_SSD] + sorted(n for n in self._names
+                                      if n.endswith(".ssd") and "/" not in n and n != DEFAULT_SSD)
         roots = {name: self._root(name) for name in ssds}
         systems = {name: self._system(name, root) for name, root in roots.items()}
         default = systems[DEFAULT_SSD]
@@ -236,7 +253,8 @@ class SspSystem:
             for connector in component.iterfind("ssd:Connectors/ssd:Connector", NS):
                 declared[f"{component.get('name')}.{connector.get('name')}"] = _connector_type(connector)[1]
         out = []
-        for connection, element in zip(system.connections, root.iterfind("ssd:System/ssd:Connections/ssd:Connection", NS)):
+        elements = root.iterfind("ssd:System/ssd:Connections/ssd:Connection", NS)
+        for connection, element in zip(system.connections, elements, strict=False):
             ends = (f"{connection.startElement}.{connection.startConnector}",
                     f"{connection.endElement}.{connection.endConnector}")
             label = f"{DEFAULT_SSD}: connection {ends[0]} -> {ends[1]}"
@@ -308,19 +326,21 @@ class SspSystem:
                                       "(unit conversions are not supported)")
 
     # -- use ----------------------------------------------------------------------------------------
-    def arguments(self, **overrides) -> dict[str, object]:
+    def system(self) -> System:
+        """The archive's system: its components, connections, start values and experiment times."""
+        return System(dict(self.fmus), tuple(self.connections), dict(self.start_values), self.start_time,
+                      self.stop_time)
+
+    def arguments(self, **overrides: Any) -> dict[str, Any]:
         """The keyword arguments of :func:`.simulate.simulate_system` for this system, with
         ``overrides`` (e.g. ``step=1e-4``) added; an override of ``None`` keeps the SSP's value."""
-        args = {"fmus": dict(self.fmus), "connections": list(self.connections),
-                "start_values": dict(self.start_values), "start_time": self.start_time, "stop_time": self.stop_time}
-        args.update({key: value for key, value in overrides.items() if value is not None})
-        return args
+        return self.system().arguments(**overrides)
 
     def close(self) -> None:
         """Remove the extracted FMUs (once; later calls do nothing); call after the run."""
         self._remove()
 
-    def __enter__(self) -> "SspSystem":
+    def __enter__(self) -> SspSystem:
         return self
 
     def __exit__(self, *exc) -> None:

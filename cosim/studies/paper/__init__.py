@@ -1,8 +1,8 @@
 """Reproduction of the paper's "Discussion of results": every experiment, through the FMUs.
 
 :func:`run_paper` runs, for each preset named, every closed-loop experiment of the paper with the
-plant and controller FMUs and the fmpy master (:func:`cosim.scenario.run_scenario`; one
-:class:`~cosim.fmu.FmuFile` per FMU for the whole report), writes one PNG per figure, the CSV of every
+plant and controller FMUs and the fmpy master (:func:`...loop.scenario.run_scenario`; one
+:class:`~...fmi.fmu.FmuFile` per FMU for the whole report), writes one PNG per figure, the CSV of every
 run and ``report.md`` with the metrics and, for each of the four claims of ``NOTES.md``, a verdict
 computed by the criteria fixed in :mod:`.criteria` (:data:`~.criteria.CRITERIA`: the thresholds suggested
 in the issue plus the 0.1 % equality floor, fixed before the reproduction was run and not tuned to make a
@@ -28,12 +28,23 @@ Modules, one job each:
 * :mod:`.figures`: the PNGs;
 * :mod:`.uncertainty`: the numerical uncertainty of every number (each run again at half the step,
   ``reproduce(..., check=True)``, as ``ballscrew paper`` runs it) and whether each verdict survives it;
-* :mod:`.report`: ``report.md``;
-* :mod:`.command`: the ``ballscrew paper`` subcommand (:func:`add_arguments`, :func:`command`).
+* :mod:`.report`: ``report.md``.
+
+The ``ballscrew paper`` command is :mod:`...cli.paper`.
 """
-from .command import add_arguments, command
-from .criteria import CLAIM_TEXT, EQUAL_FLOOR, POOR, RATES, RETUNE_KC, Claim, SweepPoint, choose_rate, judge_claims, run_metrics
+from .criteria import (
+           CLAIM_TEXT,
+           EQUAL_FLOOR,
+           POOR,
+           RATES,
+           RETUNE_KC,
+           Claim,
+           SweepPoint,
+           choose_rate,
+           judge_claims,
+           run_metrics,
+)
 from .runs import reproduce, run_paper, total_steps
 
-__all__ = ["CLAIM_TEXT", "EQUAL_FLOOR", "POOR", "RATES", "RETUNE_KC", "Claim", "SweepPoint", "add_arguments",
-           "choose_rate", "command", "judge_claims", "reproduce", "run_metrics", "run_paper", "total_steps"]
+__all__ = ["CLAIM_TEXT", "EQUAL_FLOOR", "POOR", "RATES", "RETUNE_KC", "Claim", "SweepPoint",
+           "choose_rate", "judge_claims", "reproduce", "run_metrics", "run_paper", "total_steps"]

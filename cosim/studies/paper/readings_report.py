@@ -1,23 +1,39 @@
 """Issue 14: ``ballscrew paper --readings``: screen every reading of :mod:`.readings` on a local Dask
 cluster, confirm the best ones through the FMUs, and write ``readings.md``, ``readings.csv`` and
 ``readings_fig4_fig5.png`` (the best reading's Figures 4 and 5 beside ``dual-mode``'s), each atomically
-(:func:`..atomic.replacing`)."""
+(:func:`...files.atomic.replacing`)."""
 from __future__ import annotations
 
 import csv
 import io
 import itertools
 import math
-import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 from ...files.atomic import replacing
-from ...fmi.interrupt import INTERRUPTED, interrupt_flag
+from ...fmi.interrupt import interrupt_flag
 from . import readings_criteria as rc
-from .readings import AFF_RATE, COMMANDS, CONFIRM_STEPS, FF_COEFFICIENTS, INTEGRAL_FORMS, KR_VALUES, SCREEN_STEP, THETA0_VALUES, Job, Reading, Screened, confirm, deviation, grid, run_job, screen
+from .readings import (
+    AFF_RATE,
+    COMMANDS,
+    CONFIRM_STEPS,
+    FF_COEFFICIENTS,
+    INTEGRAL_FORMS,
+    KR_VALUES,
+    SCREEN_STEP,
+    THETA0_VALUES,
+    Job,
+    Reading,
+    Screened,
+    confirm,
+    deviation,
+    grid,
+    run_job,
+    screen,
+)
 
 CONFIRM_TOP = 2  # readings confirmed through the FMUs
 FIT_MIN = 5  # statements a reading must meet to become the paper-fit preset
@@ -157,7 +173,8 @@ def render_markdown(res: ReadingsResult) -> str:
         for h, (runs, _, verdicts) in by_step.items():
             met = sum(v.holds for v in verdicts)
             same = [v.holds for v in verdicts] == [v.holds for v in screened.verdicts]
-            lines.append(f"  - h = {h:g} s: {met} met ({', '.join(f'S{v.number}' for v in verdicts if v.holds) or 'none'}); "
+            held = ", ".join(f"S{v.number}" for v in verdicts if v.holds) or "none"
+            lines.append(f"  - h = {h:g} s: {met} met ({held}); "
                          f"verdicts {'equal to' if same else 'DIFFER from'} the screening; largest relative "
                          f"deviation of nRMS and rise times from the screening {deviation(runs, screened.runs):.3g}")
         steps = list(by_step)
@@ -215,25 +232,3 @@ def _write_figure(path: Path, best: Screened, rows: dict, dual: dict) -> None:
             ax.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
     save_png(fig, path, dpi=100)
-
-
-def command(args) -> int:
-    """``ballscrew paper --readings``: the study into ``args.out``."""
-    from ...cli.argtypes import refused
-    from ...loop.manifest import load_fmu
-    from ...files.paths import check_folder
-
-    with refused():  # before the runs: a bad folder fails now, not after them
-        check_folder(args.out, "--out")
-    try:
-        with load_fmu(args.plant, "plant") as plant, load_fmu(args.controller_fmu, "controller") as controller:
-            res = run_readings(args.out, plant, controller)
-    except KeyboardInterrupt:  # screening on the workers, or seen after a confirmation: nothing half-written
-        print("ballscrew: paper --readings interrupted; nothing written (the table needs every reading)",
-              file=sys.stderr)
-        return INTERRUPTED
-    best = res.screened[0]
-    print(f"best reading: {best.reading.name}: {best.met} of 7 statements "
-          f"({', '.join(f'S{v.number}' for v in best.verdicts if v.holds) or 'none'})")
-    print(f"report: {res.paths[0]} ({res.seconds:.0f} s)")
-    return 0
