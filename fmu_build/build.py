@@ -31,14 +31,13 @@ from pathlib import Path
 
 from pythonfmu.builder import FmuBuilder
 
-from ..model.system import CONTROLLER, MODEL_NAMES, PLANT, SSP_NAME
+from ..model.system import CONTROLLER, MODEL_NAMES, PLANT, PROJECT, SSP_NAME
 from .staging import publish, staged
 
 #: ballscrew_cosim: the repository root, or site-packages/ballscrew_cosim
 PACKAGE = Path(__file__).resolve().parent.parent
 SLAVES = Path(__file__).resolve().parent / "slaves"
 MANIFEST = "manifest.json"
-PROJECT = "ballscrew-cosim"
 #: The keys of a manifest entry (read by cosim/loop/manifest.py, which checks the archive's sha256 first).
 ENTRY_KEYS = frozenset({"file", "model_identifier", "guid", "fingerprint", "sha256"})
 

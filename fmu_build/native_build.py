@@ -30,7 +30,7 @@ from pathlib import Path
 
 import fmpy
 
-from .build import PROJECT
+from ..model.system import PROJECT
 from .slaves.slave import ModelSlave
 from .slaves.variables import Var
 

@@ -36,6 +36,8 @@ TIME = "time"
 MODEL_NAMES: dict[str, str] = {PLANT: "BallScrewPlant", CONTROLLER: "BallScrewController"}
 #: The SSP 1.0 archive of the closed loop, written beside the FMUs.
 SSP_NAME = "BallScrewSystem.ssp"
+#: The distribution that builds the FMUs and checks them (its version is in every GUID and manifest).
+PROJECT = "ballscrew-cosim"
 
 
 @dataclass(frozen=True)

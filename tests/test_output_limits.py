@@ -97,8 +97,11 @@ LIMITED_WRITES = textwrap.dedent("""
         with real(target) as temporary:
             yield temporary
 
-    atomic.replacing = limited  # before the writers import it
+    atomic.replacing = limited
     from ballscrew_cosim.cosim.cli.main import main
+    for module in list(sys.modules.values()):  # the writers imported before (the package's public API)
+        if getattr(module, "__name__", "").startswith("ballscrew_cosim") and getattr(module, "replacing", None) is real:
+            module.replacing = limited
 
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):

@@ -15,10 +15,10 @@ import json
 from importlib import metadata
 from pathlib import Path
 
+from ...model.system import PROJECT
 from ..fmi.fmu import FmuError, FmuFile
 
 MANIFEST = "manifest.json"  # written by fmu_build.build.write_manifest
-PROJECT = "ballscrew-cosim"
 ENTRY_KEYS = ("file", "model_identifier", "guid", "sha256")  # the ones checked here (see fmu_build.build)
 MAX_MANIFEST_BYTES = 64 * 1024  # a few hundred bytes per FMU; anything larger is not ours
 _REBUILD = "stale FMU? run `ballscrew build`"
