@@ -1,0 +1,294 @@
+"""The documentation: the guide builds, its links hold, and every command line it shows runs.
+
+* ``mkdocs build --strict`` of ``mkdocs.yml`` into a temporary folder (removed): a warning (a broken
+  link or anchor, a page missing from the navigation, a docstring the API reference cannot render)
+  fails it.
+* The README is the front door, at most :data:`README_LINES` lines, and its relative links name files
+  (and headings) that exist: MkDocs checks the pages of ``docs/``, not the README.
+* Every command line of the README and of ``docs/`` that starts with ``ballscrew`` or ``make``:
+  each ``--option`` it uses must be one the command accepts (read from its ``--help``, so a renamed
+  option fails here, in text and shell blocks alike); each ``ballscrew`` line of a shell block that
+  runs in seconds is run, in a temporary folder holding a copy of the session's FMUs as ``dist/``,
+  with the stop time shortened to :data:`SHORT_STOP` (and a sweep to 2 samples on 1 worker), and
+  must exit 0; ``paper`` and ``bench`` (minutes) and lines with placeholders get the option check
+  only; each ``make`` target must exist (``make -n``), and the ``ballscrew`` lines of its recipe
+  get the option check.
+* Every Python block of those pages that starts with an import runs (in the same temporary folder,
+  a page's blocks one after the other in one interpreter, ``stop_time=`` shortened to
+  :data:`SHORT_STOP`); the other Python blocks are fragments of a script shown beside them.
+* The variable tables of ``docs/fmus.md`` are the built FMUs' modelDescriptions, and the README's
+  table of statuses is the guide's.
+"""
+from __future__ import annotations
+
+import json
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+from markdown.extensions.toc import slugify
+
+ROOT = Path(__file__).resolve().parents[1]
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+README_LINES = 250
+SHORT_STOP = "0.05"  # [s] of a documented run
+SHELL = ("sh", "bash", "shell", "console")
+LONG = {"paper", "bench"}  # minutes even when shortened: the option check only
+PLACEHOLDER = re.compile(r"\.\.\.|\bHOST\b|<[^>]*>|\[")
+FENCE = re.compile(r"^(?P<indent>[ \t]*)(?P<fence>```+|~~~+)[ \t]*(?P<info>[\w-]*)[^\n]*\n"
+                   r"(?P<body>.*?)^(?P=indent)(?P=fence)[ \t]*$", re.M | re.S)
+
+
+def fenced_blocks(path: Path) -> list[tuple[str, str]]:
+    """``(info, body)`` of each fenced block of ``path``, dedented."""
+    return [(b["info"], textwrap.dedent(b["body"])) for b in FENCE.finditer(path.read_text())]
+
+
+def fenced_commands(path: Path) -> list[tuple[str, bool, list[str]]]:
+    """``(line, in a shell block, argv)`` of each command starting with ``ballscrew`` or ``make`` in the
+    fenced blocks of ``path`` (continuation lines joined, comments dropped)."""
+    found = []
+    for info, body in fenced_blocks(path):
+        for line in body.replace("\\\n", " ").splitlines():
+            argv = shlex.split(line, comments=True)
+            if argv and argv[0] in ("ballscrew", "make"):
+                found.append((line.strip(), info in SHELL, argv))
+    return found
+
+
+COMMANDS = [(path.relative_to(ROOT).as_posix(), *command) for path in PAGES for command in fenced_commands(path)]
+
+_CHILD = textwrap.dedent("""
+    import contextlib, io, json, runpy, sys, traceback
+    results = []
+    for argv in json.load(sys.stdin):
+        out, err = io.StringIO(), io.StringIO()
+        sys.argv = ["ballscrew", *argv]
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                runpy.run_module("ballscrew_cosim.cosim", run_name="__main__")
+                code = 0
+            except SystemExit as exc:
+                code = exc.code or 0
+            except BaseException:
+                code = "traceback"
+                traceback.print_exc(limit=5)
+        results.append([code, out.getvalue()[-20000:], err.getvalue()[-3000:]])
+    print(json.dumps(results))
+""")
+
+
+def ballscrew_batch(argvs: list[list[str]], cwd: Path, env: dict) -> list[tuple[object, str, str]]:
+    """Each ``ballscrew`` command line of ``argvs`` in one child (``python -m ballscrew_cosim.cosim``,
+    one interpreter start for all): exit code, standard output, standard error."""
+    child = subprocess.run([sys.executable, "-c", _CHILD], input=json.dumps(argvs), capture_output=True, text=True,
+                           timeout=600, cwd=cwd, env=env)
+    assert child.returncode == 0, child.stderr[-3000:]
+    return json.loads(child.stdout)
+
+
+def options(argv: list[str]) -> list[str]:
+    return [a.split("=")[0] for a in argv if a.startswith("--")]
+
+
+def shortened(argv: list[str]) -> list[str]:
+    """A documented ``ballscrew`` command made short: the stop time :data:`SHORT_STOP`, a sweep of 2
+    samples on 1 local worker."""
+    args = list(argv[1:])
+    command = args[0]
+
+    def put(option: str, value: str) -> None:
+        if option in args:
+            args[args.index(option) + 1] = value
+        else:
+            args.extend([option, value])
+    if command in ("run", "simulate", "plant", "sweep") and "--plot-only" not in args:
+        put("--stop-time", SHORT_STOP)
+    if command == "sweep" and "--plot-only" not in args:
+        put("--samples", "2")
+        put("--workers", "1")
+    return args
+
+
+def runnable(line: str, shell: bool, argv: list[str]) -> bool:
+    return shell and argv[0] == "ballscrew" and argv[1] not in LONG and not PLACEHOLDER.search(line)
+
+
+@pytest.fixture(scope="module")
+def help_texts(tmp_path_factory, child_env_module):
+    """``ballscrew COMMAND --help`` of every command the pages name."""
+    commands = sorted({argv[1] for *_, argv in COMMANDS if argv[0] == "ballscrew"} | {"run"})
+    results = ballscrew_batch([[c, "--help"] for c in commands], tmp_path_factory.mktemp("help"), child_env_module)
+    assert all(code == 0 for code, _, _ in results), results
+    return {c: out for c, (_, out, _) in zip(commands, results, strict=True)}
+
+
+@pytest.fixture(scope="module")
+def child_env_module(tmp_path_factory):
+    import os
+
+    folder = tmp_path_factory.mktemp("docs_child_tmp")
+    yield {**os.environ, "TMPDIR": str(folder), "MPLBACKEND": "Agg"}
+    leftovers = list(folder.iterdir())
+    shutil.rmtree(folder, ignore_errors=True)
+    assert not leftovers, leftovers
+
+
+def test_the_guide_builds_strictly(tmp_path, child_env):
+    site = tmp_path / "site"
+    build = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--config-file",
+                            str(ROOT / "mkdocs.yml"), "--site-dir", str(site)],
+                           capture_output=True, text=True, timeout=300, env=child_env)
+    assert build.returncode == 0, build.stderr[-5000:]
+    assert "WARNING" not in build.stderr, build.stderr[-5000:]
+    api = (site / "api" / "index.html").read_text()
+    for name in ("simulate_system", "run_system", "read_ssp", "CosimError", "FmuError", "preset"):
+        assert re.search(rf'id="ballscrew_cosim\.[\w.]*\.{name}"', api), name
+    assert not any(Path(child_env["TMPDIR"]).iterdir())  # the hook's link tree is gone
+    shutil.rmtree(site)
+
+
+def test_readme_is_the_front_door():
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= README_LINES
+    assert "docs/aff_400nm_dual-mode.png" in text
+
+
+def _anchors(path: Path) -> set[str]:
+    return {slugify(re.sub(r"[`*]", "", m.group(1)).strip(), "-")
+            for m in re.finditer(r"^#+\s+(.*?)\s*#*$", path.read_text(), re.M)}
+
+
+def test_readme_links_name_what_exists():
+    text = re.sub(r"```.*?```", "", (ROOT / "README.md").read_text(), flags=re.S)
+    links = re.findall(r"\]\(([^)\s]+)\)", text)
+    assert links
+    for link in links:
+        if re.match(r"[a-z]+:", link):
+            continue
+        target, _, anchor = link.partition("#")
+        path = ROOT / target if target else ROOT / "README.md"
+        assert path.exists(), link
+        if anchor:
+            assert anchor in _anchors(path), link
+
+
+def test_the_pages_show_commands():
+    """The extraction finds what the pages show (a broken fence pattern would test nothing)."""
+    lines = {line for _, line, _, _ in COMMANDS}
+    assert any(line.startswith("make run") for line in lines) and any(line.startswith("make test") for line in lines)
+    assert sum(1 for _, line, shell, argv in COMMANDS if runnable(line, shell, argv)) >= 8
+    assert {argv[1] for *_, argv in COMMANDS if argv[0] == "ballscrew"} >= {"run", "simulate", "sweep", "paper",
+                                                                           "bench", "build", "plant", "ssp"}
+
+
+def test_every_documented_option_exists(help_texts):
+    for page, line, _, argv in COMMANDS:
+        if argv[0] == "ballscrew":
+            unknown = [o for o in options(argv) if o not in help_texts[argv[1]]]
+            assert not unknown, f"{page}: {line}: {unknown} not in `ballscrew {argv[1]} --help`"
+
+
+def test_every_documented_make_target_exists(help_texts):
+    targets = sorted({argv[1] if len(argv) > 1 else "" for _, _, _, argv in COMMANDS if argv[0] == "make"})
+    assert targets and "" not in targets
+    for target in targets:
+        dry = subprocess.run(["make", "-n", "-C", str(ROOT), target], capture_output=True, text=True, timeout=60)
+        assert dry.returncode == 0, (target, dry.stderr)
+        for recipe in dry.stdout.replace("\\\n", " ").splitlines():
+            argv = shlex.split(recipe)
+            if argv and argv[0].endswith("/ballscrew"):
+                unknown = [o for o in options(argv) if o not in help_texts[argv[1]]]
+                assert not unknown, f"make {target}: {recipe}: {unknown}"
+
+
+def test_every_documented_command_runs(fmu_dir, tmp_path, child_env_module):
+    """The runnable lines in page order (a later line may read what an earlier one wrote, as a
+    reader following the page would), batched in one child; ``build`` and ``ssp``, which rewrite
+    ``dist/``, each in a child of its own (a build in a process that has loaded the FMUs writes FMUs
+    without their binaries: a known fault, see the report of issue 22)."""
+    shutil.copytree(fmu_dir, tmp_path / "dist")
+    chosen = [(page, line, argv) for page, line, shell, argv in COMMANDS if runnable(line, shell, argv)]
+    batches: list[list[tuple[str, str, list[str]]]] = [[]]
+    for item in chosen:
+        alone = item[2][1] in ("build", "ssp")
+        if alone and batches[-1]:
+            batches.append([])
+        batches[-1].append(item)
+        if alone:
+            batches.append([])
+    failed = []
+    for batch in filter(None, batches):
+        results = ballscrew_batch([shortened(argv) for _, _, argv in batch], tmp_path, child_env_module)
+        failed += [f"{page}: {line}\n  -> exit {code}: {err.strip()[-500:]}"
+                   for (page, line, _), (code, _, err) in zip(batch, results, strict=True) if code != 0]
+    assert not failed, "\n".join(failed)
+
+
+_SCRIPTS = textwrap.dedent("""
+    import json, sys, traceback
+    failed = []
+    for page, script in json.load(sys.stdin).items():
+        try:
+            exec(compile(script, page, "exec"), {"__name__": "__main__"})
+        except BaseException:
+            failed.append(page + ":\\n" + traceback.format_exc(limit=4))
+    print(json.dumps(failed))
+""")
+
+
+def test_every_python_block_that_is_a_script_runs(fmu_dir, tmp_path, child_env_module):
+    """Each page's script blocks in a namespace of their own, all pages in one child."""
+    shutil.copytree(fmu_dir, tmp_path / "dist")
+    scripts = {}
+    for path in PAGES:
+        blocks = [body for info, body in fenced_blocks(path) if info == "python" and re.match(r"(from|import) ", body)]
+        if blocks:
+            scripts[path.relative_to(ROOT).as_posix()] = re.sub(r"stop_time=[0-9.e+-]+", f"stop_time={SHORT_STOP}",
+                                                                "\n".join(blocks))
+    assert "README.md" in scripts and "docs/master.md" in scripts
+    child = subprocess.run([sys.executable, "-c", _SCRIPTS], input=json.dumps(scripts), cwd=tmp_path,
+                           env=child_env_module, capture_output=True, text=True, timeout=300)
+    assert child.returncode == 0, child.stderr[-3000:]
+    failed = json.loads(child.stdout.splitlines()[-1])
+    assert not failed, "\n".join(failed)
+
+
+def _table(text: str, header: str) -> list[list[str]]:
+    """The rows of the Markdown table that follows the line ``header`` (cells unescaped, code marks dropped)."""
+    lines = text[text.index(header):].splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("|"))
+    rows = []
+    for line in lines[start + 2:]:
+        if not line.startswith("|"):
+            break
+        cells = re.split(r"(?<!\\)\|", line.strip()[1:-1])
+        rows.append([c.strip().replace("\\|", "|").strip("`") for c in cells])
+    return rows
+
+
+@pytest.mark.parametrize("model", ["BallScrewPlant", "BallScrewController"])
+def test_the_variable_tables_are_the_model_descriptions(fmu_dir, model):
+    from fmpy import read_model_description
+
+    rows = _table((ROOT / "docs" / "fmus.md").read_text(), f"### {model}")
+    described = read_model_description(str(fmu_dir / f"{model}.fmu"))
+    expected = [[v.name, v.causality, v.variability, v.type, v.unit or "", "" if v.start is None else v.start,
+                 v.description or ""] for v in described.modelVariables]
+    assert [r[:4] + r[4:5] + r[6:] for r in rows] == [e[:5] + e[6:] for e in expected]
+    for row, e in zip(rows, expected, strict=True):  # start values: numbers compared as numbers
+        if e[3] == "Real" and e[5] != "":
+            assert float(row[5]) == float(e[5]), row
+        else:
+            assert row[5] == e[5], row
+
+
+def test_the_readme_statuses_are_the_guides():
+    header = "| misuse | status |"
+    readme, guide = (ROOT / "README.md").read_text(), (ROOT / "docs" / "fmus.md").read_text()
+    assert _table(readme, header) == _table(guide, header) and len(_table(guide, header)) >= 15
