@@ -121,11 +121,11 @@ def runnable(line: str, shell: bool, argv: list[str]) -> bool:
 
 @pytest.fixture(scope="module")
 def help_texts(tmp_path_factory, child_env_module):
-    """``ballscrew COMMAND --help`` of every command the pages name."""
+    """The options (``--name``) of ``ballscrew COMMAND --help`` of every command the pages name."""
     commands = sorted({argv[1] for *_, argv in COMMANDS if argv[0] == "ballscrew"} | {"run"})
     results = ballscrew_batch([[c, "--help"] for c in commands], tmp_path_factory.mktemp("help"), child_env_module)
     assert all(code == 0 for code, _, _ in results), results
-    return {c: out for c, (_, out, _) in zip(commands, results, strict=True)}
+    return {c: set(re.findall(r"--[\w-]+", out)) for c, (_, out, _) in zip(commands, results, strict=True)}
 
 
 @pytest.fixture(scope="module")
