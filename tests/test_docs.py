@@ -292,3 +292,13 @@ def test_the_readme_statuses_are_the_guides():
     header = "| misuse | status |"
     readme, guide = (ROOT / "README.md").read_text(), (ROOT / "docs" / "fmus.md").read_text()
     assert _table(readme, header) == _table(guide, header) and len(_table(guide, header)) >= 15
+
+
+def test_the_source_paths_the_pages_name_exist():
+    """A file or folder of the tree named in backquotes (``cosim/fmi/master.py``) exists: a moved or
+    renamed module shows up here."""
+    named = {m for path in PAGES for m in re.findall(r"`((?:cosim|model|fmu_build|tests|examples|docs)/[\w/.-]*)`",
+                                                     path.read_text())}
+    assert len(named) > 20
+    missing = sorted(p for p in named if not (ROOT / p).exists())
+    assert not missing, missing
