@@ -29,7 +29,9 @@ stop = float(os.environ.get("EXAMPLE_STOP_TIME", "1"))
 out = Path(os.environ.get("EXAMPLE_OUT", "results/examples"))
 out.mkdir(parents=True, exist_ok=True)
 
-# 1. Build the PID FMU from its slave (what `pythonfmu build -f examples/pid_controller.py` does).
+# 1. Build the PID FMU from its slave (what `pythonfmu build -f examples/pid_controller.py` does), before
+#    any FMU is loaded: a loaded pythonfmu FMU puts its own copy of pythonfmu (without the binaries the
+#    builder copies) first on the import path of this process.
 pid_fmu = FmuBuilder.build_FMU(Path(__file__).with_name("pid_controller.py"), dest=out)
 
 # 2. A reference: a minimum-jerk move of the nut by 50 nm in 0.2 s, then hold (screw angle = x / lead).

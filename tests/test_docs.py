@@ -210,8 +210,8 @@ def test_every_documented_make_target_exists(help_texts):
 def test_every_documented_command_runs(fmu_dir, tmp_path, child_env_module):
     """The runnable lines in page order (a later line may read what an earlier one wrote, as a
     reader following the page would), batched in one child; ``build`` and ``ssp``, which rewrite
-    ``dist/``, each in a child of its own (a build in a process that has loaded the FMUs writes FMUs
-    without their binaries: a known fault, see the report of issue 22)."""
+    ``dist/``, each in a child of its own: in a process that has loaded an FMU, ``import pythonfmu``
+    finds the FMU's bundled copy, which has no binaries, and the build writes FMUs without them."""
     shutil.copytree(fmu_dir, tmp_path / "dist")
     chosen = [(page, line, argv) for page, line, shell, argv in COMMANDS if runnable(line, shell, argv)]
     batches: list[list[tuple[str, str, list[str]]]] = [[]]
