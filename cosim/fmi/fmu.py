@@ -30,6 +30,7 @@ import os
 import re
 import shutil
 import tempfile
+import threading
 import weakref
 import zipfile
 from ctypes import byref
@@ -44,6 +45,12 @@ from fmpy.model_description import ModelDescription, ScalarVariable
 STATUS_NAMES = ("ok", "warning", "discard", "error", "fatal", "pending")
 MAX_ENTRIES = 10_000  # entries of an FMU archive
 MAX_UNCOMPRESSED = 2**30  # 1 GiB: the sum of the entries' uncompressed sizes
+#: Held around everything fmpy does to the process: reading a modelDescription (lxml's schema
+#: validation), extracting, loading a binary (fmpy changes the working folder to the binary's and
+#: back), its printf logger proxy (one C global), fmi2Instantiate (pythonfmu imports the FMU's Python
+#: code, editing ``sys.path``) and unloading. Six threads calling ``simulate_system`` without it left
+#: the process in a deleted extraction folder. Re-entrant: :class:`FmuFile` holds it while it reads.
+FMPY_LOCK = threading.RLock()
 
 
 class FmuError(Exception):
@@ -62,7 +69,12 @@ class FmuFile:
     """``path`` read (modelDescription) and extracted once; ``instantiate`` makes instances."""
 
     def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
+        with FMPY_LOCK:  # a relative path is then relative to the process's folder, not a binary's
+            self._open(Path(path))
+
+    def _open(self, path: Path) -> None:
+        """Check, read and extract ``path``."""
+        self.path = path
         if self.path.is_dir():
             raise FmuError(f"FMU file {str(self.path)!r} is a folder, not an FMU file (a zip archive)")
         if not self.path.is_file():
@@ -97,14 +109,14 @@ class FmuFile:
             raise FmuError(f"{self.model_identifier} has no variable {name!r} "
                            f"(known: {', '.join(self.variables)})") from None
 
-    def instantiate(self, instance_name: str, logging_on: bool = True) -> "Instance":
+    def instantiate(self, instance_name: str, logging_on: bool = True) -> Instance:
         return Instance(self, instance_name, logging_on)
 
     def close(self) -> None:
         """Remove the extraction (once; later calls do nothing); call after every instance is freed."""
         self._remove_extraction()
 
-    def __enter__(self) -> "FmuFile":
+    def __enter__(self) -> FmuFile:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -170,7 +182,8 @@ class FMU2FreeGuard(FMU2Slave):
     def freeInstance(self) -> None:
         if not self.freed:
             try:
-                super().freeInstance()  # fmi2FreeInstance, then the library is unloaded
+                with FMPY_LOCK:
+                    super().freeInstance()  # fmi2FreeInstance, then the library is unloaded
             finally:
                 self.freed = True
 
@@ -192,6 +205,11 @@ class Instance:
         self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
         self._callbacks.freeMemory = defaultCallbacks.freeMemory
         self._callbacks.componentEnvironment = self._env
+        with FMPY_LOCK:
+            self._load()
+
+    def _load(self) -> None:
+        """Load the binary and instantiate (under :data:`FMPY_LOCK`)."""
         addLoggerProxy(byref(self._callbacks))  # formats printf-style messages, then calls _LOGGER
         where = f"{self.fmu.path}: instance {self.name!r}"
         cwd = os.getcwd()
@@ -235,7 +253,7 @@ def _dispatch(env, instance_name: bytes | None, status: int, category: bytes | N
 
 
 _ENV_IDS = itertools.count(1)
-_LOG_TARGETS: "weakref.WeakValueDictionary[int, Instance]" = weakref.WeakValueDictionary()
+_LOG_TARGETS: weakref.WeakValueDictionary[int, Instance] = weakref.WeakValueDictionary()
 _LOGGER = fmi2CallbackLoggerTYPE(_dispatch)  # kept for the life of the process
 
 _PYTHONFMU_FATAL = re.compile(r"^Fatal py exception encountered: \[[^\]]*\][^\n]*\n(\w+)\((.*)\)$", re.S)
