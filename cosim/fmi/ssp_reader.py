@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import re
 import shutil
-import tempfile
 import weakref
 import zipfile
 from dataclasses import dataclass
@@ -51,6 +50,7 @@ from fmpy.ssp.ssd import Parameter, ParameterSet, handle_system
 from fmpy.ssp.ssd import ns as NS
 
 from .fmu import FmuError, check_archive, one_line
+from .interrupt import remove_folder, temporary_folder
 from .ssp_schema import validate_ssp
 
 DEFAULT_SSD = "SystemStructure.ssd"
@@ -108,8 +108,8 @@ class SspSystem:
                              f"(available: {', '.join(self.parameter_sets) or 'none'})")
         self.parameter_set = parameter_set
         self.start_time, self.stop_time = _experiment(roots[DEFAULT_SSD])
-        self.folder = Path(tempfile.mkdtemp(prefix="bscosim_ssp_"))
-        self._remove = weakref.finalize(self, shutil.rmtree, self.folder, ignore_errors=True)
+        self.folder = temporary_folder("bscosim_ssp_")
+        self._remove = weakref.finalize(self, remove_folder, self.folder)
         try:
             self.fmus = self._extract([(c.name, c.source) for c in default.elements])
             sources = {c.name: c.source for c in default.elements}
