@@ -357,7 +357,7 @@ def _cmd_simulate(args) -> int:
     from contextlib import ExitStack
 
     from ..files.atomic import replacing
-    from ..fmi.fmu import FmuFile
+    from ..fmi.fmu import open_files
     from ..loop.plots import plot_table
     from ..files.table import write_table
     from ..fmi.simulate import run_system
@@ -382,7 +382,7 @@ def _cmd_simulate(args) -> int:
             with refused():  # an unknown parameter set is a ValueError
                 ssp = stack.enter_context(read_ssp(args.system, args.parameter_set))
         paths = {**(ssp.fmus if ssp else {}), **fmu_paths}
-        files = {name: stack.enter_context(FmuFile(path)) for name, path in paths.items()}
+        files = open_files(paths, stack)
         with refused():
             connections, start_values = _system(ssp, files, args.connect, args.set)
         start = args.start_time if args.start_time is not None or ssp is None else ssp.start_time

@@ -28,11 +28,11 @@ import ast
 import itertools
 import os
 import re
-import shutil
-import tempfile
 import threading
 import weakref
 import zipfile
+from collections.abc import Mapping
+from contextlib import ExitStack
 from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,6 +41,8 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 from fmpy.logging import addLoggerProxy
 from fmpy.model_description import ModelDescription, ScalarVariable
+
+from .interrupt import remove_folder, temporary_folder
 
 STATUS_NAMES = ("ok", "warning", "discard", "error", "fatal", "pending")
 MAX_ENTRIES = 10_000  # entries of an FMU archive
@@ -51,6 +53,10 @@ MAX_UNCOMPRESSED = 2**30  # 1 GiB: the sum of the entries' uncompressed sizes
 #: code, editing ``sys.path``) and unloading. Six threads calling ``simulate_system`` without it left
 #: the process in a deleted extraction folder. Re-entrant: :class:`FmuFile` holds it while it reads.
 FMPY_LOCK = threading.RLock()
+#: Components of one system (ours have 2): 100,000 made 19,687 extractions, 4.6 GB, in 120 s.
+MAX_COMPONENTS = 1000
+#: [B] The extractions of one system together (:func:`open_files`; one FMU: :data:`MAX_UNCOMPRESSED`).
+MAX_EXTRACTED = 4 * 2**30
 
 
 class FmuError(Exception):
@@ -91,8 +97,8 @@ class FmuFile:
         self.model_identifier = self.model_description.coSimulation.modelIdentifier
         self.guid = self.model_description.guid
         self.variables: dict[str, ScalarVariable] = {v.name: v for v in self.model_description.modelVariables}
-        self.unzip_dir = Path(tempfile.mkdtemp(prefix="bscosim_fmu_"))
-        self._remove_extraction = weakref.finalize(self, shutil.rmtree, self.unzip_dir, ignore_errors=True)
+        self.unzip_dir = temporary_folder("bscosim_fmu_")
+        self._remove_extraction = weakref.finalize(self, remove_folder, self.unzip_dir)
         try:
             extract(str(self.path), unzipdir=str(self.unzip_dir))
         except Exception as exc:  # fmpy raises plain Exceptions for illegal paths, zipfile its own
@@ -123,11 +129,47 @@ class FmuFile:
         self.close()
 
 
-def check_archive(path: Path, kind: str = "FMU", where: str | None = None) -> None:
+def open_files(fmus: Mapping[str, str | Path | FmuFile], stack: ExitStack) -> dict[str, FmuFile]:
+    """Instance name -> :class:`FmuFile` of ``fmus`` (paths or files), the files opened entered into
+    ``stack`` (closed with it). At most :data:`MAX_COMPONENTS` components, checked before any file is
+    read; one extraction per distinct file (the same file by device, inode, size and modification
+    time: the components of one FMU share it), at most :data:`MAX_EXTRACTED` bytes unpacked in all,
+    checked before each extraction."""
+    if len(fmus) > MAX_COMPONENTS:
+        raise FmuError(f"{len(fmus)} components are more than the limit of {MAX_COMPONENTS} FMU instances "
+                       "in one system")
+    opened: dict[tuple[int, ...], FmuFile] = {}
+    files, total = {}, 0
+    for name, fmu in fmus.items():
+        if isinstance(fmu, FmuFile):
+            files[name] = fmu
+            continue
+        path = Path(fmu)
+        try:
+            stat = path.stat()
+        except (OSError, ValueError):
+            stat = None  # FmuFile names the problem (a path that does not exist, say)
+        key = (stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns) if stat is not None else None
+        if key is None or key not in opened:
+            size = check_archive(path) if path.is_file() else 0
+            if total + size > MAX_EXTRACTED:
+                raise FmuError(f"{path}: with it the system's FMUs unpack to {total + size} bytes (must be at "
+                               f"most {MAX_EXTRACTED}, {MAX_EXTRACTED / 2**30:g} GiB, in all)")
+            total += size
+            files[name] = stack.enter_context(FmuFile(path))
+            if key is not None:
+                opened[key] = files[name]
+        else:
+            files[name] = opened[key]
+    return files
+
+
+def check_archive(path: Path, kind: str = "FMU", where: str | None = None) -> int:
     """``FmuError`` unless ``path`` is a zip archive whose central directory lists at most
     :data:`MAX_ENTRIES` entries and :data:`MAX_UNCOMPRESSED` bytes uncompressed (read before extracting;
     ``kind`` names what it should be: an FMU, or the SSP of :mod:`.ssp_reader`; the message starts with
-    ``where``, by default the path: an FMU extracted from an SSP is named by its archive entry)."""
+    ``where``, by default the path: an FMU extracted from an SSP is named by its archive entry); the
+    uncompressed size [B]."""
     where = str(path) if where is None else where
     try:
         with zipfile.ZipFile(path) as archive:
@@ -139,6 +181,7 @@ def check_archive(path: Path, kind: str = "FMU", where: str | None = None) -> No
     size = sum(e.file_size for e in entries)
     if size > MAX_UNCOMPRESSED:
         raise FmuError(f"{where}: the archive unpacks to {size} bytes (must be at most {MAX_UNCOMPRESSED}, 1 GiB)")
+    return size
 
 
 def check_model_structure(path: Path) -> None:

@@ -38,7 +38,7 @@ from typing import Callable, Iterable, Mapping
 import numpy as np
 from fmpy.util import auto_interval
 
-from .fmu import FmuError, FmuFile
+from .fmu import FmuError, FmuFile, open_files
 from .master import Component, CosimError, Master, Result
 
 
@@ -112,9 +112,7 @@ def run_system(fmus: Mapping[str, str | Path | FmuFile], connections: Iterable[t
     if input is not None and not isinstance(input, (np.ndarray, str, Path)):
         raise FmuError(f"input = {input!r:.80}: must be a numpy structured array or the path of a CSV file")
     with ExitStack() as stack:
-        files = {}
-        for name, fmu in fmus.items():
-            files[name] = fmu if isinstance(fmu, FmuFile) else stack.enter_context(FmuFile(fmu))
+        files = open_files(fmus, stack)
         if not files:
             raise FmuError("no FMU given: a system needs at least one component")
         run = experiment(files.values(), start_time, stop_time, step)
