@@ -190,6 +190,10 @@ def refusal(master: Master, control: Control) -> str | None:
             return f"error scale {name}: not a recorded variable (record it to scale its error)"
         if master._type(*name.split(".", 1)) != "Real":
             return f"error scale {name}: not a Real variable"
+        instance, variable = name.split(".", 1)
+        causality = next(c.fmu for c in master.components if c.name == instance).variable(variable).causality
+        if causality != "output":
+            return f"error scale {name}: the variable is a {causality}, not an output (only outputs are error-scaled)"
     for name in control.refine:
         if name not in recorded or master._type(*name.split(".", 1)) != "Boolean":
             return f"refined step of {name}: not a recorded Boolean variable"

@@ -53,6 +53,8 @@ MAX_UNCOMPRESSED = 2**30  # 1 GiB: the sum of the entries' uncompressed sizes
 #: code, editing ``sys.path``) and unloading. Six threads calling ``simulate_system`` without it left
 #: the process in a deleted extraction folder. Re-entrant: :class:`FmuFile` holds it while it reads.
 FMPY_LOCK = threading.RLock()
+#: Characters of an FMU's logged message in a refusal (ours are below 700).
+MAX_MESSAGE = 1000
 #: Components of one system (ours have 2): 100,000 made 19,687 extractions, 4.6 GB, in 120 s.
 MAX_COMPONENTS = 1000
 #: [B] The extractions of one system together (:func:`open_files`; one FMU: :data:`MAX_UNCOMPRESSED`).
@@ -81,19 +83,20 @@ class FmuFile:
     def _open(self, path: Path) -> None:
         """Check, read and extract ``path``."""
         self.path = path
+        self.label = _LABELS.get(path.absolute(), str(path))  # what the messages call it (label_copy)
         if self.path.is_dir():
             raise FmuError(f"FMU file {str(self.path)!r} is a folder, not an FMU file (a zip archive)")
         if not self.path.is_file():
             raise FmuError(f"FMU file {str(self.path)!r} does not exist")
-        check_archive(self.path)
-        check_model_structure(self.path)
+        check_archive(self.path, where=self.label)
+        check_model_structure(self.path, self.label)
         try:
             self.model_description: ModelDescription = read_model_description(str(self.path))
         except Exception as exc:  # fmpy raises plain Exceptions for bad archives and XML (its schema
             # validation lists every problem on its own line: the first ones, on one line)
-            raise FmuError(f"{self.path}: not a valid FMU ({_shortened(one_line(str(exc)))})") from None
+            raise FmuError(f"{self.label}: not a valid FMU ({_shortened(one_line(str(exc)))})") from None
         if self.model_description.coSimulation is None:
-            raise FmuError(f"{self.path}: not a Co-Simulation FMU")
+            raise FmuError(f"{self.label}: not a Co-Simulation FMU")
         self.model_identifier = self.model_description.coSimulation.modelIdentifier
         self.guid = self.model_description.guid
         self.variables: dict[str, ScalarVariable] = {v.name: v for v in self.model_description.modelVariables}
@@ -103,7 +106,7 @@ class FmuFile:
             extract(str(self.path), unzipdir=str(self.unzip_dir))
         except Exception as exc:  # fmpy raises plain Exceptions for illegal paths, zipfile its own
             self.close()
-            raise FmuError(f"{self.path}: cannot be extracted ({one_line(str(exc))})") from None
+            raise FmuError(f"{self.label}: cannot be extracted ({one_line(str(exc))})") from None
         except BaseException:
             self.close()
             raise
@@ -164,6 +167,19 @@ def open_files(fmus: Mapping[str, str | Path | FmuFile], stack: ExitStack) -> di
     return files
 
 
+def label_copy(path: Path, label: str | None) -> None:
+    """Name the temporary copy ``path`` of an FMU ``label`` in the messages of the :class:`FmuFile`
+    opened from it (the SSP reader's copies: the archive and its entry, not ``/tmp/bscosim_ssp_*/0_x.fmu``);
+    ``None`` forgets the name."""
+    if label is None:
+        _LABELS.pop(path.absolute(), None)
+    else:
+        _LABELS[path.absolute()] = label
+
+
+_LABELS: dict[Path, str] = {}
+
+
 def check_archive(path: Path, kind: str = "FMU", where: str | None = None) -> int:
     """``FmuError`` unless ``path`` is a zip archive whose central directory lists at most
     :data:`MAX_ENTRIES` entries and :data:`MAX_UNCOMPRESSED` bytes uncompressed (read before extracting;
@@ -184,7 +200,7 @@ def check_archive(path: Path, kind: str = "FMU", where: str | None = None) -> in
     return size
 
 
-def check_model_structure(path: Path) -> None:
+def check_model_structure(path: Path, where: str | None = None) -> None:
     """``FmuError`` unless every ``index`` and ``dependencies`` entry of the ModelStructure's
     ``Unknown`` elements is a variable index, an integer from 1 to the number of ScalarVariables.
     fmpy resolves ``i`` to ``modelVariables[i - 1]`` unchecked: 0 became the last variable, silently,
@@ -204,7 +220,7 @@ def check_model_structure(path: Path) -> None:
         for attribute in ("index", "dependencies"):
             for text in (unknown.get(attribute) or "").split():
                 if not (text.isdecimal() and 1 <= int(text) <= count):
-                    raise FmuError(f"{path}: ModelStructure/{unknown.getparent().tag}: Unknown index="
+                    raise FmuError(f"{where or path}: ModelStructure/{unknown.getparent().tag}: Unknown index="
                                    f"{unknown.get('index')!r}: {attribute} {text!r} is not a variable index (must "
                                    f"be an integer from 1 to {count}, the number of ScalarVariables)")
 
@@ -254,7 +270,7 @@ class Instance:
     def _load(self) -> None:
         """Load the binary and instantiate (under :data:`FMPY_LOCK`)."""
         addLoggerProxy(byref(self._callbacks))  # formats printf-style messages, then calls _LOGGER
-        where = f"{self.fmu.path}: instance {self.name!r}"
+        where = f"{self.fmu.label}: instance {self.name!r}"
         cwd = os.getcwd()
         try:
             self.slave = FMU2FreeGuard(guid=self.fmu.guid, unzipDirectory=str(self.fmu.unzip_dir),
@@ -276,8 +292,9 @@ class Instance:
         return self.fmu.variable(name).valueReference
 
     def last_message(self) -> str:
-        """The last logged message on one line (pythonfmu's exception wrapper removed)."""
-        return one_line(self.log[-1].message) if self.log else ""
+        """The last logged message on one line (pythonfmu's exception wrapper removed), cut to
+        :data:`MAX_MESSAGE` characters (an FMU may repeat a long String value)."""
+        return _shortened(one_line(self.log[-1].message), MAX_MESSAGE) if self.log else ""
 
     def free(self) -> None:
         """fmi2FreeInstance (once: later calls do nothing; any FMI call afterwards raises ``FmuError``)."""
@@ -304,6 +321,15 @@ _PYTHONFMU_FATAL = re.compile(r"^Fatal py exception encountered: \[[^\]]*\][^\n]
 
 def _shortened(message: str, limit: int = 300) -> str:
     return message if len(message) <= limit else message[:limit - 3] + "..."
+
+
+def shown(value: object, limit: int = 80) -> str:
+    """``repr(value)`` for a message, cut to ``limit`` characters (a 60 KB ``--set`` string was echoed
+    whole), with the length of what was cut."""
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit - 3]}... ({len(value) if isinstance(value, str) else len(text)} characters)"
 
 
 def one_line(message: str) -> str:

@@ -53,7 +53,7 @@ from ...model import checks
 
 from . import memory, saved_state
 from .dependencies import exchange_passes, find_loop
-from .fmu import FmuError, FmuFile, Instance
+from .fmu import FmuError, FmuFile, Instance, shown
 from .grid import Grid
 from .ports import COLUMN_DTYPE, KIND_OF, KINDS, REAL, STRING, Kind, Port, Rows
 
@@ -432,7 +432,7 @@ class Session:
             try:
                 setter([inst.vr(variable)], [value])
             except FMICallException as exc:
-                raise CosimError(f"{instance}: setting {variable} = {value!r} failed at t = {t0:.9g} s "
+                raise CosimError(f"{instance}: setting {variable} = {shown(value)} failed at t = {t0:.9g} s "
                                  f"(status {STATUS[exc.status]}); log: {inst.last_message()}") from None
         for name, inst in self.instances.items():
             try:

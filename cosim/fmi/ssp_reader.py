@@ -49,7 +49,7 @@ from fmpy.model_description import ScalarVariable
 from fmpy.ssp.ssd import Parameter, ParameterSet, handle_system
 from fmpy.ssp.ssd import ns as NS
 
-from .fmu import FmuError, check_archive, one_line
+from .fmu import FmuError, check_archive, label_copy, one_line
 from .interrupt import remove_folder, temporary_folder
 from .ssp_schema import validate_ssp
 
@@ -84,6 +84,8 @@ class SspSystem:
 
     def __init__(self, path: str | Path, parameter_set: str | None = None) -> None:
         self.path = Path(path)
+        if self.path.is_dir():
+            raise FmuError(f"SSP file {str(self.path)!r} is a folder, not an SSP file (a zip archive)")
         if not self.path.is_file():
             raise FmuError(f"SSP file {str(self.path)!r} does not exist")
         check_archive(self.path, "SSP")
@@ -109,7 +111,8 @@ class SspSystem:
         self.parameter_set = parameter_set
         self.start_time, self.stop_time = _experiment(roots[DEFAULT_SSD])
         self.folder = temporary_folder("bscosim_ssp_")
-        self._remove = weakref.finalize(self, remove_folder, self.folder)
+        self._labelled: list[Path] = []
+        self._remove = weakref.finalize(self, _remove, self.folder, self._labelled)
         try:
             self.fmus = self._extract([(c.name, c.source) for c in default.elements])
             sources = {c.name: c.source for c in default.elements}
@@ -202,6 +205,8 @@ class SspSystem:
                     paths[source] = self.folder / f"{len(paths)}_{safe}"
                     with z.open(source) as src, open(paths[source], "wb") as dst:
                         shutil.copyfileobj(src, dst)
+                    label_copy(paths[source], f"{self.path}: {source}")
+                    self._labelled.append(paths[source])
                 fmus[name] = paths[source]
         return fmus
 
@@ -325,6 +330,13 @@ class SspSystem:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _remove(folder: Path, copies: list[Path]) -> None:
+    """Remove ``folder`` and forget the names of the FMU ``copies`` in it (:func:`.fmu.label_copy`)."""
+    for copy in copies:
+        label_copy(copy, None)
+    remove_folder(folder)
 
 
 def _bindings(ssd: str, system) -> list[_Binding]:

@@ -60,6 +60,22 @@ def _shade_slip(ax, t: np.ndarray, sticking: np.ndarray) -> None:
         ax.axvspan(t[a], t[b], color="C1", alpha=0.15, lw=0, label="slip" if k == 0 else None)
 
 
+#: Largest magnitude plotted as it is: matplotlib's axis limits and ticks take differences and margins
+#: of the data range, which overflow near the largest double (1.8e308: "arange: cannot compute length").
+PLOT_RANGE = 1e300
+
+
+def _in_range(values: np.ndarray) -> tuple[np.ndarray, str]:
+    """``values`` divided by ``10**k`` and the label suffix saying so (`` [x 1e308]``) if their finite
+    magnitudes exceed :data:`PLOT_RANGE`, else unchanged and ``""``."""
+    finite = np.abs(values[np.isfinite(values)])
+    largest = float(finite.max()) if finite.size else 0.0
+    if largest <= PLOT_RANGE:
+        return values, ""
+    k = int(np.floor(np.log10(largest)))
+    return values / 10.0**k, f" [x 1e{k}]"
+
+
 #: Most axes of :func:`plot_table` (a taller figure would exceed the 65,536-pixel limit of matplotlib's Agg).
 MAX_AXES = 20
 
@@ -72,17 +88,18 @@ def plot_table(data: np.ndarray, path: Path, title: str) -> None:
     shown = names[:MAX_AXES]
     fig, axes = plt.subplots(max(len(shown), 1), 1, sharex=True, squeeze=False,
                              figsize=(8, 1.0 + 1.6 * max(len(shown), 1)))
-    t = data["time"]
+    t, t_unit = _in_range(data["time"])
     for ax, name in zip(axes[:, 0], shown):
+        values, unit = _in_range(data[name].astype(float))
         if data.dtype[name].kind == "f":
-            ax.plot(t, data[name], "C0", lw=1.0)
+            ax.plot(t, values, "C0", lw=1.0)
         else:
-            ax.step(t, data[name].astype(float), "C1", where="post", lw=1.0)
-        ax.set_ylabel(name, rotation=0, ha="right", va="center")
+            ax.step(t, values, "C1", where="post", lw=1.0)
+        ax.set_ylabel(name + unit, rotation=0, ha="right", va="center")
         ax.grid(True, alpha=0.3)
     left_out = len(names) - len(shown)
     axes[0, 0].set_title(title + (f" ({left_out} more columns not shown)" if left_out else "")
                          + ("" if names else " (no numeric column recorded)"))
-    axes[-1, 0].set_xlabel("time [s]")
+    axes[-1, 0].set_xlabel(f"time [s]{t_unit}")
     fig.tight_layout()
     save_png(fig, path)
