@@ -275,7 +275,7 @@ def _positive_pairs(items: list[str], option: str, valid, expected: str) -> dict
 def _cmd_sweep(args) -> int:
     from ..fmi.progress import progress_bar
     from ..loop.scenario import Scenario, check_memory, total_steps
-    from ..studies.sweep import Range, SchedulerUnreachable, SweepInterrupted, check_sweep_size, plot_rows, read_rows, run_sweep, sweep_size, write_rows
+    from ..studies.sweep import Range, SchedulerUnreachable, SweepInterrupted, check_ranges, check_sweep_size, plot_rows, read_rows, run_sweep, sweep_size, write_rows
 
     inputs = [args.plant, args.controller_fmu]
     if args.plot_only:
@@ -309,6 +309,7 @@ def _cmd_sweep(args) -> int:
                                          f"--vary and {len(controllers)} controller(s)")
         base = Scenario(preset=args.preset, amplitude=args.amplitude_nm * 1e-9, stop_time=args.stop_time,
                         step=args.step)
+        check_ranges(base, ranges)
         if workers:  # one sample's rows in each local worker; a remote cluster's memory is its own
             check_memory(total_steps(base) + 1, f"--stop-time {args.stop_time:g} with --step {args.step:g}", workers)
     fmus = {"plant": args.plant, "controller": args.controller_fmu}

@@ -19,10 +19,13 @@ from __future__ import annotations
 import atexit
 import csv
 import hashlib
+import itertools
 import math
 import os
 import shutil
 import signal
+import socket
+import struct
 import tempfile
 import threading
 import time
@@ -63,6 +66,24 @@ class Range:
         if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
             raise ValueError(f"--vary {text!r}: the factors must be finite with 0 < LOW <= HIGH")
         return cls(name, lo, hi)
+
+
+def check_ranges(base: Scenario, ranges: list[Range]) -> None:
+    """``ValueError`` (one line) naming the ranges, the factors and the plant's limit if some sample
+    of ``ranges`` would put the plant of ``base`` out of range (``PlantParams``: each parameter's limit
+    and :func:`~.params.check_model`'s). Every limit is monotonic in each parameter (a lower bound on
+    ``J`` and ``theta0``, overflow and the stick-mode rate growing with ``B``, ``Br``, ``Kr``, ``A``
+    and ``1/J``), so the corners of the box of factors bound every sample: checked before the sweep
+    (``--vary Kr=1:1e308`` was a ValueError traceback from the first sample)."""
+    design = base.design()
+    for corner in itertools.product(*[(r.low, r.high) for r in ranges]):
+        factors = {r.name: f for r, f in zip(ranges, corner, strict=True)}
+        try:
+            design.scaled(**factors)
+        except ValueError as exc:
+            given = ", ".join(f"{r.name}={r.low:g}:{r.high:g}" for r in ranges)
+            at = ", ".join(f"{name} x {f:g}" for name, f in factors.items())
+            raise ValueError(f"--vary {given}: at the factors {at} on preset {base.preset}: {exc}") from None
 
 
 def samples(ranges: list[Range], n: int, seed: int, method: str = "random") -> np.ndarray:
@@ -212,8 +233,83 @@ def default_sample_timeout(scenario: Scenario) -> float:
     return TIMEOUT_BASE + TIMEOUT_PER_STEP * total_steps(scenario)
 
 
+#: [B] Largest first message accepted from ``--scheduler`` (a Dask handshake is about 100 B; a
+#: server answering garbage announced 3 EiB, which distributed then tried to allocate).
+MAX_HANDSHAKE = 2**16
+
+
 class SchedulerUnreachable(Exception):
     """No Dask scheduler answered at the address given, or the address is malformed."""
+
+
+def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
+    """``SchedulerUnreachable`` (one line) unless ``address`` is a scheduler address and, for a
+    ``tcp://`` one, a Dask handshake arrives from it within ``timeout`` seconds (one connection; at most
+    :data:`MAX_HANDSHAKE` bytes read, decoded as plain msgpack, nothing unpickled). A Dask server
+    sends its handshake first (``distributed.comm.core.Listener.on_connection``): an HTTP server sends
+    nothing (the sweep hung in distributed for over 40 s), a garbage server no handshake. An empty
+    address would start Dask's default local cluster, past the checks of the workers and memory and
+    leaving its ``dask-scratch-space`` in the temporary folder. Other schemes (``tls://``) are left to
+    distributed."""
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    if not address.strip():
+        raise SchedulerUnreachable(f"--scheduler {address!r}: empty (give tcp://HOST:PORT, or leave the option "
+                                   "out for a local cluster)")
+    try:
+        scheme, location = parse_address(address)
+        host, port = parse_host_port(location) if scheme == "tcp" else ("", 0)
+    except ValueError as exc:  # distributed's parse of the address
+        raise SchedulerUnreachable(f"--scheduler {address!r}: not a scheduler address ({exc})") from None
+    if scheme != "tcp":
+        return
+    deadline = time.monotonic() + timeout
+    try:
+        with socket.create_connection((host, port), timeout=timeout) as connection:
+            (size,) = struct.unpack("Q", _receive(connection, 8, deadline))  # distributed.comm.tcp's framing
+            data = _receive(connection, size, deadline) if 16 <= size <= MAX_HANDSHAKE else b""
+    except (OSError, TimeoutError) as exc:
+        raise SchedulerUnreachable(f"--scheduler {address!r}: no Dask scheduler answered within {timeout:g} s "
+                                   f"({exc or type(exc).__name__})") from None
+    if not data:
+        raise SchedulerUnreachable(f"--scheduler {address!r}: not a Dask scheduler (its first message announces "
+                                   f"{size} bytes; a Dask handshake has 16 to {MAX_HANDSHAKE})")
+    if not _is_handshake(data):
+        raise SchedulerUnreachable(f"--scheduler {address!r}: not a Dask scheduler (its first message is not a "
+                                   "Dask handshake)")
+
+
+def _receive(connection: socket.socket, n: int, deadline: float) -> bytes:
+    """``n`` bytes from ``connection`` by ``deadline`` (``time.monotonic``); ``TimeoutError`` or
+    ``ConnectionError`` otherwise."""
+    data = b""
+    while len(data) < n:
+        try:
+            connection.settimeout(max(deadline - time.monotonic(), 1e-3))
+            chunk = connection.recv(n - len(data))
+        except TimeoutError:
+            raise TimeoutError("it sent nothing" if not data else f"it sent {len(data)} bytes of {n}") from None
+        if not chunk:
+            raise ConnectionError("it closed the connection")
+        data += chunk
+    return data
+
+
+def _is_handshake(data: bytes) -> bool:
+    """Whether ``data`` (the frames of one message, ``distributed.protocol.utils.pack_frames``) holds a
+    Dask handshake: a msgpack map with ``compression`` and ``python``."""
+    import msgpack
+
+    try:
+        (frames,) = struct.unpack_from("Q", data)
+        if not 1 <= frames <= (len(data) - 8) // 8:
+            return False
+        first = struct.unpack_from("Q", data, 8)[0]
+        start = 8 * (1 + frames)
+        message = msgpack.unpackb(data[start:start + first], raw=False, use_list=False)
+    except Exception:  # struct.error, msgpack's ExtraData, FormatError, StackError, ValueError
+        return False
+    return isinstance(message, dict) and "compression" in message and "python" in message
 
 
 class SweepInterrupted(Exception):
@@ -240,6 +336,7 @@ def run_sweep(base: Scenario, controllers: list[str], ranges: list[Range], n: in
     check_sweep_size(sweep_size(len(controllers), len(ranges), n, method),
                      (workers or os.cpu_count() or 1) if client is None and scheduler is None else 0,
                      f"{n} samples ({method}) on {len(ranges)} ranges for {len(controllers)} controller(s)")
+    check_ranges(base, ranges)
     factors = samples(ranges, n, seed, method)
     jobs = []
     for controller in controllers:
@@ -256,6 +353,8 @@ def run_sweep(base: Scenario, controllers: list[str], ranges: list[Range], n: in
     own_client = client is None
     try:
         if client is None:
+            if scheduler is not None:
+                probe_scheduler(scheduler)
             try:
                 client = Client(scheduler or cluster, timeout=CONNECT_TIMEOUT)
             except (OSError, TimeoutError) as exc:
