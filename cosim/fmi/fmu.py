@@ -21,6 +21,16 @@ missing or does not load, or whose ``fmi2Instantiate`` returns NULL (the library
 unloading an embedded interpreter is what pythonfmu does not survive), is refused naming the archive
 entry and the FMU's last log message, and fmpy's change of the working folder is undone. Every
 refusal is one ``FmuError`` line.
+
+Threads: what fmpy does to the process (the working folder while it loads a binary, its logger proxy,
+lxml's schema validation, pythonfmu's imports) happens under one lock, :data:`FMPY_LOCK`; the FMI
+calls of separate instances run concurrently. While a binary loads, the process's working folder is
+the binary's (fmpy's ``os.chdir``): code of other threads that opens relative paths at that moment
+would miss them; this module resolves its own paths under the lock.
+
+A system's files are opened by :func:`open_files`: at most :data:`MAX_COMPONENTS`, one extraction per
+distinct file, at most :data:`MAX_EXTRACTED` bytes extracted in all. The extraction folders are
+registered with :func:`.interrupt.temporary_folder`, so a second Ctrl-C or SIGTERM removes them too.
 """
 from __future__ import annotations
 
@@ -36,6 +46,7 @@ from contextlib import ExitStack
 from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
@@ -128,7 +139,7 @@ class FmuFile:
     def __enter__(self) -> FmuFile:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 
@@ -194,7 +205,7 @@ def check_archive(path: Path, kind: str = "FMU", where: str | None = None) -> in
         raise FmuError(f"{where}: not a valid {kind} ({exc})") from None
     if len(entries) > MAX_ENTRIES:
         raise FmuError(f"{where}: the archive has {len(entries)} entries (must be at most {MAX_ENTRIES})")
-    size = sum(e.file_size for e in entries)
+    size = int(sum(e.file_size for e in entries))
     if size > MAX_UNCOMPRESSED:
         raise FmuError(f"{where}: the archive unpacks to {size} bytes (must be at most {MAX_UNCOMPRESSED}, 1 GiB)")
     return size
@@ -225,7 +236,7 @@ def check_model_structure(path: Path, where: str | None = None) -> None:
                                    f"be an integer from 1 to {count}, the number of ScalarVariables)")
 
 
-class FMU2FreeGuard(FMU2Slave):
+class FMU2FreeGuard(FMU2Slave):  # type: ignore[misc]
     """fmpy's ``FMU2Slave``, refusing every call after ``fmi2FreeInstance``: fmpy would call into the
     freed instance and the unloaded library (a second ``freeInstance`` aborts the process with a double
     free, any other call segfaults). Every fmpy call goes through ``_call``; ``freeInstance`` is idempotent.
@@ -233,7 +244,7 @@ class FMU2FreeGuard(FMU2Slave):
 
     freed = False
 
-    def _call(self, fname: str, *args):
+    def _call(self, fname: str, *args: object) -> Any:
         if self.freed:
             raise FmuError(f"{self.instanceName}: {fname} called after the instance was freed (fmi2FreeInstance)")
         return super()._call(fname, *args)
@@ -289,7 +300,7 @@ class Instance:
             raise FmuError(f"{where}: fmi2Instantiate failed (returned NULL){logged}") from None
 
     def vr(self, name: str) -> int:
-        return self.fmu.variable(name).valueReference
+        return int(self.fmu.variable(name).valueReference)
 
     def last_message(self) -> str:
         """The last logged message on one line (pythonfmu's exception wrapper removed), cut to
@@ -302,7 +313,8 @@ class Instance:
         _LOG_TARGETS.pop(self._env, None)
 
 
-def _dispatch(env, instance_name: bytes | None, status: int, category: bytes | None, message: bytes | None) -> None:
+def _dispatch(env: int | None, instance_name: bytes | None, status: int, category: bytes | None,
+              message: bytes | None) -> None:
     """The one logger of the process. fmpy's printf proxy keeps a single global target, so messages
     of every instance arrive here and are routed by their componentEnvironment."""
     target = _LOG_TARGETS.get(env or 0)

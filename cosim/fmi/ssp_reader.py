@@ -16,7 +16,8 @@ What is read, and how:
   variant SSDs, what is not supported) is read here from the validated XML;
 * every component's FMU is extracted into a ``bscosim_ssp_*`` temporary folder, removed by
   :meth:`SspSystem.close`, on a refusal, or when the object is garbage-collected or the process exits
-  (``weakref.finalize``, as :class:`.fmu.FmuFile`);
+  (``weakref.finalize``, as :class:`.fmu.FmuFile`); the messages about a copy name the archive and
+  its entry (:func:`.fmu.label_copy`), not the temporary file;
 * start values: SSP 1.0 applies *all* the bindings of an element, later ones overriding earlier ones,
   and a system's bindings (names ``element.variable``) override those of its components. A name that
   matches no variable of the FMU is ignored (the standard says so); a matching one must have the
@@ -43,6 +44,7 @@ import weakref
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
+from typing import Any
 
 from fmpy import read_model_description
 from fmpy.model_description import ScalarVariable
@@ -61,7 +63,7 @@ _TRANSFORMATIONS = ("LinearTransformation", "BooleanMappingTransformation", "Int
 _INTEGER = re.compile(r"[+-]?[0-9]+")
 
 
-def read_ssp(path: str | Path, parameter_set: str | None = None) -> "SspSystem":
+def read_ssp(path: str | Path, parameter_set: str | None = None) -> SspSystem:
     """The system of the SSP archive ``path`` with ``parameter_set`` (``None``: the default bindings);
     close it (or use it as a context manager) when the run is done."""
     return SspSystem(path, parameter_set)
@@ -99,7 +101,8 @@ class SspSystem:
         if problems:
             more = f" (and {len(problems) - 1} more problems)" if len(problems) > 1 else ""
             raise FmuError(f"{self.path}: not valid SSP 1.0: {problems[0]}{more}")
-        ssds = [DEFAULT_SSD] + sorted(n for n in self._names if n.endswith(".ssd") and "/" not in n and n != DEFAULT_SSD)
+        ssds = [DEFAULT_SSD] + sorted(n for n in self._names
+                                      if n.endswith(".ssd") and "/" not in n and n != DEFAULT_SSD)
         roots = {name: self._root(name) for name in ssds}
         systems = {name: self._system(name, root) for name, root in roots.items()}
         default = systems[DEFAULT_SSD]
@@ -128,7 +131,7 @@ class SspSystem:
     def _refuse(self, where: str, what: str) -> FmuError:
         return FmuError(f"{self.path}: {where}: {what}")
 
-    def _root(self, ssd: str):
+    def _root(self, ssd: str) -> Any:
         """The validated SSD ``ssd`` parsed with lxml (the tree fmpy's reader takes), with entities off
         (already refused by the validation) and no network."""
         from lxml import etree
@@ -137,7 +140,7 @@ class SspSystem:
             text = z.read(ssd)
         return etree.fromstring(text, etree.XMLParser(resolve_entities=False, no_network=True))
 
-    def _system(self, ssd: str, root):
+    def _system(self, ssd: str, root: Any) -> Any:
         """fmpy's ``System`` of ``ssd``, after refusing what it may not contain (fmpy would read nested
         systems, signal dictionaries and parameter mappings from any entry, unchecked)."""
         system = root.find("ssd:System", NS)
@@ -172,7 +175,7 @@ class SspSystem:
                                        f"{child.tag.split('}')[1]} (a unit or value conversion) is not supported")
         return handle_system(system, str(self.path))
 
-    def _check_bindings(self, where: str, element) -> None:
+    def _check_bindings(self, where: str, element: Any) -> None:
         for binding in element.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", NS):
             if binding.get("type", PARAMETER_SET_TYPE) != PARAMETER_SET_TYPE:
                 raise self._refuse(where, f"parameter binding type {binding.get('type')!r} is not supported "
@@ -220,7 +223,7 @@ class SspSystem:
         except Exception as exc:  # fmpy raises plain Exceptions for bad archives and XML
             raise self._refuse(where, f"not a valid FMU ({one_line(str(exc))[:300]})") from None
 
-    def _check_connectors(self, root, variables: dict[str, dict[str, ScalarVariable]]) -> None:
+    def _check_connectors(self, root: Any, variables: dict[str, dict[str, ScalarVariable]]) -> None:
         for component in root.iterfind("ssd:System/ssd:Elements/ssd:Component", NS):
             name = component.get("name")
             for connector in component.iterfind("ssd:Connectors/ssd:Connector", NS):
@@ -233,7 +236,7 @@ class SspSystem:
                     raise self._refuse(label, f"declared {ctype}, the FMU's variable is {variable.type}")
                 self._check_unit(label, unit, variable)
 
-    def _connections(self, root, system) -> list[tuple[str, str]]:
+    def _connections(self, root: Any, system: Any) -> list[tuple[str, str]]:
         """``("a.y", "b.u")`` per connection of declared connectors; refused between different units
         (unless ``suppressUnitConversion``)."""
         declared = {}
@@ -241,7 +244,8 @@ class SspSystem:
             for connector in component.iterfind("ssd:Connectors/ssd:Connector", NS):
                 declared[f"{component.get('name')}.{connector.get('name')}"] = _connector_type(connector)[1]
         out = []
-        for connection, element in zip(system.connections, root.iterfind("ssd:System/ssd:Connections/ssd:Connection", NS)):
+        elements = root.iterfind("ssd:System/ssd:Connections/ssd:Connection", NS)
+        for connection, element in zip(system.connections, elements, strict=False):
             ends = (f"{connection.startElement}.{connection.startConnector}",
                     f"{connection.endElement}.{connection.endConnector}")
             label = f"{DEFAULT_SSD}: connection {ends[0]} -> {ends[1]}"
@@ -273,7 +277,8 @@ class SspSystem:
         values = {key: value for key, value in values.items() if key[0] not in bound} | chosen
         return {f"{c}.{v}": value for (c, v), value in values.items()}
 
-    def _values(self, bindings: list[_Binding], variables) -> dict[tuple[str, str], object]:
+    def _values(self, bindings: list[_Binding], variables: dict[str, dict[str, ScalarVariable]]
+                ) -> dict[tuple[str, str], object]:
         """``(component, variable) -> value`` of ``bindings``: component-level ones in order, then
         system-level ones (which take precedence, SSP 1.0); names matching no variable are ignored
         (SSP 1.0, ``TParameterBindings``)."""
@@ -289,7 +294,7 @@ class SspSystem:
                         values[key] = self._typed(b, ".".join(key), p, var)
         return values
 
-    def _typed(self, binding: _Binding, name: str, p: Parameter, var: ScalarVariable):
+    def _typed(self, binding: _Binding, name: str, p: Parameter, var: ScalarVariable) -> object:
         """``p``'s value as the Python value of ``var``'s type (refused if the types or units differ)."""
         label = f"{binding.ssd}: parameter set {binding.values.name!r}: {name}"
         if p.type != var.type:
@@ -313,10 +318,10 @@ class SspSystem:
                                       "(unit conversions are not supported)")
 
     # -- use ----------------------------------------------------------------------------------------
-    def arguments(self, **overrides) -> dict[str, object]:
+    def arguments(self, **overrides: object) -> dict[str, object]:
         """The keyword arguments of :func:`.simulate.simulate_system` for this system, with
         ``overrides`` (e.g. ``step=1e-4``) added; an override of ``None`` keeps the SSP's value."""
-        args = {"fmus": dict(self.fmus), "connections": list(self.connections),
+        args: dict[str, object] = {"fmus": dict(self.fmus), "connections": list(self.connections),
                 "start_values": dict(self.start_values), "start_time": self.start_time, "stop_time": self.stop_time}
         args.update({key: value for key, value in overrides.items() if value is not None})
         return args
@@ -325,10 +330,10 @@ class SspSystem:
         """Remove the extracted FMUs (once; later calls do nothing); call after the run."""
         self._remove()
 
-    def __enter__(self) -> "SspSystem":
+    def __enter__(self) -> SspSystem:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 
@@ -339,7 +344,7 @@ def _remove(folder: Path, copies: list[Path]) -> None:
     remove_folder(folder)
 
 
-def _bindings(ssd: str, system) -> list[_Binding]:
+def _bindings(ssd: str, system: Any) -> list[_Binding]:
     """The parameter sets bound in ``system`` of ``ssd``, in document order."""
     out = [_Binding(ssd, None, None, ps) for b in system.parameterBindings for ps in b.parameterValues]
     for c in system.elements:
@@ -347,12 +352,12 @@ def _bindings(ssd: str, system) -> list[_Binding]:
     return out
 
 
-def _ends(connection) -> str:
+def _ends(connection: Any) -> str:
     return (f"{connection.get('startElement')}.{connection.get('startConnector')} -> "
             f"{connection.get('endElement')}.{connection.get('endConnector')}")
 
 
-def _connector_type(connector) -> tuple[str | None, str | None]:
+def _connector_type(connector: Any) -> tuple[str | None, str | None]:
     """The connector's declared type (``Real``, ..., ``None`` if not declared) and unit."""
     for child in connector:
         if child.tag.startswith(f"{{{NS['ssc']}}}"):
@@ -360,9 +365,10 @@ def _connector_type(connector) -> tuple[str | None, str | None]:
     return None, None
 
 
-def _experiment(root) -> tuple[float | None, float | None]:
+def _experiment(root: Any) -> tuple[float | None, float | None]:
     """``DefaultExperiment`` ``startTime`` and ``stopTime`` [s] (``None`` where not given)."""
     experiment = root.find("ssd:DefaultExperiment", NS)
     if experiment is None:
         return None, None
-    return tuple(None if experiment.get(a) is None else float(experiment.get(a)) for a in ("startTime", "stopTime"))
+    start, stop = (None if experiment.get(a) is None else float(experiment.get(a)) for a in ("startTime", "stopTime"))
+    return start, stop

@@ -19,6 +19,7 @@ import io
 import itertools
 import zipfile
 from pathlib import Path
+from typing import Any
 
 SCHEMAS = Path(__file__).resolve().parent / "schemas" / "ssp"
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -39,7 +40,7 @@ _INLINE_SETS = f".//{{{SSD_NS}}}ParameterBinding/{{{SSD_NS}}}ParameterValues/{{{
 
 
 @functools.cache
-def _schemas():
+def _schemas() -> tuple[Any, Any]:
     """The SSD and SSV schemas, read once per process (about 0.2 s)."""
     import xmlschema
 
@@ -76,7 +77,7 @@ def validate_ssp(path: Path) -> list[str]:
     return problems
 
 
-def _validated(z: zipfile.ZipFile, info: zipfile.ZipInfo, schema, problems: list[str]):
+def _validated(z: zipfile.ZipFile, info: zipfile.ZipInfo, schema: Any, problems: list[str]) -> Any:
     """The root of the entry ``info`` parsed defused (module docstring), its problems against
     ``schema`` appended to ``problems``; ``None`` if it is too large or cannot be read as XML."""
     import xmlschema
