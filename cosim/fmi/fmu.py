@@ -22,11 +22,10 @@ unloading an embedded interpreter is what pythonfmu does not survive), is refuse
 entry and the FMU's last log message, and fmpy's change of the working folder is undone. Every
 refusal is one ``FmuError`` line.
 
-Threads: what fmpy does to the process (the working folder while it loads a binary, its logger proxy,
-lxml's schema validation, pythonfmu's imports) happens under one lock, :data:`FMPY_LOCK`; the FMI
-calls of separate instances run concurrently. While a binary loads, the process's working folder is
-the binary's (fmpy's ``os.chdir``): code of other threads that opens relative paths at that moment
-would miss them; this module resolves its own paths under the lock.
+Threads: what fmpy does to the process (loading a binary, its logger proxy, lxml's schema
+validation, pythonfmu's imports) happens under one lock, :data:`FMPY_LOCK`; the FMI calls of separate
+instances run concurrently. On POSIX fmpy's loader no longer changes the process's working folder
+(:class:`_KeepWorkingFolder`): while a binary loaded, the relative paths of every other thread broke.
 
 A system's files are opened by :func:`open_files`: at most :data:`MAX_COMPONENTS`, one extraction per
 distinct file, at most :data:`MAX_EXTRACTED` bytes extracted in all. The extraction folders are
@@ -48,6 +47,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import fmpy.fmi1
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 from fmpy.logging import addLoggerProxy
@@ -74,6 +74,24 @@ MAX_EXTRACTED = 4 * 2**30
 
 class FmuError(Exception):
     """A problem with an FMU file or one of its variables, found before or while simulating."""
+
+
+class _KeepWorkingFolder:
+    """``os`` as fmpy's binary loader (``fmpy.fmi1._FMU.__init__``) sees it on POSIX: ``chdir`` does
+    nothing, everything else is ``os``. fmpy changes to the binary's folder to load it because Windows
+    resolves a DLL's dependencies there; ``dlopen`` does not (it follows the binary's RPATH), and the
+    working folder belongs to the whole process: another thread's relative paths broke meanwhile."""
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(os, name)
+
+    @staticmethod
+    def chdir(path: object) -> None:
+        """Nothing (class docstring)."""
+
+
+if os.name == "posix":
+    fmpy.fmi1.os = _KeepWorkingFolder()
 
 
 @dataclass(frozen=True)
