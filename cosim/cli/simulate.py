@@ -67,7 +67,7 @@ def command(args: argparse.Namespace) -> int:
     from contextlib import ExitStack
 
     from ..files.table import write_table
-    from ..fmi.fmu import FmuFile
+    from ..fmi.fmu import open_files
     from ..fmi.simulate import run_system
     from ..fmi.ssp_reader import read_ssp
     from ..files.plot import plot_table
@@ -81,38 +81,37 @@ def command(args: argparse.Namespace) -> int:
     check_outputs(args, [p for p in (args.system, args.input, *fmu_paths.values()) if p is not None],
                   (".csv", ".parquet"))
     error_scales = controlled_options(args)
-    with ExitStack() as stack:
+    with interrupt_flag() as interrupted, ExitStack() as stack:  # a second signal also ends the extraction
         system, paths = System(), {}
         if args.system is not None:
             with refused():  # an unknown parameter set is a ValueError
                 ssp = stack.enter_context(read_ssp(args.system, args.parameter_set))
             system, paths = ssp.system(), dict(ssp.fmus)
         paths.update(fmu_paths)
-        files = {name: stack.enter_context(FmuFile(path)) for name, path in paths.items()}
+        files = open_files(paths, stack)
         with refused("--connect "):
             system = system.extended(fmus=files, connections=[(src, dst) for src, dst in args.connect])
         system = system.extended(start_values=start_values(args.set, files), start_time=args.start_time,
                                  stop_time=args.stop_time)
-        with interrupt_flag() as interrupted:
-            with refused():  # run_system's ValueError is a refused argument (the input table's)
-                result = run_system(**system.arguments(
-                    input=args.input, interpolation=args.interpolation, step=args.step, algorithm=args.algorithm,
-                    record=args.record, loop_iterations=args.loop_iterations, loop_tolerance=args.loop_tolerance,
-                    integer_to_real=args.integer_to_real, stop=interrupted.is_set, tolerance=args.tolerance,
-                    error_scales=error_scales or None, min_step=args.min_step, max_step=args.max_step,
-                    refine=dict.fromkeys(args.refine) or None))
-            data = result.data
-            t_end = f"t = {data['time'][-1]:.9g} s"
-            stopped = (f"stopped by FMU {result.stopped_by} at {t_end}" if result.stopped_by
-                       else f"run interrupted at {t_end}" if interrupted.is_set() and not result.error else None)
-            note = f"run stopped: {result.error}" if result.error else stopped
-            write_table(data, args.out, note)
-            if args.plot is not None and not interrupted.is_set():
-                with after_written(args.out):
-                    plot_table(data, args.plot, f"{', '.join(files)}: {args.algorithm}, {result.steps} steps")
-            if args.summary is not None:
-                with after_written(args.out):
-                    write_summary(args.summary, result.summary)
+        with refused():  # run_system's ValueError is a refused argument (the input table's)
+            result = run_system(**system.arguments(
+                input=args.input, interpolation=args.interpolation, step=args.step, algorithm=args.algorithm,
+                record=args.record, loop_iterations=args.loop_iterations, loop_tolerance=args.loop_tolerance,
+                integer_to_real=args.integer_to_real, stop=interrupted.is_set, tolerance=args.tolerance,
+                error_scales=error_scales or None, min_step=args.min_step, max_step=args.max_step,
+                refine=dict.fromkeys(args.refine) or None))
+        data = result.data
+        t_end = f"t = {data['time'][-1]:.9g} s"
+        stopped = (f"stopped by FMU {result.stopped_by} at {t_end}" if result.stopped_by
+                   else f"run interrupted at {t_end}" if interrupted.is_set() and not result.error else None)
+        note = f"run stopped: {result.error}" if result.error else stopped
+        write_table(data, args.out, note)
+        if args.plot is not None and not interrupted.is_set():
+            with after_written(args.out):
+                plot_table(data, args.plot, f"{', '.join(files)}: {args.algorithm}, {result.steps} steps")
+        if args.summary is not None:
+            with after_written(args.out):
+                write_summary(args.summary, result.summary)
     components = ", ".join(f"{n} = {f.model_identifier}" for n, f in files.items())
     connections = system.connections
     print(f"simulate: {len(files)} component{'s' if len(files) > 1 else ''} ({components}), "

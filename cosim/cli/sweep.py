@@ -48,6 +48,7 @@ def command(args: argparse.Namespace) -> int:
         Range,
         SchedulerUnreachable,
         SweepInterrupted,
+        check_ranges,
         check_sweep_size,
         plot_rows,
         read_rows,
@@ -87,6 +88,7 @@ def command(args: argparse.Namespace) -> int:
                                          f"--vary and {len(controllers)} controller(s)")
         base = Scenario(preset=args.preset, amplitude=args.amplitude_nm * 1e-9, stop_time=args.stop_time,
                         step=args.step)
+        check_ranges(base, ranges)
         if workers:  # one sample's rows in each local worker; a remote cluster's memory is its own
             check_memory(total_steps(base) + 1, f"--stop-time {args.stop_time:g} with --step {args.step:g}", workers)
     fmus = {"plant": args.plant, "controller": args.controller_fmu}

@@ -16,7 +16,8 @@ What is read, and how:
   variant SSDs, what is not supported) is read here from the validated XML;
 * every component's FMU is extracted into a ``bscosim_ssp_*`` temporary folder, removed by
   :meth:`SspSystem.close`, on a refusal, or when the object is garbage-collected or the process exits
-  (``weakref.finalize``, as :class:`.fmu.FmuFile`);
+  (``weakref.finalize``, as :class:`.fmu.FmuFile`); the messages about a copy name the archive and
+  its entry (:func:`.fmu.label_copy`), not the temporary file;
 * start values: SSP 1.0 applies *all* the bindings of an element, later ones overriding earlier ones,
   and a system's bindings (names ``element.variable``) override those of its components. A name that
   matches no variable of the FMU is ignored (the standard says so); a matching one must have the
@@ -39,7 +40,6 @@ from __future__ import annotations
 
 import re
 import shutil
-import tempfile
 import weakref
 import zipfile
 from dataclasses import dataclass
@@ -52,7 +52,8 @@ from fmpy.ssp.ssd import Parameter, ParameterSet, handle_system
 from fmpy.ssp.ssd import ns as NS
 
 from ..files.values import INTEGER
-from .fmu import FmuError, check_archive, one_line
+from .fmu import FmuError, check_archive, label_copy, one_line
+from .interrupt import remove_folder, temporary_folder
 from .ssp_schema import validate_ssp
 from .system import System
 
@@ -100,6 +101,8 @@ class SspSystem:
 
     def __init__(self, path: str | Path, parameter_set: str | None = None) -> None:
         self.path = Path(path)
+        if self.path.is_dir():
+            raise FmuError(f"SSP file {str(self.path)!r} is a folder, not an SSP file (a zip archive)")
         if not self.path.is_file():
             raise FmuError(f"SSP file {str(self.path)!r} does not exist")
         check_archive(self.path, "SSP")
@@ -125,8 +128,9 @@ class SspSystem:
                              f"(available: {', '.join(self.parameter_sets) or 'none'})")
         self.parameter_set = parameter_set
         self.start_time, self.stop_time = _experiment(roots[DEFAULT_SSD])
-        self.folder = Path(tempfile.mkdtemp(prefix="bscosim_ssp_"))
-        self._remove = weakref.finalize(self, shutil.rmtree, self.folder, ignore_errors=True)
+        self.folder = temporary_folder("bscosim_ssp_")
+        self._labelled: list[Path] = []
+        self._remove = weakref.finalize(self, _remove, self.folder, self._labelled)
         try:
             self.fmus = self._extract([(c.name, c.source) for c in default.elements])
             sources = {c.name: c.source for c in default.elements}
@@ -142,7 +146,7 @@ class SspSystem:
     def _refuse(self, where: str, what: str) -> FmuError:
         return FmuError(f"{self.path}: {where}: {what}")
 
-    def _root(self, ssd: str):
+    def _root(self, ssd: str) -> Any:
         """The validated SSD ``ssd`` parsed with lxml (the tree fmpy's reader takes), with entities off
         (already refused by the validation) and no network."""
         from lxml import etree
@@ -151,7 +155,7 @@ class SspSystem:
             text = z.read(ssd)
         return etree.fromstring(text, etree.XMLParser(resolve_entities=False, no_network=True))
 
-    def _system(self, ssd: str, root):
+    def _system(self, ssd: str, root: Any) -> Any:
         """fmpy's ``System`` of ``ssd``, after refusing what it may not contain (fmpy would read nested
         systems, signal dictionaries and parameter mappings from any entry, unchecked)."""
         system = root.find("ssd:System", NS)
@@ -186,7 +190,7 @@ class SspSystem:
                                        f"{child.tag.split('}')[1]} (a unit or value conversion) is not supported")
         return handle_system(system, str(self.path))
 
-    def _check_bindings(self, where: str, element) -> None:
+    def _check_bindings(self, where: str, element: Any) -> None:
         for binding in element.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", NS):
             if binding.get("type", PARAMETER_SET_TYPE) != PARAMETER_SET_TYPE:
                 raise self._refuse(where, f"parameter binding type {binding.get('type')!r} is not supported "
@@ -219,6 +223,8 @@ class SspSystem:
                     paths[source] = self.folder / f"{len(paths)}_{safe}"
                     with z.open(source) as src, open(paths[source], "wb") as dst:
                         shutil.copyfileobj(src, dst)
+                    label_copy(paths[source], f"{self.path}: {source}")
+                    self._labelled.append(paths[source])
                 fmus[name] = paths[source]
         return fmus
 
@@ -232,7 +238,7 @@ class SspSystem:
         except Exception as exc:  # fmpy raises plain Exceptions for bad archives and XML
             raise self._refuse(where, f"not a valid FMU ({one_line(str(exc))[:300]})") from None
 
-    def _check_connectors(self, root, variables: dict[str, dict[str, ScalarVariable]]) -> None:
+    def _check_connectors(self, root: Any, variables: dict[str, dict[str, ScalarVariable]]) -> None:
         for component in root.iterfind("ssd:System/ssd:Elements/ssd:Component", NS):
             name = component.get("name")
             for connector in component.iterfind("ssd:Connectors/ssd:Connector", NS):
@@ -245,7 +251,7 @@ class SspSystem:
                     raise self._refuse(label, f"declared {ctype}, the FMU's variable is {variable.type}")
                 self._check_unit(label, unit, variable)
 
-    def _connections(self, root, system) -> list[tuple[str, str]]:
+    def _connections(self, root: Any, system: Any) -> list[tuple[str, str]]:
         """``("a.y", "b.u")`` per connection of declared connectors; refused between different units
         (unless ``suppressUnitConversion``)."""
         declared = {}
@@ -286,7 +292,8 @@ class SspSystem:
         values = {key: value for key, value in values.items() if key[0] not in bound} | chosen
         return {f"{c}.{v}": value for (c, v), value in values.items()}
 
-    def _values(self, bindings: list[_Binding], variables) -> dict[tuple[str, str], object]:
+    def _values(self, bindings: list[_Binding], variables: dict[str, dict[str, ScalarVariable]]
+                ) -> dict[tuple[str, str], object]:
         """``(component, variable) -> value`` of ``bindings``: component-level ones in order, then
         system-level ones (which take precedence, SSP 1.0); names matching no variable are ignored
         (SSP 1.0, ``TParameterBindings``)."""
@@ -302,7 +309,7 @@ class SspSystem:
                         values[key] = self._typed(b, ".".join(key), p, var)
         return values
 
-    def _typed(self, binding: _Binding, name: str, p: Parameter, var: ScalarVariable):
+    def _typed(self, binding: _Binding, name: str, p: Parameter, var: ScalarVariable) -> object:
         """``p``'s value as the Python value of ``var``'s type (refused if the types or units differ)."""
         label = f"{binding.ssd}: parameter set {binding.values.name!r}: {name}"
         if p.type != var.type:
@@ -343,11 +350,18 @@ class SspSystem:
     def __enter__(self) -> SspSystem:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 
-def _bindings(ssd: str, system) -> list[_Binding]:
+def _remove(folder: Path, copies: list[Path]) -> None:
+    """Remove ``folder`` and forget the names of the FMU ``copies`` in it (:func:`.fmu.label_copy`)."""
+    for copy in copies:
+        label_copy(copy, None)
+    remove_folder(folder)
+
+
+def _bindings(ssd: str, system: Any) -> list[_Binding]:
     """The parameter sets bound in ``system`` of ``ssd``, in document order."""
     out = [_Binding(ssd, None, None, ps) for b in system.parameterBindings for ps in b.parameterValues]
     for c in system.elements:
@@ -355,12 +369,12 @@ def _bindings(ssd: str, system) -> list[_Binding]:
     return out
 
 
-def _ends(connection) -> str:
+def _ends(connection: Any) -> str:
     return (f"{connection.get('startElement')}.{connection.get('startConnector')} -> "
             f"{connection.get('endElement')}.{connection.get('endConnector')}")
 
 
-def _connector_type(connector) -> tuple[str | None, str | None]:
+def _connector_type(connector: Any) -> tuple[str | None, str | None]:
     """The connector's declared type (``Real``, ..., ``None`` if not declared) and unit."""
     for child in connector:
         if child.tag.startswith(f"{{{NS['ssc']}}}"):
@@ -368,9 +382,10 @@ def _connector_type(connector) -> tuple[str | None, str | None]:
     return None, None
 
 
-def _experiment(root) -> tuple[float | None, float | None]:
+def _experiment(root: Any) -> tuple[float | None, float | None]:
     """``DefaultExperiment`` ``startTime`` and ``stopTime`` [s] (``None`` where not given)."""
     experiment = root.find("ssd:DefaultExperiment", NS)
     if experiment is None:
         return None, None
-    return tuple(None if experiment.get(a) is None else float(experiment.get(a)) for a in ("startTime", "stopTime"))
+    start, stop = (None if experiment.get(a) is None else float(experiment.get(a)) for a in ("startTime", "stopTime"))
+    return start, stop
