@@ -166,7 +166,7 @@ def test_fixed_mode_unchanged_house_checksum(fmu_dir, tmp_path):
 def test_run_system_api_summary_and_fixed_mode(plant_file, controller_file):
     """``run_system`` with ``tolerance``: the result carries the summary, the rows are the accepted
     points; without it ``summary`` is ``None`` and the controlled mode's options are refused."""
-    from ballscrew_cosim.cosim.fmi.fmu import FmuError
+    from ballscrew_cosim.cosim.fmi.errors import ConfigError
     from ballscrew_cosim.cosim.fmi.simulate import run_system
     from ballscrew_cosim.model.system import CONNECTIONS
 
@@ -178,7 +178,7 @@ def test_run_system_api_summary_and_fixed_mode(plant_file, controller_file):
     fixed = run_system(**loop)
     assert fixed.summary is None and len(fixed.data) == 1001
     for option in ({"error_scales": {"plant.x": 4e-7}}, {"min_step": 1e-6}, {"max_step": 1e-3}):
-        with pytest.raises(FmuError, match="needs a tolerance"):
+        with pytest.raises(ConfigError, match="needs a tolerance"):
             run_system(**loop, **option)
 
 

@@ -21,7 +21,7 @@ from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 from fmpy.validation import validate_fmu
 
 from ballscrew_cosim.cosim.fmi.fmu import FmuError, FmuFile
-from ballscrew_cosim.cosim.fmi.master import CosimError
+from ballscrew_cosim.cosim.fmi.errors import ConfigError, CosimError
 from ballscrew_cosim.cosim.fmi.simulate import run_system, simulate_system
 from tests.conformance.build import MODELS, BuildError, build_all, build_fmu
 
@@ -258,7 +258,7 @@ def test_start_values_of_each_type(fmus, variable, value, expected):
     ("y_real", 1.0, "'t.y_real' cannot be set: causality 'output' (parameters and inputs can)"),
 ])
 def test_bad_start_values_are_refused_in_one_line(fmus, variable, value, message):
-    with pytest.raises(FmuError) as refused:
+    with pytest.raises(ConfigError) as refused:
         simulate_system({"t": fmus["Types"]}, start_values={f"t.{variable}": value}, stop_time=0.5, step=0.25)
     assert message in one_line(refused)
     assert repr(value) in str(refused.value) or variable.startswith("y")
@@ -296,7 +296,7 @@ def test_connections_of_every_type_through_a_chain(fmus, algorithm):
 ])
 def test_a_type_mismatch_is_refused_before_the_run(fmus, source, target, message):
     system = {"a": fmus["Types"], "b": fmus["Types"], "k": fmus["Clock"]}
-    with pytest.raises(FmuError) as refused:
+    with pytest.raises(ConfigError) as refused:
         simulate_system(system, [(source, target)], start_time=0.5, stop_time=1.0, step=0.25)
     assert message in one_line(refused)
 
@@ -375,7 +375,7 @@ def test_a_step_longer_than_the_rest_of_the_run_never_passes_the_stop_time(fmus)
 
 @pytest.mark.parametrize("system", [("FixedStep",), ("Gain", "FixedStep")])
 def test_a_fixed_step_fmu_refuses_an_off_grid_stop_time_before_the_run(fmus, system):
-    with pytest.raises(FmuError) as refused:
+    with pytest.raises(ConfigError) as refused:
         simulate_system({m.lower(): fmus[m] for m in system}, stop_time=1.0, step=0.3)
     message = one_line(refused)
     assert "step 0.3 s does not divide the run from 0.0 to 1.0 s" in message
@@ -419,7 +419,7 @@ def test_without_default_experiment_fmpy_rules(fmus):
 
 
 def test_default_experiments_that_disagree_on_the_start_are_refused(fmus):
-    with pytest.raises(FmuError, match="start times differ"):
+    with pytest.raises(ConfigError, match="start times differ"):
         simulate_system({"k": fmus["Clock"], "g": fmus["Gain"]})
     rows = simulate_system({"k": fmus["Clock"], "g": fmus["Gain"]}, start_time=0.5)
     assert rows["time"][0] == 0.5 and rows["time"][-1] == 2.0  # the earliest stop: both 2 s
@@ -461,7 +461,7 @@ def two_gains(fmus):
 ])
 def test_a_feedthrough_loop_is_refused_with_gauss_seidel_naming_it(fmus, model, connections, cycle):
     system = {"g1": fmus[model], "g2": fmus[model]}
-    with pytest.raises(FmuError) as refused:
+    with pytest.raises(ConfigError) as refused:
         simulate_system(system, connections, stop_time=1.0, step=0.25)
     assert "algebraic loop" in one_line(refused)
     named = _loop_text(str(refused.value))
@@ -530,7 +530,7 @@ def test_a_loop_that_does_not_converge_is_an_error(fmus):
 
 
 def test_loop_iterations_with_jacobi_are_refused(fmus):
-    with pytest.raises(FmuError, match="loop_iterations is for gauss-seidel"):
+    with pytest.raises(ConfigError, match="loop_iterations is for gauss-seidel"):
         simulate_system(two_gains(fmus), TWO_GAINS, stop_time=1.0, step=0.25, algorithm="jacobi",
                         loop_iterations=5)
 

@@ -11,10 +11,11 @@ import math
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim.fmi.controlled import Control, ControlledSession, run_controlled
-from ballscrew_cosim.cosim.fmi.fmu import FmuError
+from ballscrew_cosim.cosim.fmi.controlled import ControlledStepping, StepControl, run_controlled
+from ballscrew_cosim.cosim.fmi.errors import ConfigError
 from ballscrew_cosim.cosim.loop.controlled_loop import REFINE
 from ballscrew_cosim.cosim.fmi.master import Component, Master
+from ballscrew_cosim.cosim.fmi.session import Session
 from ballscrew_cosim.cosim.loop.scenario import Scenario, closed_loop
 from ballscrew_cosim.model.params import preset
 from ballscrew_cosim.model.system import ADAPTATION_RATES
@@ -37,7 +38,7 @@ def _master(plant_file, controller_file, amplitude, stop, algorithm="gauss-seide
 
 def _control(tolerance, amplitude, torque=False, extrapolate=False):
     scales = {"plant.x": amplitude, **({"controller.torque": TORQUE_SCALE} if torque else {})}
-    return Control(tolerance, scales, 1e-4, 1e-9, 1e-2, extrapolate=extrapolate, refine=REFINE)
+    return StepControl(tolerance, scales, 1e-4, 1e-9, 1e-2, extrapolate=extrapolate, refine=REFINE)
 
 
 def _deviation(data: np.ndarray, amplitude: float) -> float:
@@ -50,12 +51,18 @@ def _deviation(data: np.ndarray, amplitude: float) -> float:
     return math.sqrt(float(np.sum(0.5 * np.diff(t) * (dev2[1:] + dev2[:-1]))) / (t[-1] - t[0]))
 
 
+def _run(*args, **kwargs):
+    """:func:`run_controlled`'s result and its summary."""
+    result = run_controlled(*args, **kwargs)
+    return result, result.summary
+
+
 def _identical(a: np.ndarray, b: np.ndarray) -> bool:
     return a.dtype == b.dtype and all(np.array_equal(a[n], b[n]) for n in a.dtype.names)
 
 
 def test_reaches_its_tolerance_without_slip(plant_file, controller_file):
-    result, summary = run_controlled(_master(plant_file, controller_file, SMALL, STOP_STICK),
+    result, summary = _run(_master(plant_file, controller_file, SMALL, STOP_STICK),
                                      _control(1e-2, SMALL), STOP_STICK)
     assert result.completed and result.data["time"][-1] == STOP_STICK
     assert np.all(result.data["plant.sticking"])
@@ -68,7 +75,7 @@ def test_reaches_its_tolerance_without_slip(plant_file, controller_file):
 def test_reaches_its_tolerance_through_slips_with_the_torque_scaled(plant_file, controller_file):
     """400 nm with slips: x and the coupling torque error-scaled reach the tolerance (x alone does not:
     its local error in stick misses the breakaway shift, see the module docstring of controlled.py)."""
-    result, summary = run_controlled(_master(plant_file, controller_file, LARGE, STOP_SLIP),
+    result, summary = _run(_master(plant_file, controller_file, LARGE, STOP_SLIP),
                                      _control(1e-2, LARGE, torque=True), STOP_SLIP)
     assert result.completed
     switches = np.count_nonzero(np.diff(result.data["plant.sticking"].astype(int)))
@@ -83,7 +90,7 @@ def test_deviation_converges_with_the_tolerance(plant_file, controller_file):
     """Convergence study, 25 nm: a decade of tolerance cuts the deviation by at least 3 (measured 8)."""
     deviations = []
     for tolerance in (1e-1, 1e-2, 1e-3):
-        result, _ = run_controlled(_master(plant_file, controller_file, SMALL, STOP_STICK),
+        result, _ = _run(_master(plant_file, controller_file, SMALL, STOP_STICK),
                                    _control(tolerance, SMALL), STOP_STICK)
         deviations.append(_deviation(result.data, SMALL))
     print("\n  25 nm deviation / amplitude at tolerances 1e-1, 1e-2, 1e-3: " + ", ".join(f"{d:.3e}" for d in deviations))
@@ -104,7 +111,7 @@ def test_rollback_is_bit_exact_and_runs_repeat(plant_file, controller_file, algo
     control = _control(1e-2, LARGE, extrapolate=extrapolate)
     with monkeypatch.context() as patch:
         patch.setattr(controlled, "ROWS", 8)
-        session = ControlledSession(master, control, 0.0, 0.3)
+        session = ControlledStepping(master, control, 0.0, 0.3)
         try:
             summary = session.run()
             taken = list(session.taken)
@@ -112,17 +119,17 @@ def test_rollback_is_bit_exact_and_runs_repeat(plant_file, controller_file, algo
             session.close()
     first = session.result()
     assert summary.rejected_steps > 0 and first.completed and len(first.data) > 8 * 2 ** 4
-    replay = ControlledSession(master, control, 0.0, 0.3)
+    replay = ControlledStepping(master, control, 0.0, 0.3)
     try:
         t = 0.0
         for h in taken:
-            replay._hold.previous = replay._halves(t, h)
+            replay.hold.previous = replay.halves(t, h)
             t = 0.3 if h == 0.3 - t else t + h
-            replay._accepted(t)
+            replay.accepted(t)
     finally:
         replay.close()
     assert _identical(replay.result().data, first.data)
-    second, _ = run_controlled(master, control, 0.3)
+    second, _ = _run(master, control, 0.3)
     assert _identical(second.data, first.data)
 
 
@@ -130,7 +137,7 @@ def test_extrapolated_torque_is_more_accurate_and_cheaper_in_stick(plant_file, c
     """25 nm: the fed-back torque extrapolated to the middle of each step (second order in stick)
     against the held torque, same tolerance: measured 6.5e-6 against 4.4e-5 of the amplitude in 115
     against 365 steps."""
-    runs = [run_controlled(_master(plant_file, controller_file, SMALL, STOP_STICK),
+    runs = [_run(_master(plant_file, controller_file, SMALL, STOP_STICK),
                            _control(1e-2, SMALL, extrapolate=extrapolate), STOP_STICK) for extrapolate in (False, True)]
     (held, held_summary), (extrapolated, extrapolated_summary) = runs
     assert _deviation(extrapolated.data, SMALL) * 3.0 <= _deviation(held.data, SMALL)
@@ -140,7 +147,7 @@ def test_extrapolated_torque_is_more_accurate_and_cheaper_in_stick(plant_file, c
 def test_fixed_mode_unchanged(plant_file, controller_file):
     master = _master(plant_file, controller_file, LARGE, 0.3)
     before = master.run(0.3)
-    run_controlled(master, _control(1e-2, LARGE), 0.3)
+    _run(master, _control(1e-2, LARGE), 0.3)
     assert master.step == 1e-4
     after = master.run(0.3)
     assert _identical(before.data, after.data) and len(after.data) == 3001
@@ -148,30 +155,30 @@ def test_fixed_mode_unchanged(plant_file, controller_file):
 
 def test_refused_before_the_run(plant_file, controller_file, monkeypatch):
     master = _master(plant_file, controller_file, LARGE, 0.3)
-    with pytest.raises(FmuError, match="error scale plant.nope: not a recorded variable"):
-        ControlledSession(master, Control(1e-2, {"plant.nope": 1.0}, 1e-4, 1e-9, 1e-2),
+    with pytest.raises(ConfigError, match="error scale plant.nope: not a recorded variable"):
+        ControlledStepping(master, StepControl(1e-2, {"plant.nope": 1.0}, 1e-4, 1e-9, 1e-2),
                           0.0, 0.3)
-    with pytest.raises(FmuError, match=r"tolerance = 2 is out of range \(must be a number in \(0, 1\)\)"):
-        Control(2, {"plant.x": 1.0}, 1e-4, 1e-9, 1e-2)
-    with pytest.raises(FmuError, match="initial step = 1 s is out of range"):
-        Control(1e-3, {"plant.x": 1.0}, 1, 1e-9, 1e-2)
+    with pytest.raises(ConfigError, match=r"tolerance = 2 is out of range \(must be a number in \(0, 1\)\)"):
+        StepControl(2, {"plant.x": 1.0}, 1e-4, 1e-9, 1e-2)
+    with pytest.raises(ConfigError, match="initial step = 1 s is out of range"):
+        StepControl(1e-3, {"plant.x": 1.0}, 1, 1e-9, 1e-2)
     for flag, words in (("canGetAndSetFMUstate", "cannot get and set its state"),
                         ("canHandleVariableCommunicationStepSize", "cannot take variable steps")):
         with monkeypatch.context() as patch:
             patch.setattr(controller_file.model_description.coSimulation, flag, False)
-            with pytest.raises(FmuError, match=f"^controller {words}"):
-                ControlledSession(master, _control(1e-2, LARGE), 0.0, 0.3)
+            with pytest.raises(ConfigError, match=f"^controller {words}"):
+                ControlledStepping(master, _control(1e-2, LARGE), 0.0, 0.3)
 
 
 def test_defaults_of_the_steps_and_the_slip_refinement(plant_file, controller_file):
     """min_step/max_step None: initial/4096 and initial; the refinement of ``ballscrew run`` (a cap None)
     caps the step in slip (plant.sticking false at the start of a step) at max_step/8."""
-    control = Control(1e-3, {"plant.x": LARGE}, 1e-4, refine=REFINE)
+    control = StepControl(1e-3, {"plant.x": LARGE}, 1e-4, refine=REFINE)
     assert (control.min_step, control.max_step, control.extrapolate) == (1e-4 / 4096, 1e-4, True)
     master = _master(plant_file, controller_file, LARGE, 0.3)
     assert control.refined() == {"plant.sticking": 1.25e-5}
-    assert Control(1e-3, {"plant.x": LARGE}, 1e-4).refined() == {}  # no refinement unless named
-    session = ControlledSession(master, control, 0.0, 0.3)
+    assert StepControl(1e-3, {"plant.x": LARGE}, 1e-4).refined() == {}  # no refinement unless named
+    session = ControlledStepping(master, control, 0.0, 0.3)
     try:
         session.run()
     finally:
@@ -181,18 +188,18 @@ def test_defaults_of_the_steps_and_the_slip_refinement(plant_file, controller_fi
     taken = np.array(session.taken)
     assert np.count_nonzero(slipping) > 10 and np.all(taken[slipping] <= 1.25e-5)
     assert np.all(taken <= 1e-4) and np.max(taken[~slipping]) == 1e-4
-    with pytest.raises(FmuError, match="refined step of plant.x: not a recorded Boolean variable"):
-        ControlledSession(master, Control(1e-3, {"plant.x": LARGE}, 1e-4, refine={"plant.x": 1e-5}), 0.0, 0.3)
+    with pytest.raises(ConfigError, match="refined step of plant.x: not a recorded Boolean variable"):
+        ControlledStepping(master, StepControl(1e-3, {"plant.x": LARGE}, 1e-4, refine={"plant.x": 1e-5}), 0.0, 0.3)
 
 
 def test_states_are_taken_only_for_checked_steps(plant_file, controller_file, monkeypatch):
     """Steps at their limit after a check far within the tolerance are taken without states (no
     rollback possible): fewer than half of the accepted steps take states at 400 nm."""
     takes = []
-    original = ControlledSession._take_states
-    monkeypatch.setattr(ControlledSession, "_take_states", lambda self: takes.append(1) or original(self))
-    result, summary = run_controlled(_master(plant_file, controller_file, LARGE, 0.3),
-                                     Control(1e-3, {"plant.x": LARGE}, 1e-4, refine=REFINE), 0.3)
+    original = Session.take_states
+    monkeypatch.setattr(Session, "take_states", lambda self, t: takes.append(1) or original(self, t))
+    result, summary = _run(_master(plant_file, controller_file, LARGE, 0.3),
+                                     StepControl(1e-3, {"plant.x": LARGE}, 1e-4, refine=REFINE), 0.3)
     assert result.completed and 0 < len(takes) < summary.steps / 2
 
 
@@ -203,8 +210,8 @@ def test_progress_and_stop(plant_file, controller_file, monkeypatch):
 
     monkeypatch.setattr(controlled, "POLL", 0.0)  # ask at every step
     told, asked = [], []
-    control = Control(1e-3, {"plant.x": LARGE}, 1e-4, refine=REFINE)
-    result, summary = run_controlled(_master(plant_file, controller_file, LARGE, 0.3), control, 0.3,
+    control = StepControl(1e-3, {"plant.x": LARGE}, 1e-4, refine=REFINE)
+    result, summary = _run(_master(plant_file, controller_file, LARGE, 0.3), control, 0.3,
                                      progress=told.append, stop=lambda: asked.append(1) or len(asked) > 50)
     assert result.completed and result.data["time"][-1] < 0.3
     assert summary.steps == 50 and sum(told) == 50 and len(result.data) == 101
@@ -217,7 +224,7 @@ def test_a_scaled_variable_read_only_for_the_record_is_read_after_the_trial(plan
     not read ``x`` compared the half steps' ``x`` with the value before the step and rejected steps."""
     master = Master([Component("plant", plant_file)], [], 1e-4, start_values={"plant.torque": 2.0 * TORQUE_SCALE},
                     record=["plant.x", "plant.sticking"])
-    result, summary = run_controlled(master, Control(1e-3, {"plant.x": LARGE}, 1e-4, 1e-5, 1e-3), 0.02)
+    result, summary = _run(master, StepControl(1e-3, {"plant.x": LARGE}, 1e-4, 1e-5, 1e-3), 0.02)
     assert result.completed and not result.data["plant.sticking"][-1]
     assert summary.rejected_steps == 0 and summary.error_estimate["plant.x"] < 1e-9
 
@@ -234,7 +241,7 @@ def test_one_source_feeding_two_inputs_is_extrapolated_once(plant_file, controll
     rows = []
     for extra in ([], [("plant.theta", "controller.theta_ref_in")]):
         master = Master(base.components, connections + extra, 1e-4, "jacobi", start, record)
-        result, _ = run_controlled(master, Control(1e-3, {"plant.x": LARGE}, 1e-4, refine=REFINE), 0.05)
+        result, _ = _run(master, StepControl(1e-3, {"plant.x": LARGE}, 1e-4, refine=REFINE), 0.05)
         assert result.completed
         rows.append(result.data)
     assert rows[0].tolist() == rows[1].tolist()
@@ -248,8 +255,8 @@ def test_rows_beyond_the_memory_limit_end_the_run_with_the_rows_so_far(plant_fil
     import ballscrew_cosim.cosim.fmi.memory as memory
 
     monkeypatch.setattr(memory, "available_memory", lambda: 2_000_000)  # 1 MB for the rows: ~8000 of them
-    result, summary = run_controlled(_master(plant_file, controller_file, LARGE, 0.3),
-                                     Control(1e-3, {"plant.x": LARGE}, 1e-4, refine=REFINE), 0.3)
-    assert result.error is not None and "recorded rows need" in result.error and "raise --min-step" in result.error
+    result, summary = _run(_master(plant_file, controller_file, LARGE, 0.3),
+                                     StepControl(1e-3, {"plant.x": LARGE}, 1e-4, refine=REFINE), 0.3)
+    assert result.error is not None and "recorded rows need" in result.error and "raise min_step" in result.error
     assert "\n" not in result.error
     assert len(result.data) == 4096 <= 2 * summary.steps + 2 and result.data["time"][-1] < 0.3  # the first 4096 rows

@@ -11,6 +11,7 @@ import pytest
 from fmpy.model_description import ModelDescription, ModelExchange, ScalarVariable, Unknown
 
 from ballscrew_cosim.cosim.fmi.dependencies import exchange_passes, feedthrough, find_loop
+from ballscrew_cosim.cosim.fmi.errors import ConfigError
 from ballscrew_cosim.cosim.fmi.fmu import FmuError, FmuFile
 from ballscrew_cosim.cosim.fmi.simulate import simulate_system
 from ballscrew_cosim.fmu_build.build import PASSTHROUGH, build_fmu
@@ -161,9 +162,9 @@ def test_the_first_loop_in_component_order():
 
 
 def test_unknown_component_is_refused():
-    with pytest.raises(FmuError, match=r"^'x.y': no component 'x' \(known: a, b\)$"):
+    with pytest.raises(ConfigError, match=r"^'x.y': no component 'x' \(known: a, b\)$"):
         find_loop({"a": FEED, "b": FEED}, [("x.y", "a.u")])
-    with pytest.raises(FmuError, match="no component 'z'"):
+    with pytest.raises(ConfigError, match="no component 'z'"):
         find_loop({"a": FEED}, [("a.y", "z.u")])
 
 
@@ -181,7 +182,7 @@ def test_exchange_passes():
     assert exchange_passes({"a": HOLD}, [("a.y", "a.u")]) == 1
     own = description(inputs=("u",), outputs={"y1": [], "y2": ["u"]})
     assert exchange_passes({"a": own}, [("a.y1", "a.u")]) == 2  # its own output: read in the next pass
-    with pytest.raises(FmuError, match=r"^loop of direct feedthrough: a.y -> b.u -> b.y -> a.u$"):
+    with pytest.raises(ConfigError, match=r"^loop of direct feedthrough: a.y -> b.u -> b.y -> a.u$"):
         exchange_passes({"a": FEED, "b": FEED}, [("a.y", "b.u"), ("b.y", "a.u")])
 
 

@@ -28,7 +28,9 @@ from ballscrew_cosim.cosim.fmi import saved_state
 from ballscrew_cosim.cosim.loop.reference_loop import run_direct
 from ballscrew_cosim.cosim.fmi.fmu import FmuError, FmuFile
 from ballscrew_cosim.cosim.fmi.grid import Grid
-from ballscrew_cosim.cosim.fmi.master import Component, CosimError, Master, Snapshot
+from ballscrew_cosim.cosim.fmi.errors import ConfigError, CosimError
+from ballscrew_cosim.cosim.fmi.fixed import Snapshot
+from ballscrew_cosim.cosim.fmi.master import Component, Master
 from ballscrew_cosim.cosim.loop.scenario import CONNECTIONS, RECORD, Scenario, run_scenario
 from tests.fmi_helpers import initialized
 
@@ -57,7 +59,7 @@ def _master(plant_file, controller_file, step=1e-3, **kwargs) -> Master:
 @pytest.mark.parametrize("value", [2**32, 2**32 + 1, 2**31, -2**31 - 1, 1e300])
 def test_integer_start_value_beyond_fmi2integer_refused(plant_file, controller_file, value):
     """ctypes wraps a C int silently: 2**32 arrived as 0 (PI while the summary said PI+AFF), 2**32+1 as 1."""
-    with pytest.raises(FmuError) as info:
+    with pytest.raises(ConfigError) as info:
         Master([Component("plant", plant_file), Component("controller", controller_file)], CONNECTIONS, 1e-3,
                start_values={"controller.mode": value})
     assert str(info.value) == (f"controller.mode = {value!r} is out of range (must be an integer from "
@@ -230,7 +232,8 @@ def test_snapshot_with_a_step_outside_the_run_refused(saved):
 CRASH_PRONE_STATES = """
     import base64, json
     from ballscrew_cosim.cosim.fmi.fmu import FmuFile
-    from ballscrew_cosim.cosim.fmi.master import Component, CosimError, Master
+    from ballscrew_cosim.cosim.fmi.errors import CosimError
+    from ballscrew_cosim.cosim.fmi.master import Component, Master
     from ballscrew_cosim.cosim.loop.scenario import CONNECTIONS, RECORD, Scenario
 
     scenario = Scenario(stop_time=0.1, step=1e-3)
@@ -298,7 +301,8 @@ def test_malformed_fmu_blobs_refused_in_a_child(plant_fmu, controller_fmu, child
 
 # -- item 12: the wrapper after free, a session after close ---------------------------------------------------
 AFTER_FREE = """
-    from ballscrew_cosim.cosim.fmi.fmu import FmuError, FmuFile
+    from ballscrew_cosim.cosim.fmi.errors import ConfigError, FmuError
+    from ballscrew_cosim.cosim.fmi.fmu import FmuFile
     from ballscrew_cosim.cosim.fmi.master import Component, Master
     from ballscrew_cosim.cosim.loop.scenario import CONNECTIONS, Scenario
     from tests.fmi_helpers import initialized
@@ -322,7 +326,7 @@ AFTER_FREE = """
                      lambda: session.serialize(snapshot), lambda: session.deserialize(b"{}")):
             try:
                 call()
-            except FmuError as exc:
+            except ConfigError as exc:
                 print(exc)
         print(len(session.result().data))  # the results stay readable
     print("done")

@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim.fmi.fmu import FmuError
-from ballscrew_cosim.cosim.fmi.master import Component, CosimError, Master
+from ballscrew_cosim.cosim.fmi.errors import ConfigError, CosimError
+from ballscrew_cosim.cosim.fmi.master import Component, Master
 from ballscrew_cosim.cosim.loop.scenario import (COLUMNS, CONNECTIONS, RECORD, Scenario, read_csv, run_scenario,
                                             write_csv)
 
@@ -25,7 +25,7 @@ def components(plant_file, controller_file):
     ([("theta", "controller.theta")], "is not of the form instance.variable"),
 ])
 def test_bad_connections_refused_before_any_simulation(components, connections, needle):
-    with pytest.raises(FmuError, match=None) as info:
+    with pytest.raises(ConfigError) as info:
         Master(components, connections, 1e-3)
     assert needle in str(info.value)
 
@@ -42,7 +42,7 @@ def test_bad_connections_refused_before_any_simulation(components, connections, 
     ({"step": 1e-3, "start_values": {"controller.w_from_model": 2}}, "controller.w_from_model = 2 is not a Boolean"),
 ])
 def test_bad_options_refused(components, kwargs, needle):
-    with pytest.raises(FmuError) as info:
+    with pytest.raises(ConfigError) as info:
         Master(components, CONNECTIONS, **kwargs)
     assert needle in str(info.value)
 

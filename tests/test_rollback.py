@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from ballscrew_cosim.cosim.fmi.master import Component, CosimError, Master, Snapshot
+from ballscrew_cosim.cosim.fmi.errors import CosimError
+from ballscrew_cosim.cosim.fmi.fixed import Snapshot
+from ballscrew_cosim.cosim.fmi.master import Component, Master
 from ballscrew_cosim.cosim.loop.scenario import CONNECTIONS, RECORD, Scenario
 
 

@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim.fmi.fmu import FmuError
+from ballscrew_cosim.cosim.fmi.errors import ConfigError, CosimError
 from ballscrew_cosim.cosim.fmi.simulate import run_system, simulate_system
 
 
 def _refused(match: str, *args, **kwargs) -> str:
-    with pytest.raises(FmuError) as info:
+    with pytest.raises(ConfigError) as info:
         simulate_system(*args, **kwargs)
     message = str(info.value)
     assert "\n" not in message and match in message, message
@@ -59,7 +59,7 @@ def test_a_step_below_the_time_resolution_refused(conformance_fmus, start, stop,
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    ({"connections": "a.y"}, "must be a pair of names"),
+    ({"connections": "a.y"}, "must be a list of pairs of names"),
     ({"connections": [("a.y", "a.u", "x")]}, "must be a pair of names"),
     ({"input": [(0, 1)]}, "must be a numpy structured array or the path of a CSV file"),
 ])
@@ -69,6 +69,47 @@ def test_argument_types_refused(conformance_fmus, kwargs, match):
 
 def test_fmus_must_be_a_mapping(conformance_fmus):
     _refused("must be a mapping of instance names", [conformance_fmus["Gain"]])
+
+
+@pytest.mark.parametrize("kwargs, argument, match", [
+    ({"fmus": {"a": None}}, "fmus", "fmus['a'] = None: must be the path of an FMU file"),
+    ({"fmus": {1: "Gain"}}, "fmus", "fmus: the key 1 is not a name"),
+    ({"connections": None}, "connections", "connections = None: must be a list of pairs of names"),
+    ({"record": 5}, "record", "record = 5: must be a list of instance.variable names"),
+    ({"record": [None]}, "record", "record: None is not a name"),
+    ({"start_values": {1: 2.0}}, "start_values", "start_values: the key 1 is not a name"),
+    ({"start_values": [("a.k", 2.0)]}, "start_values", "start_values = [('a.k', 2.0)]: must be a mapping"),
+    ({"tolerance": 1e-3, "error_scales": {"a.y": 1.0}, "refine": ["a.y"]}, "refine",
+     "refine = ['a.y']: must be a mapping"),
+    ({"tolerance": 1e-3, "error_scales": {"a.y": 1.0}, "refine": {"a.y": "big"}}, "refine",
+     "refined step of a.y = 'big' s is out of range"),
+    ({"tolerance": "small"}, "tolerance", "tolerance = 'small': must be a number or None"),
+    ({"algorithm": None}, "algorithm", "algorithm = None: must be a name"),
+    ({"stop": 3}, "stop", "stop = 3: must be a function"),
+    ({"integer_to_real": "yes"}, "integer_to_real", "integer_to_real = 'yes': must be True or False"),
+])
+def test_wrong_argument_types_are_config_errors(conformance_fmus, kwargs, argument, match):
+    """Issue 21 item 11: each wrong type is the documented ``ConfigError`` (a ``CosimError``) of one line
+    naming the argument, not a ``TypeError``, ``AttributeError`` or bare ``ValueError``."""
+    arguments = {"fmus": {"a": conformance_fmus["Gain"]}, "stop_time": 1.0, **kwargs}
+    if arguments["fmus"] == {1: "Gain"}:
+        arguments["fmus"] = {1: conformance_fmus["Gain"]}
+    for call in (simulate_system, run_system):
+        with pytest.raises(ConfigError) as info:
+            call(**arguments)
+        assert type(info.value) is ConfigError and isinstance(info.value, CosimError)
+        assert match in str(info.value) and "\n" not in str(info.value), str(info.value)
+        assert info.value.argument == argument
+
+
+def test_run_system_and_simulate_system_share_one_signature():
+    """One signature (``SystemSpec``'s fields), the same for both functions."""
+    import inspect
+
+    from ballscrew_cosim.cosim.fmi.simulate import SystemSpec
+
+    assert inspect.signature(run_system) == inspect.signature(simulate_system) == inspect.signature(SystemSpec)
+    assert list(inspect.signature(run_system).parameters)[:3] == ["fmus", "connections", "start_values"]
 
 
 def test_numpy_scalars_are_numbers(conformance_fmus):
@@ -84,3 +125,30 @@ def test_controlled_steps_shrink_when_the_error_is_nan(conformance_fmus):
                         stop_time=0.01, tolerance=1e-3, error_scales={"a.y": 1.0}, min_step=1e-4, max_step=1e-3)
     assert result.completed, result.error
     assert result.data["time"][-1] == 0.01 and np.all(np.diff(result.data["time"]) <= 1e-4 / 2 + 1e-15)
+
+
+@pytest.mark.parametrize("kwargs, argument, match", [
+    ({"tolerance": 1e-300}, "tolerance", "tolerance = 1e-300 is out of range (must be at least 1e-12: doubles cannot "
+                                         "resolve a smaller error)"),
+    ({"tolerance": 1e-3, "min_step": 5e-324}, "min_step",
+     "min_step = 5e-324 s is below the time resolution of a run from 0.0 to 0.01 s (must be more than 1.78e-17 s"),
+    ({"tolerance": 1e-3, "min_step": 5e-324, "start_time": 1e6, "stop_time": 1e6 + 1.0}, "min_step",
+     "(must be more than 3.55e-09 s"),
+])
+def test_absurd_controlled_settings_refused(conformance_fmus, kwargs, argument, match):
+    """Issue 21 item 10: ``tolerance=1e-300, min_step=5e-324`` crawled at ~1e-155 s steps. A tolerance
+    below 1e-12 and a minimum step whose half is not above the run's time resolution, 2 x 4 ulps of
+    its times (8 * 2.22e-16 * (|start| + |stop|)), are refused before the run, value and limit named."""
+    arguments = {"fmus": {"a": conformance_fmus["Gain"]}, "step": 1e-3, "stop_time": 0.01,
+                 "error_scales": {"a.y": 1.0}, **kwargs}
+    with pytest.raises(ConfigError) as info:
+        run_system(**arguments)
+    assert match in str(info.value) and info.value.argument == argument, str(info.value)
+
+
+def test_sane_controlled_settings_near_the_limits_still_run(conformance_fmus):
+    """The smallest tolerance and a minimum step just above the resolution run to the stop time."""
+    result = run_system({"a": conformance_fmus["Gain"]}, step=1e-3, stop_time=0.01, tolerance=1e-12,
+                        error_scales={"a.y": 1.0}, min_step=2e-17, max_step=1e-3)
+    assert result.completed and result.data["time"][-1] == 0.01 and result.summary is not None
+    assert result.summary.steps == 10 and result.summary.rejected_steps == 0

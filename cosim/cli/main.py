@@ -22,7 +22,7 @@ from ..loop.manifest import load_fmu
 from ..files.atomic import check_file, check_folder
 from ..fmi.fmu import FmuError
 from ..fmi.interrupt import INTERRUPTED, interrupt_flag
-from ..fmi.master import CosimError
+from ..fmi.errors import CosimError
 
 DIST = Path("dist")
 

@@ -22,7 +22,8 @@ from typing import Iterable, Mapping, Union
 
 from fmpy.model_description import ModelDescription
 
-from .fmu import FmuError, FmuFile
+from .errors import ConfigError, FmuError
+from .fmu import FmuFile
 
 Described = Union[FmuFile, ModelDescription]  # an FMU file or its modelDescription
 
@@ -74,7 +75,7 @@ def _graph(components: Mapping[str, Described],
         for path in (src, dst):
             instance = path.partition(".")[0]
             if instance not in components:
-                raise FmuError(f"{path!r}: no component {instance!r} (known: {', '.join(components)})")
+                raise ConfigError(f"{path!r}: no component {instance!r} (known: {', '.join(components)})", "connections")
         if src in graph:  # a source that is no output cannot be on a loop
             graph[src].extend((dst, output) for output in users.get(dst, ()))
     return graph
@@ -120,7 +121,7 @@ def find_loop(components: Mapping[str, Described], connections: Iterable[tuple[s
 def exchange_passes(components: Mapping[str, Described], connections: Iterable[tuple[str, str]]) -> int:
     """How many passes of the initial exchange in component order (each FMU in turn: set its inputs
     from the outputs read so far, then read its outputs) make every output consistent, for a system
-    without loops (``FmuError`` naming the loop otherwise). An output is final in the first pass in
+    without loops (``ConfigError`` naming the loop otherwise). An output is final in the first pass in
     which its FMU reads it after every output it depends on through a connection is final: in the same
     pass if that source FMU comes earlier in the order, in the next one if it is the same FMU or a
     later one. So a chain ordered like the components needs 1 pass, ordered against them 1 per link,
@@ -143,5 +144,6 @@ def exchange_passes(components: Mapping[str, Described], connections: Iterable[t
             if waiting[output] == 0:
                 ready.append(output)
     if any(waiting.values()):
-        raise FmuError(f"loop of direct feedthrough: {' -> '.join(find_loop(components, connections))}")
+        loop = find_loop(components, connections) or []
+        raise ConfigError(f"loop of direct feedthrough: {' -> '.join(loop)}", "connections")
     return max(passes.values(), default=1)

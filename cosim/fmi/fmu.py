@@ -41,13 +41,10 @@ from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2Ca
 from fmpy.logging import addLoggerProxy
 from fmpy.model_description import ModelDescription, ScalarVariable
 
-STATUS_NAMES = ("ok", "warning", "discard", "error", "fatal", "pending")
+from .errors import FmuError, status_name
+
 MAX_ENTRIES = 10_000  # entries of an FMU archive
 MAX_UNCOMPRESSED = 2**30  # 1 GiB: the sum of the entries' uncompressed sizes
-
-
-class FmuError(Exception):
-    """A problem with an FMU file or one of its variables, found before or while simulating."""
 
 
 @dataclass(frozen=True)
@@ -230,7 +227,7 @@ def _dispatch(env, instance_name: bytes | None, status: int, category: bytes | N
     target = _LOG_TARGETS.get(env or 0)
     if target is not None:
         target.log.append(LogRecord(_text(instance_name),
-                                    STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status),
+                                    status_name(status),
                                     _text(category), _text(message)))
 
 

@@ -17,6 +17,12 @@ from dataclasses import dataclass
 MAX_STEPS = 2**53  # beyond it k*h no longer gives distinct points (the float mantissa)
 
 
+def resolution(start: float, stop: float) -> float:
+    """[s] The time resolution of a run from ``start`` to ``stop``: ``4*eps*(|start| + |stop|)``, 4 ulps
+    of its times (the rounding of ``start + k*h`` and of decimal inputs); a step must exceed it."""
+    return 4.0 * sys.float_info.epsilon * (abs(start) + abs(stop))
+
+
 @dataclass(frozen=True)
 class Grid:
     """``n`` steps from ``start`` to ``stop``: ``h`` each but the last, ``last`` (``0 < last <= h``)."""
@@ -36,7 +42,7 @@ class Grid:
         if not 0.0 < ratio < MAX_STEPS:
             raise ValueError(f"stop time {stop!r} with step {h!r} s from {start!r} gives {ratio:.3g} steps "
                              f"(must be a finite stop time after the start and fewer than 2**53 steps)")
-        tol = 4.0 * sys.float_info.epsilon * (abs(start) + abs(stop))
+        tol = resolution(start, stop)
         if not tol < h:  # start + h would round to start, or the grid's rounding would exceed a step
             raise ValueError(f"step {h!r} s is below the time resolution of a run from {start!r} to {stop!r} s "
                              f"(must be more than {tol:.3g} s, 4 ulps of the times: the steps would not advance "

@@ -11,6 +11,8 @@ import resource
 
 #: Share of the machine's available memory that one process's recorded rows may take.
 MEMORY_SHARE = 0.5
+#: What a refusal suggests by default.
+REMEDY = "shorten the stop time or lengthen the step"
 
 
 def available_memory() -> int:
@@ -40,14 +42,15 @@ def _proc_kib(path: str, key: str) -> int | None:
     return None
 
 
-def refusal(rows: int, bytes_per_row: int, what: str, available: int, processes: int = 1) -> str | None:
+def refusal(rows: int, bytes_per_row: int, what: str, available: int, processes: int = 1,
+            remedy: str = REMEDY) -> str | None:
     """``None`` if ``rows`` rows of ``bytes_per_row`` B in each of ``processes`` processes fit in
-    :data:`MEMORY_SHARE` of ``available`` B, else the one-line refusal (rows, GB needed, the limit)."""
+    :data:`MEMORY_SHARE` of ``available`` B, else the one-line refusal (rows, GB needed, the limit,
+    ``remedy``)."""
     need = rows * bytes_per_row * processes
     limit = MEMORY_SHARE * available
     if need <= limit:
         return None
     return (f"{what}: {rows} recorded rows need {need / 1e9:.3g} GB of memory"
             f"{f' ({processes} processes)' if processes > 1 else ''}, more than the limit of "
-            f"{limit / 1e9:.3g} GB ({100 * MEMORY_SHARE:g} % of the available memory): shorten the "
-            f"stop time or lengthen the step")
+            f"{limit / 1e9:.3g} GB ({100 * MEMORY_SHARE:g} % of the available memory): {remedy}")

@@ -121,33 +121,6 @@ class Port:
         return True, (last.value if answered else None)
 
 
-class Rows:
-    """The recorded rows of one buffer: a preallocated array (numbers) or a list (strings)."""
-
-    def __init__(self, buffer: Buffer, rows: int) -> None:
-        self.buffer = buffer
-        if buffer.kind is STRING:
-            self.data: np.ndarray | list = []
-            self.address = self.stride = 0
-        else:
-            self.data = np.zeros((rows, buffer.n), dtype=buffer.kind.dtype)
-            self.address, self.stride = self.data.ctypes.data, self.data.strides[0]
-
-    def store(self, row: int) -> None:
-        if self.stride:
-            ctypes.memmove(self.address + row * self.stride, self.buffer.values, self.stride)
-        else:
-            del self.data[row:]
-            self.data.append(tuple(_text(v) for v in self.buffer.values))
-
-    def column(self, index: int, rows: int) -> np.ndarray:
-        if self.stride:
-            return self.data[:rows, index]
-        out = np.empty(rows, dtype=object)
-        out[:] = [r[index] for r in self.data[:rows]]
-        return out
-
-
 def _get_strings(get, values: ctypes.Array) -> int:
     """``fmi2GetString``, then the strings copied into Python-owned bytes: the FMU's pointers are valid
     only until its next call (FMI 2.0 section 2.1.7), and with Jacobi an FMU's ``fmi2SetString`` came
@@ -156,6 +129,3 @@ def _get_strings(get, values: ctypes.Array) -> int:
     values[:] = [b"" if v is None else v for v in values]  # reading a c_char_p copies the text
     return status
 
-
-def _text(raw: bytes | None) -> str:
-    return "" if raw is None else raw.decode("utf-8", errors="replace")

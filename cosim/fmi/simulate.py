@@ -11,35 +11,49 @@ Example (the paper's closed loop; ``fmpy.simulate_fmu`` runs one FMU, this runs 
         stop_time=4.0, step=1e-4, record=["plant.x", "controller.x_ref"])
     rows["time"], rows["plant.x"]  # a numpy structured array
 
-The experiment defaults to the FMUs' ``DefaultExperiment`` (:func:`experiment`), every output of
-every FMU is recorded unless ``record`` is given, and the components step in the order of ``fmus``
+:func:`simulate_system` and :func:`run_system` take the same arguments, the fields of
+:class:`SystemSpec` (checked once there); :func:`run_spec` runs a :class:`SystemSpec`. The experiment
+defaults to the FMUs' ``DefaultExperiment`` (:func:`experiment`), every output of every FMU is
+recorded unless ``record`` is given, and the components step in the order of ``fmus``
 (Gauss-Seidel). What the orderings, loops and inputs mean: :mod:`.master`.
 
-Two modes. Without ``tolerance`` the fixed-rate mode: every communication step is ``step`` (a digital
-controller sampled at ``1/step``), bit-identical to the master's fixed loop. With ``tolerance`` the
-accuracy-controlled mode (:mod:`.controlled`): ``step`` is the initial step, ``min_step``/``max_step``
-bound it (``None``: the defaults of :class:`~.controlled.Control`), ``error_scales``
-(``{"instance.variable": scale}``, Real outputs in their units, at least one) are the outputs whose
-error is controlled and estimated, and the rows are the accepted communication points.
-:func:`run_system`'s :class:`~.master.Result` then carries ``summary``, the
-:class:`~.controlled.Summary`: ``summary.as_dict()`` is ``{"steps", "rejected_steps",
-"error_estimate": {name: RMS deviation from the converged solution / scale}}`` (``None`` in the
-fixed mode); :func:`simulate_system` returns the rows only.
+Two modes. Without ``tolerance`` the fixed-rate mode (:mod:`.fixed`): every communication step is
+``step`` (a digital controller sampled at ``1/step``). With ``tolerance`` the accuracy-controlled mode
+(:mod:`.controlled`): ``step`` is the initial step, ``min_step``/``max_step`` bound it (``None``: the
+defaults of :class:`~.controlled.StepControl`), ``error_scales`` (``{"instance.variable": scale}``,
+Real outputs in their units, at least one) are the outputs whose error is controlled and estimated,
+``refine`` (``{"instance.variable": cap or None}``) recorded Boolean outputs whose false value caps
+the step, and the rows are the accepted communication points; :func:`run_system`'s
+:class:`~.result.Result` then carries ``summary``, the :class:`~.result.Summary` (``None`` in the
+fixed mode).
+
+Every refusal is a :class:`~.errors.CosimError` of one line: a bad argument (of a wrong type too) a
+:class:`~.errors.ConfigError` naming it (``argument``), a bad FMU an :class:`~.errors.FmuError`, a
+failed FMI call before the steps an :class:`~.errors.FmiCallError`.
 """
 from __future__ import annotations
 
+import functools
+import inspect
 import math
 import numbers
+from collections.abc import Iterable as IterableABC
 from contextlib import ExitStack
-from dataclasses import dataclass
+from dataclasses import KW_ONLY, dataclass
 from pathlib import Path
-from typing import Callable, Iterable, Mapping
+from typing import Callable, Iterable, Mapping, ParamSpec, TypeVar
 
 import numpy as np
 from fmpy.util import auto_interval
 
-from .fmu import FmuError, FmuFile
-from .master import Component, CosimError, Master, Result
+from .controlled import StepControl, run_controlled
+from .errors import ConfigError, CosimError, FmiCallError
+from .fmu import FmuFile
+from .master import Component, Master
+from .result import Result
+
+P = ParamSpec("P")
+R = TypeVar("R")
 
 
 @dataclass(frozen=True)
@@ -54,34 +68,35 @@ class Experiment:
 def experiment(fmus: Iterable[FmuFile], start_time: float | None = None, stop_time: float | None = None,
                step: float | None = None) -> Experiment:
     """The experiment: what is given, else from the FMUs' ``DefaultExperiment``: the start time they
-    agree on (0 if none gives one; ``FmuError`` if they differ), the earliest stop time (else
+    agree on (0 if none gives one; ``ConfigError`` if they differ), the earliest stop time (else
     ``start + 1``), the smallest step size (else fmpy's ``auto_interval``: 500 to 1000 steps), the
     rules of ``fmpy.simulate_fmu`` for one Co-Simulation FMU."""
     defaults = [(f, f.model_description.defaultExperiment) for f in fmus]
-    defaults = [(f, d) for f, d in defaults if d is not None]
+    given = [(f, d) for f, d in defaults if d is not None]
     if start_time is None:
-        starts = {float(d.startTime): f for f, d in defaults if d.startTime is not None}
+        starts = {float(d.startTime): f for f, d in given if d.startTime is not None}
         if len(starts) > 1:
-            raise FmuError("the FMUs' DefaultExperiment start times differ ("
-                           + ", ".join(f"{f.model_identifier}: {t:g} s" for t, f in starts.items())
-                           + "): give the start time")
+            raise ConfigError("the FMUs' DefaultExperiment start times differ ("
+                              + ", ".join(f"{f.model_identifier}: {t:g} s" for t, f in starts.items())
+                              + "): give the start time", "start_time")
         start_time = next(iter(starts), 0.0)
     if stop_time is None:
-        stops = [float(d.stopTime) for _, d in defaults if d.stopTime is not None]
+        stops = [float(d.stopTime) for _, d in given if d.stopTime is not None]
         stop_time = min(stops) if stops else start_time + 1.0
-    start_time, stop_time = _finite("start time", start_time), _finite("stop time", stop_time)
-    if not stop_time > start_time:
-        raise FmuError(f"stop time {stop_time!r} s is out of range (must be after the start time {start_time!r} s)")
+    start, stop = _finite("start_time", start_time), _finite("stop_time", stop_time)
+    if not stop > start:
+        raise ConfigError(f"stop time {stop!r} s is out of range (must be after the start time {start!r} s)",
+                          "stop_time")
     if step is None:
-        steps = [float(d.stepSize) for _, d in defaults if d.stepSize is not None]
-        step = min(steps) if steps else float(auto_interval(stop_time - start_time))
-    return Experiment(start_time, stop_time, _finite("step", step))
+        steps = [float(d.stepSize) for _, d in given if d.stepSize is not None]
+        step = min(steps) if steps else float(auto_interval(stop - start))
+    return Experiment(start, stop, _finite("step", step))
 
 
-def _finite(name: str, value) -> float:
-    """``value`` as a float; ``FmuError`` unless it is a finite real number (numpy scalars too)."""
+def _finite(name: str, value: object) -> float:
+    """``value`` as a float; ``ConfigError`` unless it is a finite real number (numpy scalars too)."""
     if isinstance(value, bool) or not (isinstance(value, numbers.Real) and math.isfinite(value)):
-        raise FmuError(f"{name} = {value!r} is out of range (must be a finite number)")
+        raise ConfigError(f"{name} = {value!r:.80} is out of range (must be a finite number)", name)
     return float(value)
 
 
@@ -91,99 +106,105 @@ def outputs(fmus: Mapping[str, FmuFile]) -> list[str]:
             if v.causality == "output"]
 
 
-def run_system(fmus: Mapping[str, str | Path | FmuFile], connections: Iterable[tuple[str, str]] = (),
-               start_values: Mapping[str, object] | None = None, input=None, interpolation: str = "linear",
-               start_time: float | None = None, stop_time: float | None = None, step: float | None = None,
-               algorithm: str = "gauss-seidel", record: Iterable[str] | None = None, loop_iterations: int = 0,
-               loop_tolerance: float = 1e-10, integer_to_real: bool = False,
-               stop: Callable[[], bool] | None = None, tolerance: float | None = None,
-               error_scales: Mapping[str, float] | None = None, min_step: float | None = None,
-               max_step: float | None = None, refine: Mapping[str, float | None] | None = None) -> Result:
-    """:func:`simulate_system`, returning the master's :class:`~.master.Result` (the rows, the steps
-    taken, the error that ended the run or ``None``, the FMU that asked to stop or ``None``, the logs;
-    with ``tolerance`` the controlled mode's ``summary``, module docstring) instead of raising for a
-    failed step; ``stop()``, asked every few thousand steps, ends the run early with the rows so far
-    (:meth:`.master.Master.run`)."""
-    from .inputs import InputTable
-
-    if not isinstance(fmus, Mapping):
-        raise FmuError(f"fmus = {fmus!r:.80}: must be a mapping of instance names to FMU files")
-    connections = [_connection(c) for c in connections]
-    if input is not None and not isinstance(input, (np.ndarray, str, Path)):
-        raise FmuError(f"input = {input!r:.80}: must be a numpy structured array or the path of a CSV file")
-    with ExitStack() as stack:
-        files = {}
-        for name, fmu in fmus.items():
-            files[name] = fmu if isinstance(fmu, FmuFile) else stack.enter_context(FmuFile(fmu))
-        if not files:
-            raise FmuError("no FMU given: a system needs at least one component")
-        run = experiment(files.values(), start_time, stop_time, step)
-        table = None
-        if input is not None:
-            try:
-                table = InputTable.read(input, _input_types(files))
-            except ValueError as exc:
-                raise FmuError(str(exc)) from None
-        master = Master([Component(n, f) for n, f in files.items()], connections, run.step, algorithm,
-                        dict(start_values or {}), outputs(files) if record is None else list(record),
-                        inputs=table, interpolation=interpolation, loop_iterations=loop_iterations,
-                        loop_tolerance=loop_tolerance, integer_to_real=integer_to_real)
-        if tolerance is None:
-            for name, value in (("error_scales", error_scales), ("min_step", min_step), ("max_step", max_step),
-                                ("refine", refine)):
-                if value is not None:
-                    raise FmuError(f"{name} = {value!r} needs a tolerance (the fixed mode steps by step = "
-                                   f"{run.step:g} s)")
-            return master.run(run.stop, run.start, stop=stop)
-        return _run_controlled(master, run, tolerance, error_scales, min_step, max_step, refine, stop)
+def _names(name: str, value: object, what: str) -> tuple[str, ...]:
+    """``value``, an iterable of texts, as a tuple; ``ConfigError`` naming ``name`` for anything else."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, IterableABC):
+        raise ConfigError(f"{name} = {value!r:.80}: must be a list of {what}", name)
+    items = tuple(value)
+    wrong = [v for v in items if not isinstance(v, str)]
+    if wrong:
+        raise ConfigError(f"{name}: {wrong[0]!r:.80} is not a name (must be a list of {what})", name)
+    return items
 
 
-def _run_controlled(master: Master, run: Experiment, tolerance: float, error_scales: Mapping[str, float] | None,
-                    min_step: float | None, max_step: float | None, refine: Mapping[str, float | None] | None,
-                    stop) -> Result:
-    """The controlled mode (:func:`.controlled.run_controlled`): the result with its ``summary``;
-    ``FmuError`` (one line) before any FMU is instantiated for options it cannot run with."""
-    from .controlled import Control, run_controlled
-
-    control = Control(tolerance, dict(error_scales or {}), initial=run.step, min_step=min_step, max_step=max_step,
-                      refine=dict(refine or {}))
-    result, summary = run_controlled(master, control, run.stop, run.start, stop=stop)
-    result.summary = summary
-    return result
+def _mapping(name: str, value: object, what: str) -> None:
+    """``ConfigError`` naming ``name`` unless ``value`` is ``None`` or a mapping with text keys."""
+    if value is None:
+        return
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{name} = {value!r:.80}: must be a mapping of {what}", name)
+    wrong = [k for k in value if not isinstance(k, str)]
+    if wrong:
+        raise ConfigError(f"{name}: the key {wrong[0]!r:.80} is not a name (must be a mapping of {what})", name)
 
 
-def simulate_system(fmus: Mapping[str, str | Path | FmuFile], connections: Iterable[tuple[str, str]] = (),
-                    start_values: Mapping[str, object] | None = None, input=None, interpolation: str = "linear",
-                    start_time: float | None = None, stop_time: float | None = None, step: float | None = None,
-                    algorithm: str = "gauss-seidel", record: Iterable[str] | None = None, loop_iterations: int = 0,
-                    loop_tolerance: float = 1e-10, integer_to_real: bool = False, tolerance: float | None = None,
-                    error_scales: Mapping[str, float] | None = None, min_step: float | None = None,
-                    max_step: float | None = None, refine: Mapping[str, float | None] | None = None) -> np.ndarray:
-    """Co-simulate the FMUs ``fmus`` (instance name -> FMU file; the Gauss-Seidel order) joined by
-    ``connections`` (``("a.y", "b.u")``); the structured array of ``time`` and the recorded variables
-    (Real ``f8``, Integer and Enumeration ``i4``, Boolean ``?``, String ``O``).
-
-    ``start_values`` by ``instance.variable``; ``input`` a time table (a structured array or a CSV
-    file: ``time`` and ``instance.variable`` columns) with ``interpolation`` ``"linear"`` or ``"hold"``;
-    the experiment from the FMUs when not given (:func:`experiment`); ``algorithm`` ``"gauss-seidel"``
-    or ``"jacobi"``; ``record`` (default every output); ``loop_iterations``/``loop_tolerance`` for
-    algebraic loops; ``integer_to_real`` lets Integer outputs feed Real inputs; ``tolerance``,
-    ``error_scales``, ``min_step``, ``max_step``: the controlled mode (module docstring). An FMU that asks to stop
-    ends the rows at its last successful time. Bad arguments raise ``FmuError`` (one line, the value and
-    the limit); a failed FMI call or an unconverged loop ``CosimError``."""
-    result = run_system(fmus, connections, start_values, input, interpolation, start_time, stop_time, step,
-                        algorithm, record, loop_iterations, loop_tolerance, integer_to_real,
-                        tolerance=tolerance, error_scales=error_scales, min_step=min_step, max_step=max_step,
-                        refine=refine)
-    if result.error is not None:
-        raise CosimError(result.error)
-    return result.data
+def _optional_number(name: str, value: object) -> None:
+    if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Real)):
+        raise ConfigError(f"{name} = {value!r:.80}: must be a number or None", name)
 
 
-def _connection(pair) -> tuple[str, str]:
-    """A connection ``("a.y", "b.u")``; ``FmuError`` for anything else."""
+@dataclass(frozen=True)
+class SystemSpec:
+    """A system and how to run it, the arguments of :func:`run_system` and :func:`simulate_system`.
+
+    ``fmus`` instance name -> FMU file (a path or an open :class:`~.fmu.FmuFile`; the Gauss-Seidel
+    order); ``connections`` pairs ``("a.y", "b.u")``; ``start_values`` by ``instance.variable``;
+    ``input`` a time table (a structured array or a CSV file: ``time`` and ``instance.variable``
+    columns) with ``interpolation`` ``"linear"`` or ``"hold"``; ``start_time``, ``stop_time``,
+    ``step`` [s] (``None``: :func:`experiment`); ``algorithm`` ``"gauss-seidel"`` or ``"jacobi"``;
+    ``record`` the recorded ``instance.variable`` names (``None``: every output);
+    ``loop_iterations``/``loop_tolerance`` for algebraic loops; ``integer_to_real`` lets Integer
+    outputs feed Real inputs. Keyword only: ``stop()``, asked every few thousand steps, ends the run
+    early with the rows so far; ``tolerance``, ``error_scales``, ``min_step``, ``max_step``,
+    ``refine`` the controlled mode (module docstring). The types are checked here (``ConfigError``),
+    the values where they are used, before any FMU is instantiated."""
+
+    fmus: Mapping[str, str | Path | FmuFile]
+    connections: Iterable[tuple[str, str]] = ()
+    start_values: Mapping[str, object] | None = None
+    input: np.ndarray | str | Path | None = None
+    interpolation: str = "linear"
+    start_time: float | None = None
+    stop_time: float | None = None
+    step: float | None = None
+    algorithm: str = "gauss-seidel"
+    record: Iterable[str] | None = None
+    loop_iterations: int = 0
+    loop_tolerance: float = 1e-10
+    integer_to_real: bool = False
+    _: KW_ONLY
+    stop: Callable[[], bool] | None = None
+    tolerance: float | None = None
+    error_scales: Mapping[str, float] | None = None
+    min_step: float | None = None
+    max_step: float | None = None
+    refine: Mapping[str, float | None] | None = None
+
+    def __post_init__(self) -> None:
+        _mapping("fmus", self.fmus, "instance names to FMU files")
+        if not self.fmus:
+            raise ConfigError("no FMU given: a system needs at least one component", "fmus")
+        wrong = next(((n, f) for n, f in self.fmus.items() if not isinstance(f, (str, Path, FmuFile))), None)
+        if wrong is not None:
+            raise ConfigError(f"fmus[{wrong[0]!r}] = {wrong[1]!r:.80}: must be the path of an FMU file", "fmus")
+        if isinstance(self.connections, (str, bytes)) or not isinstance(self.connections, IterableABC):
+            raise ConfigError(f"connections = {self.connections!r:.80}: must be a list of pairs of names "
+                              "(\"a.y\", \"b.u\")", "connections")
+        object.__setattr__(self, "connections", tuple(_connection(c) for c in self.connections))
+        _mapping("start_values", self.start_values, "instance.variable names to values")
+        if self.input is not None and not isinstance(self.input, (np.ndarray, str, Path)):
+            raise ConfigError(f"input = {self.input!r:.80}: must be a numpy structured array or the path of a "
+                              "CSV file", "input")
+        for name in ("interpolation", "algorithm"):
+            if not isinstance(getattr(self, name), str):
+                raise ConfigError(f"{name} = {getattr(self, name)!r:.80}: must be a name", name)
+        if self.record is not None:
+            object.__setattr__(self, "record", _names("record", self.record, "instance.variable names"))
+        if not isinstance(self.integer_to_real, bool):
+            raise ConfigError(f"integer_to_real = {self.integer_to_real!r:.80}: must be True or False",
+                              "integer_to_real")
+        if self.stop is not None and not callable(self.stop):
+            raise ConfigError(f"stop = {self.stop!r:.80}: must be a function of no argument or None", "stop")
+        for name in ("tolerance", "min_step", "max_step"):
+            _optional_number(name, getattr(self, name))
+        _mapping("error_scales", self.error_scales, "instance.variable names to scales")
+        _mapping("refine", self.refine, "instance.variable names to steps or None")
+
+
+def _connection(pair: object) -> tuple[str, str]:
+    """A connection ``("a.y", "b.u")``; ``ConfigError`` for anything else."""
     if not (isinstance(pair, (tuple, list)) and len(pair) == 2 and all(isinstance(end, str) for end in pair)):
-        raise FmuError(f"connection {pair!r:.80}: must be a pair of names (\"a.y\", \"b.u\")")
+        raise ConfigError(f"connection {pair!r:.80}: must be a pair of names (\"a.y\", \"b.u\")", "connections")
     return pair[0], pair[1]
 
 
@@ -191,3 +212,69 @@ def _input_types(files: Mapping[str, FmuFile]) -> dict[str, str]:
     """The FMI type of every variable an input table may name (``instance.variable`` -> type)."""
     return {f"{name}.{v.name}": v.type for name, f in files.items() for v in f.model_description.modelVariables
             if v.causality == "input"}
+
+
+def run_spec(spec: SystemSpec) -> Result:
+    """Run ``spec``: the master's :class:`~.result.Result` (the rows, the steps taken, the ``failure``
+    that ended the run or ``None``, the FMU that asked to stop or ``None``, the logs; with
+    ``tolerance`` the controlled mode's ``summary``), a failed step reported there, not raised."""
+    from .inputs import InputTable
+
+    with ExitStack() as stack:
+        files = {name: fmu if isinstance(fmu, FmuFile) else stack.enter_context(FmuFile(fmu))
+                 for name, fmu in spec.fmus.items()}
+        run = experiment(files.values(), spec.start_time, spec.stop_time, spec.step)
+        table = None
+        if spec.input is not None:
+            try:
+                table = InputTable.read(spec.input, _input_types(files))
+            except ValueError as exc:
+                raise ConfigError(str(exc), "input") from None
+        record = outputs(files) if spec.record is None else list(spec.record)
+        master = Master([Component(n, f) for n, f in files.items()], spec.connections, run.step, spec.algorithm,
+                        dict(spec.start_values or {}), record, inputs=table, interpolation=spec.interpolation,
+                        loop_iterations=spec.loop_iterations, loop_tolerance=spec.loop_tolerance,
+                        integer_to_real=spec.integer_to_real)
+        if spec.tolerance is None:
+            for name in ("error_scales", "min_step", "max_step", "refine"):
+                if getattr(spec, name) is not None:
+                    raise ConfigError(f"{name} = {getattr(spec, name)!r:.80} needs a tolerance (the fixed mode "
+                                      f"steps by step = {run.step:g} s)", name)
+            return master.run(run.stop, run.start, stop=spec.stop)
+        control = StepControl(spec.tolerance, dict(spec.error_scales or {}), initial=run.step, min_step=spec.min_step,
+                              max_step=spec.max_step, refine=dict(spec.refine or {}))
+        return run_controlled(master, control, run.stop, run.start, stop=spec.stop)
+
+
+def _takes_spec(spec: Callable[P, SystemSpec]) -> Callable[[Callable[[SystemSpec], R]], Callable[P, R]]:
+    """A function of a :class:`SystemSpec` called with the spec's arguments (its signature, checked once)."""
+    def decorate(run: Callable[[SystemSpec], R]) -> Callable[P, R]:
+        @functools.wraps(run)
+        def call(*args: P.args, **kwargs: P.kwargs) -> R:
+            return run(spec(*args, **kwargs))
+        call.__signature__ = inspect.signature(spec)  # type: ignore[attr-defined]
+        return call
+    return decorate
+
+
+@_takes_spec(SystemSpec)
+def run_system(spec: SystemSpec) -> Result:
+    """:func:`run_spec` of the arguments (:class:`SystemSpec`): the result, a failed step reported in
+    ``Result.failure`` instead of raised."""
+    return run_spec(spec)
+
+
+@_takes_spec(SystemSpec)
+def simulate_system(spec: SystemSpec) -> np.ndarray:
+    """Co-simulate the system of the arguments (:class:`SystemSpec`): the structured array of ``time``
+    and the recorded variables (Real ``f8``, Integer and Enumeration ``i4``, Boolean ``?``, String
+    ``O``). An FMU that asks to stop ends the rows at its last successful time. A failed FMI call
+    during the steps or an unconverged loop raises :class:`~.errors.CosimError` (an
+    :class:`~.errors.FmiCallError` for a call) with the failure's message."""
+    result = run_spec(spec)
+    failure = result.failure
+    if failure is not None:
+        if failure.instance is not None and failure.call is not None and failure.status is not None:
+            raise FmiCallError(failure.message, failure.instance, failure.call, failure.status, failure.time)
+        raise CosimError(failure.message)
+    return result.data

@@ -31,7 +31,7 @@ import numpy as np
 from ...model.system import CONNECTIONS, CONTROLLER, PLANT, RECORD
 
 from ..fmi.fmu import FmuFile
-from ..fmi.master import Result
+from ..fmi.result import Result
 from .scenario import Metrics, Scenario, table
 
 

@@ -20,7 +20,8 @@ from ..files import csv_text
 from ..files.atomic import replacing
 from ..fmi.fmu import FmuFile
 from ..fmi.grid import Grid
-from ..fmi.master import Algorithm, Component, Master, Result
+from ..fmi.master import Algorithm, Component, Master
+from ..fmi.result import Result
 from ..fmi.memory import available_memory, refusal
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..fmi.controlled import Control, run_controlled
+from ..fmi.controlled import StepControl, run_controlled
 from ..fmi.fmu import FmuFile
 from ..loop.controlled_loop import REFINE
 from ..loop.plots import plt, save_png
@@ -42,13 +42,13 @@ REPEATS = 2
 def _controlled(plant: FmuFile, controller: FmuFile, tolerance: float, step: float, max_step: float | None,
                 repeats: int = REPEATS):
     master = closed_loop(replace(CASE, step=step), plant, controller)
-    control = Control(tolerance, {"plant.x": CASE.amplitude}, step, max_step=max_step, refine=REFINE)
+    control = StepControl(tolerance, {"plant.x": CASE.amplitude}, step, max_step=max_step, refine=REFINE)
     walls = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        result, summary = run_controlled(master, control, STOP)
+        result = run_controlled(master, control, STOP)
         walls.append(time.perf_counter() - t0)
-    return result.data, min(walls), summary
+    return result.data, min(walls), result.summary
 
 
 def _fixed(plant: FmuFile, controller: FmuFile, step: float):

@@ -39,7 +39,7 @@ from ...model.system import COMPONENTS, CONTROLLER, PLANT, SIGNAL
 
 from ..files.atomic import replacing
 from ..fmi.fmu import FmuFile
-from ..fmi.master import CosimError
+from ..fmi.errors import CosimError
 from ..fmi.memory import MEMORY_SHARE, available_memory
 from ..loop.scenario import Scenario, closed_loop, metrics, table, total_steps
 
