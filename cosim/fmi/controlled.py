@@ -53,8 +53,8 @@ from __future__ import annotations
 import math
 import numbers
 import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Mapping, Sequence
 
 from .errors import ConfigError, FmiCallError
 from .grid import resolution
@@ -88,7 +88,7 @@ REMEDY = "raise min_step or the tolerance, or shorten the stop time"
 
 
 def _positive(value: object) -> bool:
-    return not isinstance(value, bool) and isinstance(value, numbers.Real) and math.isfinite(value) and value > 0.0
+    return not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0
 
 
 @dataclass(frozen=True)
@@ -137,11 +137,11 @@ class StepControl:
             if not _positive(value):
                 raise ConfigError(f"{name} = {value!r} s is out of range (must be a finite number > 0)",
                                   "step" if name == "initial" else name)
-        if not self.min_step <= self.initial <= self.max_step:  # type: ignore[operator]
+        if not self.min_step <= self.initial <= self.max_step:
             raise ConfigError(f"initial step = {self.initial!r} s is out of range (must be from min_step "
                               f"{self.min_step!r} to max_step {self.max_step!r} s)", "step")
         for name, step in self.refine.items():
-            if step is not None and not (_positive(step) and step >= self.min_step):  # type: ignore[operator]
+            if step is not None and not (_positive(step) and step >= self.min_step):
                 raise ConfigError(f"refined step of {name} = {step!r} s is out of range (must be a finite number "
                                   f">= min_step {self.min_step!r} s)", "refine")
 
@@ -267,7 +267,7 @@ class ControlledStepping:
                     poll = time.perf_counter() + POLL
                 limit = max_step
                 for values, i, cap in caps:
-                    if not values[i] and cap < limit:  # type: ignore[index]
+                    if not values[i] and cap < limit:
                         limit = cap
                 h = min(h, limit)
                 if stop_time - (t + h) < min_step:  # land on the stop time without a sliver of a step
@@ -312,7 +312,7 @@ class ControlledStepping:
                 self._roll_back(self._trial_ports, states, before)
                 halfway = self.halves(t, h)
                 rate = 0.0  # the largest |y2 - y1|/scale (NaN if one is), then per unit time
-                for (_, values, i, scale), y in zip(self._scaled, y1):
+                for (_, values, i, scale), y in zip(self._scaled, y1, strict=False):
                     local = abs((values[i] - y) / scale)
                     if rate == rate and not local <= rate:
                         rate = local
@@ -352,20 +352,20 @@ class ControlledStepping:
         start = hold.values()
         self._companion_step(t, h)
         hold.previous = (t, start)
-        return [(theirs[j] - ours[i]) / scale  # type: ignore[index]
-                for (_, ours, i, scale), (theirs, j) in zip(self._scaled, self._companion_scaled)]
+        return [(theirs[j] - ours[i]) / scale
+                for (_, ours, i, scale), (theirs, j) in zip(self._scaled, self._companion_scaled, strict=False)]
 
     def _roll_back(self, ports: Sequence[Port], states: dict[str, object], outputs: list[list[object]]) -> None:
         """Set ``ports`` back to ``states`` (fmi2SetFMUstate) and every exchanged buffer to ``outputs``
         (the FMUs' inputs are read from those buffers)."""
         self.session.set_states(ports, states)
-        for values, saved in zip(self._exchanged, outputs):
+        for values, saved in zip(self._exchanged, outputs, strict=False):
             values[:] = saved  # type: ignore[index]
 
     def _accumulate(self, difference: list[float], h: float) -> None:
         """The time-weighted sum of squares of the companion's difference (trapezoid rule over ``h``)."""
         squares = self._squares
-        for j, (old, new) in enumerate(zip(self._difference, difference)):
+        for j, (old, new) in enumerate(zip(self._difference, difference, strict=False)):
             squares[j] += 0.5 * h * (old * old + new * new)
         self._difference = difference
 
@@ -373,7 +373,7 @@ class ControlledStepping:
         recorder = self.session.recorder
         span = recorder.times[recorder.rows - 1] - self.start_time
         self.summary.error_estimate = {name: float(math.sqrt(s / span)) if span > 0.0 else 0.0
-                                       for (name, *_), s in zip(self._scaled, self._squares)}
+                                       for (name, *_), s in zip(self._scaled, self._squares, strict=False)}
         return self.summary
 
     def result(self) -> Result:

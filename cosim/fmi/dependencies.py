@@ -8,7 +8,8 @@ Exchange also of states); ``dependenciesKind`` only says how it depends (``fixed
 ``discrete``, ...), and every kind is a dependence in Co-Simulation. The attribute absent means the
 output may depend on every input (FMI 2.0: "if not present, it must be assumed that the unknown
 depends on all knowns"), empty means on none. fmpy reads these as ``Unknown.dependencies``: ``None``
-and ``[]``; a dependency that is no input (nor a Model Exchange known) is refused. An output the ModelStructure does not list (FMI 2.0 requires every output to be listed,
+and ``[]``; a dependency that is no input (nor a Model Exchange known) is refused. An output the
+ModelStructure does not list (FMI 2.0 requires every output to be listed,
 pythonfmu lists them all) is treated like one without the attribute: depends on every input.
 
 The graph's nodes are the outputs ``inst.y``; there is an edge ``a.y -> b.y2`` for every connection
@@ -18,14 +19,15 @@ is an algebraic loop: with Gauss-Seidel no order of the FMUs computes it, so the
 """
 from __future__ import annotations
 
-from typing import Iterable, Mapping, Union
+from collections.abc import Iterable, Mapping
+from typing import Any, TypeAlias
 
 from fmpy.model_description import ModelDescription
 
 from .errors import ConfigError, FmuError
 from .fmu import FmuFile
 
-Described = Union[FmuFile, ModelDescription]  # an FMU file or its modelDescription
+Described: TypeAlias = "FmuFile | ModelDescription"  # an FMU file or its modelDescription
 
 
 def feedthrough(fmu: Described) -> dict[str, frozenset[str]]:
@@ -37,7 +39,7 @@ def feedthrough(fmu: Described) -> dict[str, frozenset[str]]:
     ``modelVariables[i - 1]`` unchecked, and dropping such a dependency hid a loop (an output declared
     to depend on itself, wired to its input, ran Gauss-Seidel without the refusal). The indices
     themselves (0, beyond the variables) are checked by :class:`.fmu.FmuFile` before fmpy reads them."""
-    md = getattr(fmu, "model_description", fmu)
+    md: Any = getattr(fmu, "model_description", fmu)
     inputs = [v for v in md.modelVariables if v.causality == "input"]
     every = frozenset(v.name for v in inputs)
     declared = {id(u.variable): u.dependencies for u in md.outputs}  # by identity: names may repeat in bad XML
@@ -75,7 +77,8 @@ def _graph(components: Mapping[str, Described],
         for path in (src, dst):
             instance = path.partition(".")[0]
             if instance not in components:
-                raise ConfigError(f"{path!r}: no component {instance!r} (known: {', '.join(components)})", "connections")
+                raise ConfigError(f"{path!r}: no component {instance!r} (known: {', '.join(components)})",
+                                  "connections")
         if src in graph:  # a source that is no output cannot be on a loop
             graph[src].extend((dst, output) for output in users.get(dst, ()))
     return graph
@@ -93,13 +96,14 @@ def find_loop(components: Mapping[str, Described], connections: Iterable[tuple[s
     for start in graph:
         if start in done:
             continue
-        path, via, edges = [start], [], [iter(graph[start])]  # via[j]: the input from path[j] to path[j+1]
+        via: list[str] = []
+        path, edges = [start], [iter(graph[start])]  # via[j]: the input from path[j] to path[j+1]
         on_path = {start}
         while edges:
             for dst, output in edges[-1]:
                 if output in on_path:
                     i = path.index(output)
-                    loop = [node for pair in zip(path[i:], [*via[i:], dst]) for node in pair]
+                    loop = [node for pair in zip(path[i:], [*via[i:], dst], strict=False) for node in pair]
                     first = 2 * min(range(len(loop) // 2), key=lambda j: rank[loop[2 * j]])
                     return loop[first:] + loop[:first]
                 if output not in done:

@@ -9,8 +9,8 @@ of the step (:meth:`.session.Session.disagreement`); a failure after ``loop_iter
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 from . import saved_state
 from .errors import ConfigError, CosimError, FmiCallError
@@ -65,7 +65,7 @@ class FixedStepping:
         self.k = 0
         table = None
         if master.inputs is not None:
-            held = [c for c, (i, v) in zip(master.inputs.columns, master.table_targets)
+            held = [c for c, (i, v) in zip(master.inputs.columns, master.table_targets, strict=False)
                     if master.variable(i, v).variability == "discrete"]  # fmpy holds discrete Reals too
             table = TableFeed(master.inputs, master.table_targets, [master.type_of(*t) for t in master.table_targets],
                               held, master.interpolation, self.grid)
@@ -115,7 +115,7 @@ class FixedStepping:
         start, h, every, stop = self.start_time, self.h, self.master.record_every, self.grid.stop
         final, last_h = self.total_steps, self.grid.last
         before_last = final - 1
-        record = s.record_row
+        record = s.record_row if s.reads else s.recorder.record
         load = s.table.load if s.table is not None else None
         report_every = max(1, final // 100) if progress is not None else 0
         k, last = self.k, min(final, self.k + n)
@@ -299,7 +299,8 @@ class FixedStepping:
         stop time, after ``rows`` rows, fit the recording buffers."""
         n, every, room = self.total_steps, self.master.record_every, self.session.recorder.capacity
         if isinstance(step, bool) or not isinstance(step, int) or not 0 <= step <= n:
-            raise ValueError(f"step = {step!r} is out of range (must be an integer from 0 to {n}, the steps of this run)")
+            raise ValueError(f"step = {step!r} is out of range (must be an integer from 0 to {n}, the steps of this "
+                             f"run)")
         # the rows advance records after step: one at each multiple of every up to n, and one at n itself
         # unless n is such a multiple or the step is n already (its row is recorded; counting it again
         # refused restoring a snapshot saved at the end)

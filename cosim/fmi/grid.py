@@ -34,7 +34,7 @@ class Grid:
     last: float
 
     @classmethod
-    def of(cls, start: float, stop: float, h: float) -> "Grid":
+    def of(cls, start: float, stop: float, h: float) -> Grid:
         """The grid of ``[start, stop]`` with step ``h``; ``ValueError`` (one line, the values and the
         limit) if it has no step or more than :data:`MAX_STEPS`."""
         span = stop - start

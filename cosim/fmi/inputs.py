@@ -24,9 +24,9 @@ checked once, evaluated on the communication points of a whole run at once.
 """
 from __future__ import annotations
 
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Collection, Mapping
 
 import numpy as np
 import pyarrow as pa
@@ -82,7 +82,7 @@ class InputTable:
         for name in columns:
             _check_name(name, seen, types, what)
         data = {name: _values(values, types[name], f"{what}, column {name!r}")
-                for name, values in zip(columns, raw[1:])}
+                for name, values in zip(columns, raw[1:], strict=False)}
         return cls(time, columns, {name: types[name] for name in columns}, data)
 
     def values_on(self, times: np.ndarray, interpolation: str = "linear",
@@ -119,7 +119,8 @@ def _close(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     operation for operation as CPython computes it, so that the results agree bit for bit."""
     with np.errstate(over="ignore", invalid="ignore"):
         diff = np.abs(b - a)
-        return (a == b) | (diff <= np.abs(REL_TOL * b)) | (diff <= np.abs(REL_TOL * a))
+        close: np.ndarray = (a == b) | (diff <= np.abs(REL_TOL * b)) | (diff <= np.abs(REL_TOL * a))
+        return close
 
 
 def _hold_rows(t: np.ndarray, times: np.ndarray) -> np.ndarray:
@@ -212,8 +213,8 @@ def _check_times(time: np.ndarray, what: str) -> None:
     if wide.size:
         k = int(wide[0]) + 1
         raise ValueError(f"{what}: time[{k}] - time[{k - 1}] = {time[k].item()!r} - {time[k - 1].item()!r} is beyond "
-                         f"the largest double {float(np.finfo(np.float64).max)!r} (the interpolation weights between the "
-                         "two rows would overflow)")
+                         f"the largest double {float(np.finfo(np.float64).max)!r} (the interpolation weights "
+                         "between the two rows would overflow)")
     near = np.flatnonzero(~same & _close(time[1:], time[:-1]))
     if near.size:
         k = int(near[0]) + 1
@@ -274,9 +275,11 @@ def _parse_cells(cells: pa.Array, kind: str, what: str) -> np.ndarray:
         if not pc.all(known).as_py():
             k = int(np.flatnonzero(~known.to_numpy(zero_copy_only=False))[0])
             raise ValueError(f"{what}: row {k}: {cells[k].as_py()!r} is not a Boolean (true/false or 1/0)")
-        return pc.is_in(lower, pa.array(["true", "1"])).to_numpy(zero_copy_only=False)
+        values: np.ndarray = pc.is_in(lower, pa.array(["true", "1"])).to_numpy(zero_copy_only=False)
+        return values
     try:
-        return pc.cast(text, pa.float64()).to_numpy(zero_copy_only=False)
+        values = pc.cast(text, pa.float64()).to_numpy(zero_copy_only=False)
+        return values
     except pa.ArrowException:
         ok = [_is_number(s) for s in text.to_pylist()]  # only on the failure path: find the cell
         k = ok.index(False)

@@ -33,7 +33,7 @@ An FMU that asks to end the simulation ends the run cleanly (the stop-request ru
 """
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from .fixed import FixedStepping
 from .fmu import Instance

@@ -18,11 +18,12 @@ straight from the source's buffer (no copy): the plant <- controller torque, for
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
-import numpy as np
-from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real, fmi2String, fmi2ValueReference
+from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real, fmi2String
 
 from .fmu import Instance
 
@@ -33,7 +34,7 @@ class Kind:
     of its recorded column (``None``: Python objects, the strings)."""
 
     name: str
-    ctype: type
+    ctype: Any  # a ctypes type (multiplied into an array type)
     dtype: str | None
 
 
@@ -55,13 +56,13 @@ class Buffer:
     def __init__(self, inst: Instance, kind: Kind, names: list[str], direction: str) -> None:
         self.kind, self.names, self.n = kind, names, len(names)
         self.call = f"fmi2{direction}{kind.name}"
-        self.vr = (fmi2ValueReference * self.n)(*[inst.vr(n) for n in names])
+        self.vr = (ctypes.c_uint * self.n)(*[inst.vr(n) for n in names])  # fmi2ValueReference
         self.values = (kind.ctype * self.n)()
         self.pointer = self.values  # what the call reads or writes (a source's buffer: no copy)
         self.function = inst.slave._functions[self.call]
         self.bind(inst.slave.component)
 
-    def bind(self, component) -> None:
+    def bind(self, component: object) -> None:
         self.run = partial(self.function, component, self.vr, self.n, self.pointer)
         if self.kind is STRING and self.call == "fmi2GetString":
             self.run = partial(_get_strings, self.run, self.values)
@@ -82,15 +83,15 @@ class Port:
         self.inputs = {k: Buffer(inst, k, n, "Set") for k, n in inputs.items() if n}
         self.outputs = {k: Buffer(inst, k, n, "Get") for k, n in exchanged.items() if n}
         self.recorded = {k: Buffer(inst, k, n, "Get") for k, n in recorded.items() if n}
-        self.copies: list[tuple[ctypes.Array, int, ctypes.Array, int]] = []  # (dst, j, src, i)
+        self.copies: list[tuple[ctypes.Array[Any], int, ctypes.Array[Any], int]] = []  # (dst, j, src, i)
         self._bound()
 
-    def output(self, kind: Kind, name: str) -> tuple[ctypes.Array, int]:
+    def output(self, kind: Kind, name: str) -> tuple[ctypes.Array[Any], int]:
         """The buffer and index of an exchanged output."""
         buffer = self.outputs[kind]
         return buffer.values, buffer.index(name)
 
-    def connect(self, sources: dict[Kind, list[tuple[ctypes.Array, int]]]) -> None:
+    def connect(self, sources: dict[Kind, list[tuple[ctypes.Array[Any], int]]]) -> None:
         """Fill each input from ``(source values, index)``, in the order of the inputs of its kind. Real
         inputs that are consecutive values of one source buffer are read from it in place."""
         for kind, feed in sources.items():
@@ -121,7 +122,7 @@ class Port:
         return True, (last.value if answered else None)
 
 
-def _get_strings(get, values: ctypes.Array) -> int:
+def _get_strings(get: Callable[[], int], values: ctypes.Array[Any]) -> int:
     """``fmi2GetString``, then the strings copied into Python-owned bytes: the FMU's pointers are valid
     only until its next call (FMI 2.0 section 2.1.7), and with Jacobi an FMU's ``fmi2SetString`` came
     before its output was copied on, so a string passed on the new value without the lag."""

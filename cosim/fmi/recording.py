@@ -9,7 +9,7 @@ exceed the memory :mod:`.memory` allows); :meth:`Recorder.table` assembles the s
 """
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -48,19 +48,11 @@ class Recorder:
     def _plan(self) -> None:
         """Each numeric buffer's rows and a numpy view of the buffer (a row is copied from the view:
         3x faster than ``ctypes.memmove``)."""
-        self._copies = [(c, np.ctypeslib.as_array(self.buffers[j].values)) for c, j in zip(self._columns, self._numbers)]
+        self._copies = [(c, np.ctypeslib.as_array(self.buffers[j].values))
+                        for c, j in zip(self._columns, self._numbers, strict=True)]
 
     def record(self, t: float) -> None:
-        """The buffers as the row at ``t`` [s], kept."""
-        self.pending(t)
-        self.rows += 1
-
-    def keep(self) -> None:
-        """Keep the pending row."""
-        self.rows += 1
-
-    def pending(self, t: float) -> None:
-        """The buffers as the row at ``t`` [s] at index :attr:`rows`, not yet kept (the arrays doubled if full)."""
+        """The buffers as the row at ``t`` [s] at index :attr:`rows`, kept (the arrays doubled if full)."""
         row = self.rows
         if row == len(self.times):
             self._grow(t)
@@ -70,6 +62,16 @@ class Recorder:
         for buffer, texts in self._texts:
             del texts[row:]
             texts.append(tuple("" if v is None else v.decode("utf-8", errors="replace") for v in buffer.values))
+        self.rows = row + 1
+
+    def pending(self, t: float) -> None:
+        """The buffers as the row at ``t`` [s] at index :attr:`rows`, not yet kept."""
+        self.record(t)
+        self.rows -= 1
+
+    def keep(self) -> None:
+        """Keep the pending row."""
+        self.rows += 1
 
     def _grow(self, t: float) -> None:
         row = len(self.times)
@@ -87,7 +89,7 @@ class Recorder:
         rows = self.rows
         data = np.zeros(rows, dtype=[("time", "f8")] + [(name, dtype) for name, dtype, _, _ in self.fields])
         data["time"] = self.times[:rows]
-        numbers = {j: c for j, c in zip(self._numbers, self._columns)}
+        numbers = {j: c for j, c in zip(self._numbers, self._columns, strict=False)}
         texts = {id(b): t for b, t in self._texts}
         for name, _, j, index in self.fields:
             if j in numbers:

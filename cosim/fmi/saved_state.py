@@ -15,7 +15,9 @@ import base64
 import binascii
 import json
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NoReturn
 
 import numpy as np
 
@@ -77,9 +79,9 @@ def _depth(data: bytes) -> int:
     return int(np.cumsum(_DELTA[brackets], dtype=np.int32).max(initial=0))
 
 
-def _number(kind: type):
+def _number(kind: type) -> Callable[[str], object]:
     """A JSON number token as ``kind``, refused above :data:`MAX_NUMBER_CHARS` before converting it."""
-    def parse(token: str):
+    def parse(token: str) -> object:
         if len(token) > MAX_NUMBER_CHARS:
             raise ValueError(f"the state has a number of {len(token)} characters "
                              f"(must be at most {MAX_NUMBER_CHARS})")
@@ -87,11 +89,11 @@ def _number(kind: type):
     return parse
 
 
-def _no_constant(token: str):
+def _no_constant(token: str) -> NoReturn:
     raise ValueError(f"the state has the constant {token} (must be finite numbers)")
 
 
-def _unique_keys(pairs: list[tuple[str, object]]) -> dict:
+def _unique_keys(pairs: list[tuple[str, object]]) -> dict[str, object]:
     keys = [k for k, _ in pairs]
     if len(set(keys)) != len(keys):
         raise ValueError(f"the state has a repeated field among {keys}")

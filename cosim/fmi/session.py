@@ -15,7 +15,8 @@ step's start if that is not within the step), holds every FMU's outputs at that 
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from fmpy.fmi1 import FMICallException
@@ -27,7 +28,6 @@ from .ports import COLUMN_DTYPE, KIND_OF, KINDS, REAL, STRING, Buffer, Kind, Por
 from .recording import Field, Recorder
 from .result import Failure, Result, Summary
 from .stepping import CallFailed, Hold, Read, Stepper, call, feed, fetch, read, reported_error
-
 from .system import System
 from .table_feed import TableFeed
 
@@ -44,6 +44,11 @@ class Session:
     at first: with ``preallocated`` the rows of the whole run, their memory checked before the first
     step (``ConfigError`` naming ``what``), else more as they come (``remedy`` what a refusal to grow
     suggests); the input table ``table`` fed at ``t0``."""
+
+    order: list[Port]
+    feedback: list[tuple[Any, int]]
+    reads: list[Read]
+    recorder: Recorder
 
     def __init__(self, master: System, start_time: float, stop_time: float, capacity: int, what: str,
                  preallocated: bool = True, remedy: str = memory.REMEDY, table: TableFeed | None = None,
@@ -159,10 +164,10 @@ class Session:
         """``ConfigError`` (one line) if ``rows`` recorded rows would need more than the share of the
         available memory :mod:`.memory` allows: the raw buffers, the time and the structured result."""
         m = self.master
-        raw = sum(b.n * (STRING_BYTES if b.kind is STRING else np.dtype(b.kind.dtype).itemsize)
+        raw = sum(b.n * (STRING_BYTES if b.kind is STRING else int(np.dtype(b.kind.dtype).itemsize))
                   for p in self.order for b in (*p.outputs.values(), *p.recorded.values()))
-        result = sum(STRING_BYTES if m.type_of(i, v) == "String" else np.dtype(COLUMN_DTYPE[m.type_of(i, v)]).itemsize
-                     for i, v in m.record)
+        result = sum(STRING_BYTES if m.type_of(i, v) == "String"
+                     else int(np.dtype(COLUMN_DTYPE[m.type_of(i, v)]).itemsize) for i, v in m.record)
         problem = memory.refusal(rows, raw + result + 16, what, memory.available_memory())
         if problem:
             raise ConfigError(problem, "stop_time")
@@ -198,7 +203,7 @@ class Session:
         """``None`` if every fed-back value agrees with ``before`` within the loop tolerance (relative to
         ``max(1, |value|)``), else the largest change."""
         tol, worst = self.master.loop_tolerance, None
-        for a, (src, i) in zip(before, self.feedback):
+        for a, (src, i) in zip(before, self.feedback, strict=False):
             b = src[i]
             if isinstance(b, float):
                 change = abs(b - a) / max(1.0, abs(b))  # type: ignore[operator]
@@ -257,7 +262,7 @@ class Session:
         assert f.instance is not None and f.call is not None and f.status is not None
         return FmiCallError(f.message + more, f.instance, f.call, f.status, t)
 
-    def locate(self, name: str, kind: Kind = REAL) -> tuple[object, int]:
+    def locate(self, name: str, kind: Kind = REAL) -> tuple[Any, int]:
         """The buffer values and index from which the variable ``name`` of ``kind`` is read after each step."""
         instance, variable = name.split(".", 1)
         port = next(p for p in self.order if p.name == instance)
@@ -314,7 +319,7 @@ class Session:
     def result(self, steps: int, summary: Summary | None = None) -> Result:
         """The rows recorded, ``steps`` completed steps, how the run ended, the logs and ``summary``."""
         logs = self.logs or {n: list(i.log) for n, i in self.instances.items()}
-        return Result(self.recorder.table(), steps, self.failure, logs, self.stopped_by, summary)  # type: ignore[arg-type]
+        return Result(self.recorder.table(), steps, self.failure, logs, self.stopped_by, summary)
 
     def close(self) -> None:
         """Terminate and free every instance this session created (once); the logs are kept."""

@@ -37,11 +37,12 @@ import functools
 import inspect
 import math
 import numbers
+from collections.abc import Callable, Iterable, Mapping
 from collections.abc import Iterable as IterableABC
 from contextlib import ExitStack
 from dataclasses import KW_ONLY, dataclass
 from pathlib import Path
-from typing import Callable, Iterable, Mapping, ParamSpec, TypeVar
+from typing import ParamSpec, TypeVar
 
 import numpy as np
 from fmpy.util import auto_interval

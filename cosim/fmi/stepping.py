@@ -9,7 +9,7 @@ call): the master's cost per step is within a few per cent of a hand-written loo
 from __future__ import annotations
 
 import ctypes
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 from fmpy.fmi1 import FMICallException
 
@@ -90,7 +90,7 @@ class Hold:
         position = {p.name: j for j, p in enumerate(order)}
         self.sources: list[tuple[ctypes.Array, int]] = []  # type: ignore[type-arg]
         self.feeds: dict[str, list[Feed]] = {}
-        for (si, sv), (di, dv) in connections if extrapolate else ():
+        for (si, sv), (di, _dv) in connections if extrapolate else ():
             if jacobi or position[si] >= position[di]:
                 source = ports[si].output(REAL, sv)
                 if source not in self.sources:
@@ -113,7 +113,7 @@ def _feed_extrapolated(port: Port, feeds: list[Feed], ratio: float, u_prev: list
     try:
         feed(port, port.copies, port.sets)
     finally:
-        for (values, i, _), u in zip(feeds, held):
+        for (values, i, _), u in zip(feeds, held, strict=False):
             values[i] = u
 
 
@@ -129,7 +129,7 @@ class Stepper:
         self.plan = [(p, p.copies, p.sets, p.do_step, p.gets, feeds.get(p.name)) for p in ports]
 
     def __call__(self, t: float, h: float) -> None:
-        hold, extrapolated, ratio, u_prev = self.hold, False, 0.0, _NONE
+        hold, extrapolated, ratio, u_prev, feed_, fetch_ = self.hold, False, 0.0, _NONE, feed, fetch
         if hold is not None and (previous := hold.previous) is not None and previous[0] != t:
             extrapolated, ratio, u_prev = True, 0.5 * h / (t - previous[0]), previous[1]
         if self.gauss_seidel:
@@ -137,20 +137,20 @@ class Stepper:
                 if feeds and extrapolated:
                     _feed_extrapolated(port, feeds, ratio, u_prev)
                 else:
-                    feed(port, copies, sets)
+                    feed_(port, copies, sets)
                 if (status := step(t, h, 1)) > 1:
                     raise CallFailed(port.inst, "fmi2DoStep", status)
-                fetch(port, gets)
+                fetch_(port, gets)
         else:
-            for port, copies, sets, step, gets, feeds in self.plan:
+            for port, copies, sets, _, _, feeds in self.plan:
                 if feeds and extrapolated:
                     _feed_extrapolated(port, feeds, ratio, u_prev)
                 else:
-                    feed(port, copies, sets)
-            for port, copies, sets, step, gets, feeds in self.plan:
+                    feed_(port, copies, sets)
+            for port, _, _, step, _, _ in self.plan:
                 if (status := step(t, h, 1)) > 1:
                     raise CallFailed(port.inst, "fmi2DoStep", status)
-            for port, copies, sets, step, gets, feeds in self.plan:
-                fetch(port, gets)
+            for port, _, _, _, gets, _ in self.plan:
+                fetch_(port, gets)
         if self.reads:
             read(self.reads)

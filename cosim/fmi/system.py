@@ -5,16 +5,16 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from enum import Enum
-from typing import Iterable, Mapping
 
 from fmpy.model_description import ScalarVariable
 
 from .dependencies import exchange_passes, find_loop
 from .errors import ConfigError, FmuError
 from .fmu import FmuFile
-from .table_feed import InputSource
+from .inputs import InputTable
 from .values import declared_type, start_value
 
 #: Largest ``loop_iterations``.
@@ -56,10 +56,26 @@ class System:
     ``integer_to_real``. Every argument is checked here, before any FMU is instantiated:
     :class:`~.errors.ConfigError` (one line) names the value, the limit and the argument."""
 
+    components: list[Component]
+    by_name: dict[str, Component]
+    step: float
+    record_every: int
+    algorithm: Algorithm
+    connections: list[tuple[tuple[str, str], tuple[str, str]]]
+    start_values: dict[tuple[str, str], object]
+    inputs: InputTable | None
+    interpolation: str
+    table_targets: list[tuple[str, str]]
+    record: list[tuple[str, str]]
+    loop_iterations: int
+    loop_tolerance: float
+    #: passes of the initial exchange that make every output consistent (:mod:`.master`)
+    passes: int
+
     def __init__(self, components: Iterable[Component], connections: Iterable[tuple[str, str]],
                  step: float, algorithm: Algorithm | str = Algorithm.GAUSS_SEIDEL,
                  start_values: Mapping[str, object] | None = None,
-                 record: Iterable[str] = (), record_every: int = 1, inputs: InputSource | None = None,
+                 record: Iterable[str] = (), record_every: int = 1, inputs: InputTable | None = None,
                  interpolation: str = "linear", loop_iterations: int = 0, loop_tolerance: float = 1e-10,
                  integer_to_real: bool = False) -> None:
         self.components = list(components)

@@ -4,24 +4,16 @@ communication point of a run's grid, and per kind one ctypes buffer holding the 
 from __future__ import annotations
 
 import ctypes
-from typing import Protocol, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
 from . import memory
 from .errors import ConfigError
 from .grid import Grid
+from .inputs import InputTable
 from .ports import KIND_OF, KINDS, STRING, Kind
 from .values import c_string
-
-
-class InputSource(Protocol):
-    """Time-table inputs (:class:`.inputs.InputTable`): its ``instance.variable`` columns and their
-    values at given times."""
-
-    columns: Sequence[str]
-
-    def values_on(self, times: np.ndarray, interpolation: str, held: list[str]) -> dict[str, np.ndarray]: ...
 
 
 class TableFeed:
@@ -31,7 +23,7 @@ class TableFeed:
     target's copy reads; :meth:`load` puts row ``k`` there. ``ConfigError`` (one line) if the values on
     the grid would need more memory than :mod:`.memory` allows or a value does not fit its type."""
 
-    def __init__(self, source: InputSource, targets: Sequence[tuple[str, str]], types: Sequence[str],
+    def __init__(self, source: InputTable, targets: Sequence[tuple[str, str]], types: Sequence[str],
                  held: list[str], interpolation: str, grid: Grid) -> None:
         problem = memory.refusal(grid.n + 1, 16 * len(source.columns) + 8,
                                  f"the input table's values on the {grid.n + 1} communication points",
@@ -48,7 +40,8 @@ class TableFeed:
         self._rows: list[tuple[ctypes.Array, np.ndarray, int]] = []  # type: ignore[type-arg]
         self._strings: list[tuple[ctypes.Array, list[list[bytes]]]] = []  # type: ignore[type-arg]
         for kind in KINDS:
-            columns = [(c, target) for c, target, t in zip(source.columns, targets, types) if KIND_OF[t] is kind]
+            columns = [(c, target) for c, target, t in zip(source.columns, targets, types, strict=True)
+                       if KIND_OF[t] is kind]
             if columns:
                 self._add(kind, columns, values)
 
