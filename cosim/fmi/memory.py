@@ -1,8 +1,8 @@
 """How much memory recorded rows may take: the one rule the master, the scenario and the sweep share.
 
-The master preallocates the rows of a whole run: ``--stop-time 2e4`` reserved 20.7 GB at once and ran
-out after hours, and ``--stop-time 1e6`` ended in numpy's ``ArrayMemoryError``; so a run whose rows need
-more than :data:`MEMORY_SHARE` of the available memory is refused before it starts.
+A run whose rows need more than :data:`MEMORY_SHARE` of the available memory is refused before it
+starts (the fixed mode preallocates them) or when they would grow past it (the controlled mode), so a
+long run fails at once in one line instead of after hours in numpy's ``ArrayMemoryError``.
 """
 from __future__ import annotations
 
@@ -18,9 +18,8 @@ REMEDY = "shorten the stop time or lengthen the step"
 def available_memory() -> int:
     """Available memory [B]: the smaller of the machine's (``MemAvailable`` of ``/proc/meminfo``, else
     the free physical pages) and what the process's address-space limit (``RLIMIT_AS``) leaves above
-    its address space now (``VmSize`` of ``/proc/self/status``). Without the limit, a child under 4 GiB
-    on a machine of 24 GB ran every step of a run whose rows needed 3.2 GB, then ended in numpy's
-    ``ArrayMemoryError`` (a 410 KB traceback) with nothing written."""
+    its address space now (``VmSize`` of ``/proc/self/status``): a process under ``ulimit -v`` has
+    less than the machine."""
     machine = _proc_kib("/proc/meminfo", "MemAvailable:")
     if machine is None:
         machine = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")

@@ -1,4 +1,4 @@
-"""The serialized master state (:meth:`.master.Session.serialize`): its JSON form, and reading it back
+"""The serialized master state (:meth:`.fixed.FixedStepping.serialize`): its JSON form, and reading it back
 as untrusted input.
 
 ``{"step": k, "time": t_k, "h": h, "outputs": {instance: [output values]}, "states": {instance: base64
