@@ -21,7 +21,7 @@ from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 from fmpy.validation import validate_fmu
 
 from ballscrew_cosim.cosim.fmi.fmu import FmuError, FmuFile
-from ballscrew_cosim.cosim.fmi.errors import ConfigError, CosimError
+from ballscrew_cosim.cosim.fmi.errors import ConfigError, CosimError, FmiCallError
 from ballscrew_cosim.cosim.fmi.simulate import run_system, simulate_system
 from tests.conformance.build import MODELS, BuildError, build_all, build_fmu
 
@@ -339,14 +339,19 @@ def test_a_discard_without_terminated_is_a_failure(fmus):
     assert result.stopped_by is None
     assert result.error.startswith("s: fmi2DoStep failed at t = 8.8 s (status discard)")
     assert "no termination asked" in result.error
+    failure = result.failure  # the structured failure: its fields, and its message as str (the CSV note)
+    assert (failure.instance, failure.call, failure.status) == ("s", "fmi2DoStep", "discard")
+    assert failure.time == pytest.approx(8.8, abs=1e-12) and str(failure) == result.error == failure.message
     assert result.data["time"][-1] == pytest.approx(8.8, abs=1e-12) and result.data["s.counter"][-1] == 9
-    with pytest.raises(CosimError, match="fmi2DoStep failed at t = 8.8 s"):
+    with pytest.raises(FmiCallError, match="fmi2DoStep failed at t = 8.8 s") as raised:
         simulate_system({"s": fmus["Stair"]}, start_values={"s.terminates": "false"}, step=0.2)
+    assert (raised.value.instance, raised.value.call, raised.value.status) == ("s", "fmi2DoStep", "discard")
+    assert isinstance(raised.value, CosimError) and raised.value.time == failure.time
 
 
 def test_no_stop_before_the_stop_time(fmus):
     result = run_system({"s": fmus["Stair"]}, stop_time=5.0, step=0.5)
-    assert (result.error, result.stopped_by) == (None, None)
+    assert (result.error, result.stopped_by, result.failure, result.summary) == (None, None, None, None)
     assert result.data["time"][-1] == 5.0 and result.data["s.counter"][-1] == 6
 
 
@@ -613,3 +618,13 @@ def test_row_0_of_a_feedthrough_chain(fmus, algorithm):
     else:
         # g1 was initialized with u = 1 from the table, g2 and g3 with their start u = 0 (y = 0.5)
         assert (row0["g2.u"], row0["g3.u"]) == (2.5, 0.5)
+
+
+def test_the_controlled_mode_applies_the_same_stop_rule(fmus):
+    """One stop-request rule for both strategies: controlled, Stair asks to stop at its event at 9 s; the
+    rows end there (its last successful time), counter 10, no failure, the summary kept."""
+    result = run_system({"s": fmus["Stair"], "i": fmus["Integrator"]}, step=0.25, stop_time=10.0,
+                        tolerance=1e-3, error_scales={"i.y": 1.0}, record=["s.counter", "i.y"])
+    assert (result.error, result.stopped_by) == (None, "s")
+    assert result.data["time"][-1] == 9.0 and result.data["s.counter"][-1] == 10
+    assert result.summary is not None and result.summary.steps == result.steps > 0
