@@ -18,12 +18,12 @@ import re
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim.loop.controlled_loop import weighted_metrics
 from ballscrew_cosim.cosim.files.table import read_table
+from ballscrew_cosim.cosim.loop.controlled_loop import weighted_metrics
 from ballscrew_cosim.cosim.loop.scenario import metrics, read_csv
 from tests.cli_batch import cli_batch
-from tests.test_cli_simulate import _closed_loop, ballscrew
 from tests.test_cli import _fmus
+from tests.test_cli_simulate import _closed_loop, ballscrew
 
 #: ``make fmu && ballscrew run --preset dual-mode --controller aff --amplitude-nm 400 --step 1e-4
 #: --stop-time 4`` (common rules of the house): the fixed mode is bit-identical.
@@ -75,7 +75,8 @@ def test_hostile_values_one_line_exit_2_nothing_written(fmu_dir, tmp_path):
         (sim + T + ["--error-scale", "plant.x=1e-7", "--summary", str(work / "s.csv")], "the extension must be .json"),
         (sim + T + ["--error-scale", "plant.x=1e-7", "--record", "plant.theta"], "error scale plant.x: not a recorded"),
     ]
-    wrong = [(argv[-4:], code, err) for (argv, needle), (code, err, _) in zip(cases, cli_batch([a for a, _ in cases]))
+    wrong = [(argv[-4:], code, err)
+             for (argv, needle), (code, err, _) in zip(cases, cli_batch([a for a, _ in cases]), strict=True)
              if not (code == 2 and len(err.strip().splitlines()) == 1 and needle in err)]
     assert not wrong
     assert sorted(p.name for p in work.iterdir()) == before  # nothing written, not even a partial file
@@ -102,7 +103,8 @@ def test_run_summary_rows_and_printed_estimate(fmu_dir, tmp_path):
     head = _printed(run.stdout, r"tolerance 0\.001 \(error scales plant\.x=4e-07\), initial step 0\.0001 s, "
                                 r"(\d+) accepted and (\d+) rejected steps, (\d+) rows")
     assert [int(g) for g in head.groups()] == [s["steps"], s["rejected_steps"], len(rows)]
-    line = _printed(run.stdout, r"RMS tracking error (\S+) nm \+- (\S+) nm \(estimated numerical error: bounded by the deviation of plant.x, as estimated\)")
+    line = _printed(run.stdout, r"RMS tracking error (\S+) nm \+- (\S+) nm \(estimated numerical error: bounded by "
+                                r"the deviation of plant.x, as estimated\)")
     m = weighted_metrics(rows)  # time-weighted over the variable steps
     assert float(line.group(1)) == pytest.approx(m.rms_error * 1e9, rel=1e-3)
     assert float(line.group(2)) == pytest.approx(estimate * 400.0, rel=0.05)  # 2 digits printed
@@ -123,7 +125,8 @@ def test_simulate_controlled_summary(fmu_dir, tmp_path):
     assert len(read_table(out)) == 2 * s["steps"] + 1
 
 
-@pytest.mark.parametrize("mode, rerun", [(["--tolerance", "1e-3"], r"tolerance 0\.0001, steps halved \(initial \S+ s\)"),
+@pytest.mark.parametrize("mode, rerun", [(["--tolerance", "1e-3"],
+                                          r"tolerance 0\.0001, steps halved \(initial \S+ s\)"),
                                          (["--step", "1e-3"], r"step 0\.0005 s")])
 def test_check_convergence_prints_each_metric_and_its_change(fmu_dir, tmp_path, mode, rerun):
     out = tmp_path / "r.csv"

@@ -20,8 +20,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 from fmpy.validation import validate_fmu
 
-from ballscrew_cosim.cosim.fmi.fmu import FmuError, FmuFile
 from ballscrew_cosim.cosim.fmi.errors import ConfigError, CosimError, FmiCallError
+from ballscrew_cosim.cosim.fmi.fmu import FmuFile
 from ballscrew_cosim.cosim.fmi.simulate import run_system, simulate_system
 from tests.conformance.build import MODELS, BuildError, build_all, build_fmu
 
@@ -496,7 +496,7 @@ def test_jacobi_accepts_a_loop_with_values_a_step_late(fmus):
     for _ in range(5):
         y1, y2 = k1 * y2 + b1, k2 * y1 + b2
         expected.append((y1, y2))
-    assert list(zip(rows["g1.y"].tolist(), rows["g2.y"].tolist())) == expected
+    assert list(zip(rows["g1.y"].tolist(), rows["g2.y"].tolist(), strict=False)) == expected
     self_loop = simulate_system({"g": fmus["Gain"]}, [("g.y", "g.u")], {"g.k": 0.5, "g.b": 1.0},
                                 stop_time=1.0, step=0.25, algorithm="jacobi")
     y, expected = 1.0, []
@@ -543,7 +543,7 @@ def test_loop_iterations_with_jacobi_are_refused(fmus):
 # ---- item 6: time-table inputs --------------------------------------------------------------------
 
 def table(rows: list[tuple], *names: str, types: tuple = ()) -> np.ndarray:
-    dtypes = [("time", "f8")] + [(n, t) for n, t in zip(names, types or ("f8",) * len(names))]
+    dtypes = [("time", "f8")] + [(n, t) for n, t in zip(names, types or ("f8",) * len(names), strict=False)]
     return np.array(rows, dtype=dtypes)
 
 

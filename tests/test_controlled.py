@@ -13,9 +13,9 @@ import pytest
 
 from ballscrew_cosim.cosim.fmi.controlled import ControlledStepping, StepControl, run_controlled
 from ballscrew_cosim.cosim.fmi.errors import ConfigError
-from ballscrew_cosim.cosim.loop.controlled_loop import REFINE
 from ballscrew_cosim.cosim.fmi.master import Component, Master
 from ballscrew_cosim.cosim.fmi.session import Session
+from ballscrew_cosim.cosim.loop.controlled_loop import REFINE
 from ballscrew_cosim.cosim.loop.scenario import Scenario, closed_loop
 from ballscrew_cosim.model.params import preset
 from ballscrew_cosim.model.system import ADAPTATION_RATES
@@ -93,8 +93,9 @@ def test_deviation_converges_with_the_tolerance(plant_file, controller_file):
         result, _ = _run(_master(plant_file, controller_file, SMALL, STOP_STICK),
                                    _control(tolerance, SMALL), STOP_STICK)
         deviations.append(_deviation(result.data, SMALL))
-    print("\n  25 nm deviation / amplitude at tolerances 1e-1, 1e-2, 1e-3: " + ", ".join(f"{d:.3e}" for d in deviations))
-    for coarse, fine in zip(deviations, deviations[1:]):
+    print("\n  25 nm deviation / amplitude at tolerances 1e-1, 1e-2, 1e-3: "
+          + ", ".join(f"{d:.3e}" for d in deviations))
+    for coarse, fine in zip(deviations, deviations[1:], strict=False):
         assert fine * 3.0 <= coarse
 
 

@@ -17,7 +17,6 @@ from ballscrew_cosim.cosim.fmi.simulate import simulate_system
 from ballscrew_cosim.fmu_build.build import PASSTHROUGH, build_fmu
 from ballscrew_cosim.model.system import COMPONENTS, CONNECTIONS
 
-
 ALL = object()  # an output Unknown without the dependencies attribute
 UNLISTED = object()  # an output the ModelStructure does not list
 
@@ -92,7 +91,8 @@ def test_dependency_index_that_is_no_variable_refused(conformance_fmus, tmp_path
     path = _gain(conformance_fmus, tmp_path, '<Unknown index="4" dependencies="3"/>\n    </Outputs>',
                  f'<Unknown index="4" dependencies="{dependencies}"/>\n    </Outputs>')
     with pytest.raises(FmuError, match=rf"^{re.escape(str(path))}: ModelStructure/Outputs: Unknown index='4': "
-                                       rf"{problem} \(must be an integer from 1 to 4, the number of ScalarVariables\)$"):
+                                       rf"{problem} \(must be an integer from 1 to 4, the number of "
+                                       r"ScalarVariables\)$"):
         FmuFile(path)
 
 

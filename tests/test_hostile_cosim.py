@@ -22,15 +22,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fmpy.fmi1 import FMICallException
 
 from ballscrew_cosim.cosim.fmi import fmu as fmu_module
 from ballscrew_cosim.cosim.fmi import saved_state
-from ballscrew_cosim.cosim.loop.reference_loop import run_direct
-from ballscrew_cosim.cosim.fmi.fmu import FmuError, FmuFile
-from ballscrew_cosim.cosim.fmi.grid import Grid
 from ballscrew_cosim.cosim.fmi.errors import ConfigError, CosimError
 from ballscrew_cosim.cosim.fmi.fixed import Snapshot
+from ballscrew_cosim.cosim.fmi.fmu import FmuError, FmuFile
+from ballscrew_cosim.cosim.fmi.grid import Grid
 from ballscrew_cosim.cosim.fmi.master import Component, Master
+from ballscrew_cosim.cosim.loop.reference_loop import run_direct
 from ballscrew_cosim.cosim.loop.scenario import CONNECTIONS, RECORD, Scenario, run_scenario
 from tests.fmi_helpers import initialized
 
@@ -101,7 +102,8 @@ def test_grid_points_are_products_and_the_last_is_the_stop_time():
 @pytest.mark.parametrize("start,stop,h", [(0.0, 0.0, 1e-3), (1.0, 0.5, 1e-3), (0.0, float("nan"), 1e-3),
                                           (0.0, float("inf"), 1e-3), (0.0, 1e6, 5e-324)])
 def test_grid_without_steps_or_with_too_many_refused(start, stop, h):
-    with pytest.raises(ValueError, match=r"gives .* steps \(must be a finite stop time after the start and fewer than 2\*\*53"):
+    with pytest.raises(ValueError, match=r"gives .* steps \(must be a finite stop time after the start and fewer "
+                                         r"than 2\*\*53"):
         Grid.of(start, stop, h)
 
 
@@ -159,18 +161,21 @@ def _crafted(data: dict) -> dict[str, tuple[bytes, str]]:
     return {
         "deep": (b"[" * 100000, "the state's JSON nesting depth = 100000 is out of range (must be at most 3)"),
         "long int": (b'{"a": ' + b"9" * 5000 + b"}", "the state has a number of 5000 characters (must be at most 32)"),
-        "huge": (b" " * (saved_state.MAX_BYTES + 1), f"the state has {saved_state.MAX_BYTES + 1} bytes (must be at most"),
+        "huge": (b" " * (saved_state.MAX_BYTES + 1),
+                 f"the state has {saved_state.MAX_BYTES + 1} bytes (must be at most"),
         "not bytes": ("{}", "the state is a str (must be bytes)"),
         "not json": (b"{'step': 1}", "the state is not JSON text"),
         "not utf-8": (b"\xff\xfe{}", "the state is not JSON text"),
         "nan output": (_edit(data, outputs__plant=[float("nan")] * len(data["outputs"]["plant"])),
                        "the state has the constant NaN (must be finite numbers)"),
         "repeated field": (b'{"step": 1, "step": 2}', "the state has a repeated field among ['step', 'step']"),
-        "extra field": (_edit(data, extra=1), "the state's fields are ['extra', 'h', 'outputs', 'states', 'step', 'time']"),
+        "extra field": (_edit(data, extra=1),
+                        "the state's fields are ['extra', 'h', 'outputs', 'states', 'step', 'time']"),
         "negative step": (_edit(data, step=-5), "step = -5 is out of range (must be an integer >= 0)"),
         "float step": (_edit(data, step=4.0), "step = 4.0 is out of range (must be an integer >= 0)"),
         "bool step": (_edit(data, step=True), "step = True is out of range (must be an integer >= 0)"),
-        "step past the end": (_edit(data, step=n + 1), f"step = {n + 1} is out of range (must be an integer from 0 to {n}"),
+        "step past the end": (_edit(data, step=n + 1),
+                              f"step = {n + 1} is out of range (must be an integer from 0 to {n}"),
         "negative h": (_edit(data, h=-5.0), "h = -5.0 is out of range (must be > 0)"),
         "other h": (_edit(data, h=2e-3), "h = 0.002 differs from this session's step 0.001 s"),
         "negative time": (_edit(data, time=-5.0), "time = -5.0 at step 40 differs from this session's t_40 = 0.04 s"),
@@ -349,7 +354,7 @@ def test_calls_after_free_or_close_raise_instead_of_crashing(plant_fmu, controll
 def test_value_reference_2_32_minus_1_reported_unsigned(plant_file):
     inst = initialized(plant_file, "vr")
     try:
-        with pytest.raises(Exception):
+        with pytest.raises(FMICallException):
             inst.slave.getReal([2**32 - 1])
         assert "value reference 4294967295 is unknown" in inst.last_message(), inst.last_message()
     finally:
@@ -430,7 +435,7 @@ def test_archive_unpacking_beyond_1_gib_refused_before_extracting(plant_fmu, tmp
                                                                    declared):
     names = [f"resources/big{i}.bin" for i in range(len(declared))]
     bad = _copy_with(plant_fmu, tmp_path / "big.fmu", {name: b"\0" * 10 for name in names})
-    for name, size in zip(names, declared):
+    for name, size in zip(names, declared, strict=False):
         _declare_size(bad, name, size)
     with zipfile.ZipFile(bad) as z:
         total = sum(e.file_size for e in z.infolist())

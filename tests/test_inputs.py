@@ -57,7 +57,7 @@ def _tables(draw):
           np.array([-1.0, 0.0, 0.5, 1.0, 2.0])))  # an event at the first time: fmpy holds the first row
 def test_values_agree_with_fmpy_bit_for_bit(case):
     t, x, y, m, times = case
-    rows = list(zip(t, x, y, m, m != 0))
+    rows = list(zip(t, x, y, m, m != 0, strict=False))
     table = InputTable.read(np.array(rows, dtype=[("time", "f8"), ("a.x", "f8"), ("a.y", "f8"), ("b.n", "i4"),
                                                   ("b.on", "?")]), TYPES)
     linear = table.values_on(times, "linear")
@@ -163,7 +163,8 @@ def test_csv_header_wider_than_the_variables_refused_before_arrow_reads(tmp_path
 
     monkeypatch.setattr("pyarrow.csv.read_csv", no_arrow)
     path = tmp_path / "wide.csv"
-    path.write_text("time," + ",".join(f"a.c{i}" for i in range(len(TYPES) + 1)) + "\n" + "0," * (len(TYPES) + 1) + "0\n")
+    path.write_text("time," + ",".join(f"a.c{i}" for i in range(len(TYPES) + 1)) + "\n"
+                    + "0," * (len(TYPES) + 1) + "0\n")
     limit = len(TYPES) + 1
     with pytest.raises(ValueError, match=rf"^input table '.*wide.csv': the header has {limit + 1} columns, more "
                                          rf"than the limit of {limit}$"):
@@ -189,6 +190,7 @@ def test_times_further_apart_than_the_largest_double_refused_without_warnings(tm
     path.write_text("time,a.x\n" + "".join(f"{t!r},{i}\n" for i, t in enumerate(times)))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        with pytest.raises(ValueError, match=rf"time\[{k}\] - time\[{k - 1}\] = 1e\+308 - -1e\+308 is beyond the largest double "
+        with pytest.raises(ValueError, match=rf"time\[{k}\] - time\[{k - 1}\] = 1e\+308 - -1e\+308 is beyond the "
+                                             r"largest double "
                                              r"1\.7976931348623157e\+308 \(the interpolation weights"):
             InputTable.read(path, TYPES)

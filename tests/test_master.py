@@ -6,8 +6,15 @@ import pytest
 
 from ballscrew_cosim.cosim.fmi.errors import ConfigError, CosimError
 from ballscrew_cosim.cosim.fmi.master import Component, Master
-from ballscrew_cosim.cosim.loop.scenario import (COLUMNS, CONNECTIONS, RECORD, Scenario, read_csv, run_scenario,
-                                            write_csv)
+from ballscrew_cosim.cosim.loop.scenario import (
+    COLUMNS,
+    CONNECTIONS,
+    RECORD,
+    Scenario,
+    read_csv,
+    run_scenario,
+    write_csv,
+)
 
 
 @pytest.fixture()
@@ -75,7 +82,8 @@ def test_failure_mid_run_keeps_results_and_names_fmu_call_time(plant_file, contr
 def test_unknown_controller_or_profile_refused_naming_the_known_ones():
     with pytest.raises(ValueError, match=r"controller 'lqr' is unknown \(known: pi, ff, aff\)"):
         Scenario(controller="lqr").start_values()
-    with pytest.raises(ValueError, match=r"profile 'step' is unknown \(known: rise-return, quintic, sine, rise-hold-return\)"):
+    with pytest.raises(ValueError,
+                       match=r"profile 'step' is unknown \(known: rise-return, quintic, sine, rise-hold-return\)"):
         Scenario(profile="step").start_values()
 
 

@@ -38,7 +38,8 @@ def test_non_finite_real_start_values_refused(conformance_fmus, value):
 def test_an_unknown_enumeration_item_lists_the_items(conformance_fmus):
     message = _refused("is not an item of", {"t": conformance_fmus["Types"]}, start_values={"t.u_enum": "Fastest"})
     assert "Off = 1" in message and "Fast = 3" in message
-    rows = simulate_system({"t": conformance_fmus["Types"]}, start_values={"t.u_enum": "2"}, record=["t.y_enum"], stop_time=0.1)
+    rows = simulate_system({"t": conformance_fmus["Types"]}, start_values={"t.u_enum": "2"}, record=["t.y_enum"],
+                           stop_time=0.1)
     assert rows["t.y_enum"][0] == 2  # an item's value as text is that value
 
 
@@ -55,7 +56,8 @@ def test_a_variable_recorded_twice_is_named(conformance_fmus):
 def test_a_step_below_the_time_resolution_refused(conformance_fmus, start, stop, step):
     """At t = 1e16 consecutive doubles are 2 s apart: t0 + 1 == t0, and the grid's rounding allowance
     (4 ulps) exceeds a step of 3 s: both ran before, the first with y = 0 instead of 2."""
-    _refused("is below the time resolution", {"i": conformance_fmus["Integrator"]}, start_time=start, stop_time=stop, step=step)
+    _refused("is below the time resolution", {"i": conformance_fmus["Integrator"]}, start_time=start, stop_time=stop,
+             step=step)
 
 
 @pytest.mark.parametrize("kwargs, match", [
@@ -113,7 +115,8 @@ def test_run_system_and_simulate_system_share_one_signature():
 
 
 def test_numpy_scalars_are_numbers(conformance_fmus):
-    result = run_system({"a": conformance_fmus["Gain"]}, step=np.float32(0.25), stop_time=np.float64(1.0), record=["a.y"])
+    result = run_system({"a": conformance_fmus["Gain"]}, step=np.float32(0.25), stop_time=np.float64(1.0),
+                        record=["a.y"])
     assert result.completed and result.data["time"].tolist() == [0.0, 0.25, 0.5, 0.75, 1.0]
 
 
