@@ -192,7 +192,7 @@ def refusal(master: System, control: StepControl) -> str | None:
     return None
 
 
-def _scaled_reads(session: Session, scales: Mapping[str, float], ports: Sequence[Port]) -> list[Read]:
+def _scaled_reads(scales: Mapping[str, float], ports: Sequence[Port]) -> list[Read]:
     """The reads of recorded-only variables of ``ports`` whose buffer holds one of the error-scaled
     variables ``scales`` (the trial's and the companion's rows are not recorded)."""
     return [(p, b.call, b.run) for p in ports for b in p.recorded.values()
@@ -222,10 +222,15 @@ class ControlledStepping:
         self.companion: Session | None = None
         try:
             self.companion = Session(master, start_time, stop_time, 1, "the companion", False)
+            self._plan(run, self.companion)
         except BaseException:
-            run.close()
+            self.close()
             raise
-        scales = control.scales
+
+    def _plan(self, run: Session, companion: Session) -> None:
+        """The scaled outputs and refinement caps located, the trial's FMUs, the held values and the
+        steppers of the run, the trial and the companion."""
+        control, scales = self.control, self.control.scales
         self._scaled = [(name, *run.locate(name), scales[name]) for name in scales]
         owners = {name.split(".", 1)[0] for name in scales}
         last = max(j for j, p in enumerate(run.order) if p.name in owners)
@@ -234,12 +239,12 @@ class ControlledStepping:
         self._squares = [0.0] * len(self._scaled)
         self._difference = [0.0] * len(self._scaled)  # the companion's difference at the last accepted point
         self._exchanged = run.exchanged_buffers()
-        self._companion_scaled = [self.companion.locate(name) for name in scales]
-        self.hold, self._companion_hold = _hold(run, control.extrapolate), _hold(self.companion, control.extrapolate)
+        self._companion_scaled = [companion.locate(name) for name in scales]
+        self.hold, self._companion_hold = _hold(run, control.extrapolate), _hold(companion, control.extrapolate)
         self._step = run.stepper(reads=run.reads, hold=self.hold)
-        self._trial = run.stepper(self._trial_ports, _scaled_reads(run, scales, self._trial_ports), self.hold)
-        self._companion_step = self.companion.stepper(reads=_scaled_reads(self.companion, scales, self.companion.order),
-                                                      hold=self._companion_hold)
+        self._trial = run.stepper(self._trial_ports, _scaled_reads(scales, self._trial_ports), self.hold)
+        self._companion_step = companion.stepper(reads=_scaled_reads(scales, companion.order),
+                                                 hold=self._companion_hold)
 
     def run(self, progress: Callable[[int], None] | None = None, stop: Callable[[], bool] | None = None) -> Summary:
         """Step to the stop time (or until an FMU call fails: ``failure``, or an FMU asks to stop:

@@ -192,7 +192,7 @@ class FixedStepping:
                 try:
                     call(port.inst, "fmi2SetFMUstate", port.inst.slave.setFMUstate, snapshot.states[port.name])
                 except CallFailed as exc:
-                    refusal = s.error(exc, self.time, self._set_back(s.order[:j], current))
+                    refusal = s.call_error(exc, self.time, self._set_back(s.order[:j], current))
                     break
         finally:
             unfreed = s.free_states(current, self.time)
@@ -240,7 +240,7 @@ class FixedStepping:
             blobs = {p.name: bytes(call(p.inst, "fmi2SerializeFMUstate", p.inst.slave.serializeFMUstate,  # type: ignore[call-overload]
                                         snapshot.states[p.name])) for p in s.order}
         except CallFailed as exc:
-            raise s.error(exc, self.time) from None
+            raise s.call_error(exc, self.time) from None
         return saved_state.encode(saved_state.SavedState(snapshot.step, self.grid.time(snapshot.step), self.h,
                                                          snapshot.outputs, blobs))
 
@@ -265,7 +265,7 @@ class FixedStepping:
                 states[port.name] = call(port.inst, "fmi2DeSerializeFMUstate", port.inst.slave.deSerializeFMUstate,
                                          saved.blobs[port.name])
             except CallFailed as exc:
-                refused = s.error(exc, self.time)
+                refused = s.call_error(exc, self.time)
                 raise FmiCallError(f"serialized master state refused: {refused}{s.free_states(states, self.time)}",
                                    refused.instance, refused.call, refused.status, refused.time) from None
         return Snapshot(saved.step, self.rows, states, saved.outputs)

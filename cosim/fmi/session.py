@@ -56,7 +56,6 @@ class Session:
         self.master, self.start_time, self.stop_time, self.table = master, start_time, stop_time, table
         self.failure: Failure | None = None
         self.stopped_by: str | None = None
-        self.stop_time_reached: float | None = None  # [s] the last row's time when an FMU asked to stop
         self.logs: dict[str, list[object]] = {}
         self._owned = reuse is None
         self.instances: dict[str, Instance] = {}
@@ -75,7 +74,7 @@ class Session:
             self.recorder.record(start_time)
         except CallFailed as exc:
             self.close()
-            raise self.error(exc, start_time) from None
+            raise self.call_error(exc, start_time) from None
         except BaseException:
             self.close()
             raise
@@ -102,7 +101,7 @@ class Session:
             except FMICallException as exc:
                 raise FmiCallError(f"{instance}: setting {variable} = {value!r:.80} failed at t = {t0:.9g} s "
                                    f"(status {status_name(exc.status)}); log: {inst.last_message()}", instance,
-                                   f"fmi2Set{vtype}", status_name(exc.status), t0) from None
+                                   f"fmi2Set{KIND_OF[vtype].name}", status_name(exc.status), t0) from None
         for inst in self.instances.values():
             try:
                 inst.slave.exitInitializationMode()
@@ -243,7 +242,7 @@ class Session:
                 except CallFailed as failed:
                     self.failure = self.describe(failed, at)
                     return
-                self.stopped_by, self.stop_time_reached = exc.inst.name, at
+                self.stopped_by = exc.inst.name
                 return
         self.failure = self.describe(exc, t)
 
@@ -256,7 +255,7 @@ class Session:
         return Failure(f"{inst.name}: {exc.call} failed at t = {t:.9g} s (status {status}){detail}{note}", t,
                        inst.name, exc.call, status)
 
-    def error(self, exc: CallFailed, t: float, more: str = "") -> FmiCallError:
+    def call_error(self, exc: CallFailed, t: float, more: str = "") -> FmiCallError:
         """``exc`` at ``t`` [s] as the :class:`~.errors.FmiCallError` to raise (``more`` appended)."""
         f = self.describe(exc, t)
         assert f.instance is not None and f.call is not None and f.status is not None
@@ -281,7 +280,7 @@ class Session:
             for port in self.order:
                 states[port.name] = call(port.inst, "fmi2GetFMUstate", port.inst.slave.getFMUstate)
         except CallFailed as exc:
-            raise self.error(exc, t, self.free_states(states, t)) from None
+            raise self.call_error(exc, t, self.free_states(states, t)) from None
         except BaseException:
             self.free_states(states, t)
             raise
