@@ -241,10 +241,10 @@ class ControlledStepping:
         self._exchanged = run.exchanged_buffers()
         self._companion_scaled = [companion.locate(name) for name in scales]
         self.hold, self._companion_hold = _hold(run, control.extrapolate), _hold(companion, control.extrapolate)
-        self._step = run.stepper(reads=run.reads, hold=self.hold)
-        self._trial = run.stepper(self._trial_ports, _scaled_reads(scales, self._trial_ports), self.hold)
+        self._step = run.stepper(reads=run.reads, hold=self.hold).step
+        self._trial = run.stepper(self._trial_ports, _scaled_reads(scales, self._trial_ports), self.hold).step
         self._companion_step = companion.stepper(reads=_scaled_reads(scales, companion.order),
-                                                 hold=self._companion_hold)
+                                                 hold=self._companion_hold).step
 
     def run(self, progress: Callable[[int], None] | None = None, stop: Callable[[], bool] | None = None) -> Summary:
         """Step to the stop time (or until an FMU call fails: ``failure``, or an FMU asks to stop:

@@ -19,7 +19,7 @@ from .grid import Grid
 from .ports import REAL, Port
 from .result import Failure, Result, failure_of
 from .session import NotConverged, Session
-from .stepping import CallFailed, call
+from .stepping import CallFailed, call, read
 from .system import System
 from .table_feed import TableFeed
 
@@ -72,7 +72,7 @@ class FixedStepping:
         rows = -(-self.total_steps // master.record_every) + 1
         self.session = Session(master, start_time, stop_time, rows,
                                f"stop time {self.grid.stop:g} s with step {self.h:g} s", table=table, reuse=reuse)
-        self._step = self.session.stepper()
+        self._step = self.session.stepper().step
 
     # -- the session's state -------------------------------------------------------------------------
     @property
@@ -115,7 +115,10 @@ class FixedStepping:
         start, h, every, stop = self.start_time, self.h, self.master.record_every, self.grid.stop
         final, last_h = self.total_steps, self.grid.last
         before_last = final - 1
-        record = s.record_row if s.reads else s.recorder.record
+        # the rows are preallocated (never grown): their times and buffers written here directly
+        recorder, reads = s.recorder, s.reads
+        times, rows = recorder.times, recorder.rows
+        store = recorder.store if recorder.buffers else None
         load = s.table.load if s.table is not None else None
         report_every = max(1, final // 100) if progress is not None else 0
         k, last = self.k, min(final, self.k + n)
@@ -128,20 +131,25 @@ class FixedStepping:
                 step(t, hk)
                 k += 1
                 if k % every == 0 or k == final:
-                    record(stop if k == final else start + k * h)
+                    times[rows] = stop if k == final else start + k * h
+                    if reads:
+                        read(reads)
+                    if store is not None:
+                        store(rows)
+                    rows += 1
                 if report_every and k % report_every == 0:
                     progress(report_every)  # type: ignore[misc]
         except CallFailed as exc:
-            self.k = k
+            self.k, recorder.rows = k, rows
             s.end(exc, t, hk)
             return False
         except FmiCallError as exc:  # the states of a loop iteration refused
-            s.failure, self.k = failure_of(exc), k
+            s.failure, self.k, recorder.rows = failure_of(exc), k, rows
             return False
         except NotConverged as exc:
-            s.failure, self.k = Failure(str(exc), t), k
+            s.failure, self.k, recorder.rows = Failure(str(exc), t), k, rows
             return False
-        self.k = k
+        self.k, recorder.rows = k, rows
         return True
 
     def _iterated(self, t: float, h: float) -> None:

@@ -57,12 +57,17 @@ class Recorder:
         if row == len(self.times):
             self._grow(t)
         self.times[row] = t
+        self.store(row)
+        self.rows = row + 1
+
+    def store(self, row: int) -> None:
+        """The buffers into the row ``row`` (below :attr:`capacity`; its time is the caller's: the fixed
+        mode writes :attr:`times` and counts :attr:`rows` itself over its preallocated rows)."""
         for rows, values in self._copies:
             rows[row] = values
         for buffer, texts in self._texts:
             del texts[row:]
             texts.append(tuple("" if v is None else v.decode("utf-8", errors="replace") for v in buffer.values))
-        self.rows = row + 1
 
     def pending(self, t: float) -> None:
         """The buffers as the row at ``t`` [s] at index :attr:`rows`, not yet kept."""

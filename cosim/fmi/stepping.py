@@ -22,9 +22,6 @@ Read = tuple[Port, str, Callable[[], int]]
 Feed = tuple[ctypes.Array, int, int]  # type: ignore[type-arg]
 
 
-_NONE: list[float] = []
-
-
 class CallFailed(Exception):
     """A failed FMI call inside the loop: the instance, the call and the status it returned."""
 
@@ -118,7 +115,7 @@ def _feed_extrapolated(port: Port, feeds: list[Feed], ratio: float, u_prev: list
 
 
 class Stepper:
-    """One communication step ``stepper(t, h)`` of ``ports`` (Gauss-Seidel: each port fed, stepped
+    """One communication step ``stepper.step(t, h)`` of ``ports`` (Gauss-Seidel: each port fed, stepped
     and read in turn; Jacobi: all fed, all stepped, all read), the fed-back inputs as ``hold`` says
     (``None``: held), then the recorded-only variables ``reads`` read. The calls are bound once here."""
 
@@ -128,8 +125,12 @@ class Stepper:
         feeds = hold.feeds if hold is not None else {}
         self.plan = [(p, p.copies, p.sets, p.do_step, p.gets, feeds.get(p.name)) for p in ports]
 
-    def __call__(self, t: float, h: float) -> None:
-        hold, extrapolated, ratio, u_prev, feed_, fetch_ = self.hold, False, 0.0, _NONE, feed, fetch
+    def step(self, t: float, h: float) -> None:
+        """The communication step from ``t`` [s] of ``h`` [s]."""
+        feed_ = feed
+        fetch_ = fetch
+        extrapolated = False
+        hold = self.hold
         if hold is not None and (previous := hold.previous) is not None and previous[0] != t:
             extrapolated, ratio, u_prev = True, 0.5 * h / (t - previous[0]), previous[1]
         if self.gauss_seidel:
