@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from ballscrew_cosim.cosim.cli.simulate import start_values
-from ballscrew_cosim.cosim.fmi.system import System
+from ballscrew_cosim.cosim.fmi.errors import ConfigError
+from ballscrew_cosim.cosim.fmi.simulate import SystemSpec
 from ballscrew_cosim.cosim.files.table import read_table, read_table_and_note
 from ballscrew_cosim.cosim.loop.scenario import Scenario, read_csv
 from ballscrew_cosim.cosim.fmi.ssp_reader import read_ssp
@@ -187,11 +188,11 @@ def test_ssp_with_overrides(fmu_dir, tmp_path):
 
 def test_system_rules_with_an_ssp(plant_file, controller_file):
     """--connect to an input the SSP connects replaces that connection; others are added; --set
-    overrides the SSP's start value; the text becomes the variable's type (:meth:`System.extended`, the
+    overrides the SSP's start value; the text becomes the variable's type (:meth:`SystemSpec.extended`, the
     rule of ``ballscrew simulate`` on top of an SSP's system)."""
-    ssp = System({"plant": "p.fmu", "controller": "c.fmu"},
-                 (("plant.theta", "controller.theta"), ("controller.torque", "plant.torque")),
-                 {"plant.J": 1.0, "controller.Kc": 2.0}, 0.0, 4.0)
+    ssp = SystemSpec({"plant": "p.fmu", "controller": "c.fmu"},
+                     (("plant.theta", "controller.theta"), ("controller.torque", "plant.torque")),
+                     {"plant.J": 1.0, "controller.Kc": 2.0}, start_time=0.0, stop_time=4.0)
     files = {"plant": plant_file, "controller": controller_file}
     connect = [("plant.x", "controller.theta"), ("plant.omega", "controller.dtheta_ref_in")]
     system = ssp.extended(fmus={"plant": plant_file, "extra": "e.fmu"}, connections=connect,
@@ -203,12 +204,14 @@ def test_system_rules_with_an_ssp(plant_file, controller_file):
     assert system.fmus == {"plant": plant_file, "controller": "c.fmu", "extra": "e.fmu"}
     assert list(system.fmus) == ["plant", "controller", "extra"]  # replaced in place, the new one after
     assert (system.start_time, system.stop_time) == (0.0, 1.0)
-    assert system.arguments(step=1e-3, record=None) == {
-        "fmus": system.fmus, "connections": list(system.connections), "start_values": system.start_values,
-        "start_time": 0.0, "stop_time": 1.0, "step": 1e-3}
-    assert System().extended() == System()
-    with pytest.raises(ValueError, match="^plant.theta controller.theta: controller.theta is connected twice$"):
-        System().extended(connections=[("plant.x", "controller.theta"), ("plant.theta", "controller.theta")])
+    arguments = system.extended(step=1e-3, record=None).arguments()
+    assert {k: arguments[k] for k in ("fmus", "connections", "start_values", "start_time", "stop_time", "step",
+                                      "record")} == {
+        "fmus": system.fmus, "connections": system.connections, "start_values": system.start_values,
+        "start_time": 0.0, "stop_time": 1.0, "step": 1e-3, "record": None}
+    assert ssp.extended() == ssp
+    with pytest.raises(ConfigError, match="^plant.theta controller.theta: controller.theta is connected twice$"):
+        ssp.extended(connections=[("plant.x", "controller.theta"), ("plant.theta", "controller.theta")])
 
 
 def test_every_type_from_the_command_line(conformance_fmus, tmp_path):

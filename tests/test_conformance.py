@@ -20,8 +20,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
 from fmpy.validation import validate_fmu
 
-from ballscrew_cosim.cosim.fmi.fmu import FmuError, FmuFile
-from ballscrew_cosim.cosim.fmi.master import CosimError
+from ballscrew_cosim.cosim.fmi.errors import ConfigError, CosimError, FmiCallError
+from ballscrew_cosim.cosim.fmi.fmu import FmuFile
 from ballscrew_cosim.cosim.fmi.simulate import run_system, simulate_system
 from tests.conformance.build import MODELS, BuildError, build_all, build_fmu
 
@@ -258,7 +258,7 @@ def test_start_values_of_each_type(fmus, variable, value, expected):
     ("y_real", 1.0, "'t.y_real' cannot be set: causality 'output' (parameters and inputs can)"),
 ])
 def test_bad_start_values_are_refused_in_one_line(fmus, variable, value, message):
-    with pytest.raises(FmuError) as refused:
+    with pytest.raises(ConfigError) as refused:
         simulate_system({"t": fmus["Types"]}, start_values={f"t.{variable}": value}, stop_time=0.5, step=0.25)
     assert message in one_line(refused)
     assert repr(value) in str(refused.value) or variable.startswith("y")
@@ -296,7 +296,7 @@ def test_connections_of_every_type_through_a_chain(fmus, algorithm):
 ])
 def test_a_type_mismatch_is_refused_before_the_run(fmus, source, target, message):
     system = {"a": fmus["Types"], "b": fmus["Types"], "k": fmus["Clock"]}
-    with pytest.raises(FmuError) as refused:
+    with pytest.raises(ConfigError) as refused:
         simulate_system(system, [(source, target)], start_time=0.5, stop_time=1.0, step=0.25)
     assert message in one_line(refused)
 
@@ -339,14 +339,19 @@ def test_a_discard_without_terminated_is_a_failure(fmus):
     assert result.stopped_by is None
     assert result.error.startswith("s: fmi2DoStep failed at t = 8.8 s (status discard)")
     assert "no termination asked" in result.error
+    failure = result.failure  # the structured failure: its fields, and its message as str (the CSV note)
+    assert (failure.instance, failure.call, failure.status) == ("s", "fmi2DoStep", "discard")
+    assert failure.time == pytest.approx(8.8, abs=1e-12) and str(failure) == result.error == failure.message
     assert result.data["time"][-1] == pytest.approx(8.8, abs=1e-12) and result.data["s.counter"][-1] == 9
-    with pytest.raises(CosimError, match="fmi2DoStep failed at t = 8.8 s"):
+    with pytest.raises(FmiCallError, match="fmi2DoStep failed at t = 8.8 s") as raised:
         simulate_system({"s": fmus["Stair"]}, start_values={"s.terminates": "false"}, step=0.2)
+    assert (raised.value.instance, raised.value.call, raised.value.status) == ("s", "fmi2DoStep", "discard")
+    assert isinstance(raised.value, CosimError) and raised.value.time == failure.time
 
 
 def test_no_stop_before_the_stop_time(fmus):
     result = run_system({"s": fmus["Stair"]}, stop_time=5.0, step=0.5)
-    assert (result.error, result.stopped_by) == (None, None)
+    assert (result.error, result.stopped_by, result.failure, result.summary) == (None, None, None, None)
     assert result.data["time"][-1] == 5.0 and result.data["s.counter"][-1] == 6
 
 
@@ -375,7 +380,7 @@ def test_a_step_longer_than_the_rest_of_the_run_never_passes_the_stop_time(fmus)
 
 @pytest.mark.parametrize("system", [("FixedStep",), ("Gain", "FixedStep")])
 def test_a_fixed_step_fmu_refuses_an_off_grid_stop_time_before_the_run(fmus, system):
-    with pytest.raises(FmuError) as refused:
+    with pytest.raises(ConfigError) as refused:
         simulate_system({m.lower(): fmus[m] for m in system}, stop_time=1.0, step=0.3)
     message = one_line(refused)
     assert "step 0.3 s does not divide the run from 0.0 to 1.0 s" in message
@@ -419,7 +424,7 @@ def test_without_default_experiment_fmpy_rules(fmus):
 
 
 def test_default_experiments_that_disagree_on_the_start_are_refused(fmus):
-    with pytest.raises(FmuError, match="start times differ"):
+    with pytest.raises(ConfigError, match="start times differ"):
         simulate_system({"k": fmus["Clock"], "g": fmus["Gain"]})
     rows = simulate_system({"k": fmus["Clock"], "g": fmus["Gain"]}, start_time=0.5)
     assert rows["time"][0] == 0.5 and rows["time"][-1] == 2.0  # the earliest stop: both 2 s
@@ -461,7 +466,7 @@ def two_gains(fmus):
 ])
 def test_a_feedthrough_loop_is_refused_with_gauss_seidel_naming_it(fmus, model, connections, cycle):
     system = {"g1": fmus[model], "g2": fmus[model]}
-    with pytest.raises(FmuError) as refused:
+    with pytest.raises(ConfigError) as refused:
         simulate_system(system, connections, stop_time=1.0, step=0.25)
     assert "algebraic loop" in one_line(refused)
     named = _loop_text(str(refused.value))
@@ -491,7 +496,7 @@ def test_jacobi_accepts_a_loop_with_values_a_step_late(fmus):
     for _ in range(5):
         y1, y2 = k1 * y2 + b1, k2 * y1 + b2
         expected.append((y1, y2))
-    assert list(zip(rows["g1.y"].tolist(), rows["g2.y"].tolist())) == expected
+    assert list(zip(rows["g1.y"].tolist(), rows["g2.y"].tolist(), strict=False)) == expected
     self_loop = simulate_system({"g": fmus["Gain"]}, [("g.y", "g.u")], {"g.k": 0.5, "g.b": 1.0},
                                 stop_time=1.0, step=0.25, algorithm="jacobi")
     y, expected = 1.0, []
@@ -530,7 +535,7 @@ def test_a_loop_that_does_not_converge_is_an_error(fmus):
 
 
 def test_loop_iterations_with_jacobi_are_refused(fmus):
-    with pytest.raises(FmuError, match="loop_iterations is for gauss-seidel"):
+    with pytest.raises(ConfigError, match="loop_iterations is for gauss-seidel"):
         simulate_system(two_gains(fmus), TWO_GAINS, stop_time=1.0, step=0.25, algorithm="jacobi",
                         loop_iterations=5)
 
@@ -538,7 +543,7 @@ def test_loop_iterations_with_jacobi_are_refused(fmus):
 # ---- item 6: time-table inputs --------------------------------------------------------------------
 
 def table(rows: list[tuple], *names: str, types: tuple = ()) -> np.ndarray:
-    dtypes = [("time", "f8")] + [(n, t) for n, t in zip(names, types or ("f8",) * len(names))]
+    dtypes = [("time", "f8")] + [(n, t) for n, t in zip(names, types or ("f8",) * len(names), strict=False)]
     return np.array(rows, dtype=dtypes)
 
 
@@ -613,3 +618,13 @@ def test_row_0_of_a_feedthrough_chain(fmus, algorithm):
     else:
         # g1 was initialized with u = 1 from the table, g2 and g3 with their start u = 0 (y = 0.5)
         assert (row0["g2.u"], row0["g3.u"]) == (2.5, 0.5)
+
+
+def test_the_controlled_mode_applies_the_same_stop_rule(fmus):
+    """One stop-request rule for both strategies: controlled, Stair asks to stop at its event at 9 s; the
+    rows end there (its last successful time), counter 10, no failure, the summary kept."""
+    result = run_system({"s": fmus["Stair"], "i": fmus["Integrator"]}, step=0.25, stop_time=10.0,
+                        tolerance=1e-3, error_scales={"i.y": 1.0}, record=["s.counter", "i.y"])
+    assert (result.error, result.stopped_by) == (None, "s")
+    assert result.data["time"][-1] == 9.0 and result.data["s.counter"][-1] == 10
+    assert result.summary is not None and result.summary.steps == result.steps > 0

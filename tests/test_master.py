@@ -4,10 +4,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim.fmi.fmu import FmuError
-from ballscrew_cosim.cosim.fmi.master import Component, CosimError, Master
-from ballscrew_cosim.cosim.loop.scenario import (COLUMNS, CONNECTIONS, RECORD, Scenario, read_csv, run_scenario,
-                                            write_csv)
+from ballscrew_cosim.cosim.fmi.errors import ConfigError, CosimError
+from ballscrew_cosim.cosim.fmi.master import Component, Master
+from ballscrew_cosim.cosim.loop.scenario import (
+    COLUMNS,
+    CONNECTIONS,
+    RECORD,
+    Scenario,
+    read_csv,
+    run_scenario,
+    write_csv,
+)
 
 
 @pytest.fixture()
@@ -25,7 +32,7 @@ def components(plant_file, controller_file):
     ([("theta", "controller.theta")], "is not of the form instance.variable"),
 ])
 def test_bad_connections_refused_before_any_simulation(components, connections, needle):
-    with pytest.raises(FmuError, match=None) as info:
+    with pytest.raises(ConfigError) as info:
         Master(components, connections, 1e-3)
     assert needle in str(info.value)
 
@@ -42,7 +49,7 @@ def test_bad_connections_refused_before_any_simulation(components, connections, 
     ({"step": 1e-3, "start_values": {"controller.w_from_model": 2}}, "controller.w_from_model = 2 is not a Boolean"),
 ])
 def test_bad_options_refused(components, kwargs, needle):
-    with pytest.raises(FmuError) as info:
+    with pytest.raises(ConfigError) as info:
         Master(components, CONNECTIONS, **kwargs)
     assert needle in str(info.value)
 
@@ -75,7 +82,8 @@ def test_failure_mid_run_keeps_results_and_names_fmu_call_time(plant_file, contr
 def test_unknown_controller_or_profile_refused_naming_the_known_ones():
     with pytest.raises(ValueError, match=r"controller 'lqr' is unknown \(known: pi, ff, aff\)"):
         Scenario(controller="lqr").start_values()
-    with pytest.raises(ValueError, match=r"profile 'step' is unknown \(known: rise-return, quintic, sine, rise-hold-return\)"):
+    with pytest.raises(ValueError,
+                       match=r"profile 'step' is unknown \(known: rise-return, quintic, sine, rise-hold-return\)"):
         Scenario(profile="step").start_values()
 
 

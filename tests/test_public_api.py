@@ -12,8 +12,8 @@ import pytest
 import ballscrew_cosim.cosim as api
 
 #: The names the README's API examples use; the API may hand out more, never fewer.
-REQUIRED = {"simulate_system", "run_system", "read_ssp", "SspSystem", "System", "Master", "Component", "Result",
-            "FmuFile", "CosimError", "FmuError", "Scenario", "run_loop", "RunReport", "preset", "PRESETS",
+REQUIRED = {"simulate_system", "run_system", "read_ssp", "SspSystem", "SystemSpec", "Master", "Component", "Result",
+            "FmuFile", "CosimError", "ConfigError", "FmuError", "FmiCallError", "Scenario", "run_loop", "RunReport", "preset", "PRESETS",
             "PlantParams", "ControllerParams"}
 
 

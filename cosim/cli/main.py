@@ -11,7 +11,7 @@ import sys
 
 from ..files.atomic import WriteError
 from ..fmi.fmu import FmuError
-from ..fmi.master import CosimError
+from ..fmi.errors import CosimError
 from . import bench, build, interop, paper, plant, run, simulate, ssp, sweep
 from .argtypes import UsageError
 

@@ -13,7 +13,9 @@ from typing import Any
 from ..files.atomic import after_written
 from ..files.values import parse_pairs
 from ..fmi.interrupt import interrupt_flag
-from ..fmi.system import System, start_value
+from ..fmi.errors import ConfigError
+from ..fmi.simulate import SystemSpec
+from ..fmi.values import value_from_text
 from .argtypes import UsageError, finite, natural, output_path, positive, refused
 from .common import add_controlled_options, check_outputs, controlled_options, write_summary
 
@@ -68,7 +70,7 @@ def command(args: argparse.Namespace) -> int:
 
     from ..files.table import write_table
     from ..fmi.fmu import open_files
-    from ..fmi.simulate import run_system
+    from ..fmi.simulate import run_spec
     from ..fmi.ssp_reader import read_ssp
     from ..files.plot import plot_table
 
@@ -82,24 +84,25 @@ def command(args: argparse.Namespace) -> int:
                   (".csv", ".parquet"))
     error_scales = controlled_options(args)
     with interrupt_flag() as interrupted, ExitStack() as stack:  # a second signal also ends the extraction
-        system, paths = System(), {}
+        ssp = None
         if args.system is not None:
             with refused():  # an unknown parameter set is a ValueError
                 ssp = stack.enter_context(read_ssp(args.system, args.parameter_set))
-            system, paths = ssp.system(), dict(ssp.fmus)
-        paths.update(fmu_paths)
-        files = open_files(paths, stack)
-        with refused("--connect "):
+        files = open_files({**(ssp.fmus if ssp else {}), **fmu_paths}, stack)
+        system = ssp.system() if ssp else SystemSpec(files)
+        try:
             system = system.extended(fmus=files, connections=[(src, dst) for src, dst in args.connect])
-        system = system.extended(start_values=start_values(args.set, files), start_time=args.start_time,
-                                 stop_time=args.stop_time)
+        except ConfigError as exc:
+            raise UsageError(f"--connect {exc}") from None
+        system = system.extended(
+            start_values=start_values(args.set, files), start_time=args.start_time, stop_time=args.stop_time,
+            input=args.input, interpolation=args.interpolation, step=args.step, algorithm=args.algorithm,
+            record=args.record, loop_iterations=args.loop_iterations, loop_tolerance=args.loop_tolerance,
+            integer_to_real=args.integer_to_real, stop=interrupted.is_set, tolerance=args.tolerance,
+            error_scales=error_scales or None, min_step=args.min_step, max_step=args.max_step,
+            refine=dict.fromkeys(args.refine) or None)
         with refused():  # run_system's ValueError is a refused argument (the input table's)
-            result = run_system(**system.arguments(
-                input=args.input, interpolation=args.interpolation, step=args.step, algorithm=args.algorithm,
-                record=args.record, loop_iterations=args.loop_iterations, loop_tolerance=args.loop_tolerance,
-                integer_to_real=args.integer_to_real, stop=interrupted.is_set, tolerance=args.tolerance,
-                error_scales=error_scales or None, min_step=args.min_step, max_step=args.max_step,
-                refine=dict.fromkeys(args.refine) or None))
+            result = run_spec(system)
         data = result.data
         t_end = f"t = {data['time'][-1]:.9g} s"
         stopped = (f"stopped by FMU {result.stopped_by} at {t_end}" if result.stopped_by
@@ -169,7 +172,7 @@ def start_values(items: list[str], files: dict) -> dict[str, object]:
 
     def value(name: str, text: str) -> object:
         instance, _, variable = name.partition(".")
-        return start_value(files[instance].variable(variable), text)  # FmuError naming the variables it has
+        return value_from_text(files[instance].variable(variable), text)  # FmuError naming the variables it has
 
     try:
         return parse_pairs(items, "--set", expected, value, key, "{name} is set twice")

@@ -53,9 +53,9 @@ from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2Ca
 from fmpy.logging import addLoggerProxy
 from fmpy.model_description import ModelDescription, ScalarVariable
 
+from .errors import FmuError, status_name
 from .interrupt import remove_folder, temporary_folder
 
-STATUS_NAMES = ("ok", "warning", "discard", "error", "fatal", "pending")
 MAX_ENTRIES = 10_000  # entries of an FMU archive
 MAX_UNCOMPRESSED = 2**30  # 1 GiB: the sum of the entries' uncompressed sizes
 #: Held around everything fmpy does to the process: reading a modelDescription (lxml's schema
@@ -70,10 +70,6 @@ MAX_MESSAGE = 1000
 MAX_COMPONENTS = 1000
 #: [B] The extractions of one system together (:func:`open_files`; one FMU: :data:`MAX_UNCOMPRESSED`).
 MAX_EXTRACTED = 4 * 2**30
-
-
-class FmuError(Exception):
-    """A problem with an FMU file or one of its variables, found before or while simulating."""
 
 
 class _KeepWorkingFolder:
@@ -338,7 +334,7 @@ def _dispatch(env: int | None, instance_name: bytes | None, status: int, categor
     target = _LOG_TARGETS.get(env or 0)
     if target is not None:
         target.log.append(LogRecord(_text(instance_name),
-                                    STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status),
+                                    status_name(status),
                                     _text(category), _text(message)))
 
 

@@ -1,8 +1,8 @@
 """How much memory recorded rows may take: the one rule the master, the scenario and the sweep share.
 
-The master preallocates the rows of a whole run: ``--stop-time 2e4`` reserved 20.7 GB at once and ran
-out after hours, and ``--stop-time 1e6`` ended in numpy's ``ArrayMemoryError``; so a run whose rows need
-more than :data:`MEMORY_SHARE` of the available memory is refused before it starts.
+A run whose rows need more than :data:`MEMORY_SHARE` of the available memory is refused before it
+starts (the fixed mode preallocates them) or when they would grow past it (the controlled mode), so a
+long run fails at once in one line instead of after hours in numpy's ``ArrayMemoryError``.
 """
 from __future__ import annotations
 
@@ -11,14 +11,15 @@ import resource
 
 #: Share of the machine's available memory that one process's recorded rows may take.
 MEMORY_SHARE = 0.5
+#: What a refusal suggests by default.
+REMEDY = "shorten the stop time or lengthen the step"
 
 
 def available_memory() -> int:
     """Available memory [B]: the smaller of the machine's (``MemAvailable`` of ``/proc/meminfo``, else
     the free physical pages) and what the process's address-space limit (``RLIMIT_AS``) leaves above
-    its address space now (``VmSize`` of ``/proc/self/status``). Without the limit, a child under 4 GiB
-    on a machine of 24 GB ran every step of a run whose rows needed 3.2 GB, then ended in numpy's
-    ``ArrayMemoryError`` (a 410 KB traceback) with nothing written."""
+    its address space now (``VmSize`` of ``/proc/self/status``): a process under ``ulimit -v`` has
+    less than the machine."""
     machine = _proc_kib("/proc/meminfo", "MemAvailable:")
     if machine is None:
         machine = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
@@ -40,14 +41,15 @@ def _proc_kib(path: str, key: str) -> int | None:
     return None
 
 
-def refusal(rows: int, bytes_per_row: int, what: str, available: int, processes: int = 1) -> str | None:
+def refusal(rows: int, bytes_per_row: int, what: str, available: int, processes: int = 1,
+            remedy: str = REMEDY) -> str | None:
     """``None`` if ``rows`` rows of ``bytes_per_row`` B in each of ``processes`` processes fit in
-    :data:`MEMORY_SHARE` of ``available`` B, else the one-line refusal (rows, GB needed, the limit)."""
+    :data:`MEMORY_SHARE` of ``available`` B, else the one-line refusal (rows, GB needed, the limit,
+    ``remedy``)."""
     need = rows * bytes_per_row * processes
     limit = MEMORY_SHARE * available
     if need <= limit:
         return None
     return (f"{what}: {rows} recorded rows need {need / 1e9:.3g} GB of memory"
             f"{f' ({processes} processes)' if processes > 1 else ''}, more than the limit of "
-            f"{limit / 1e9:.3g} GB ({100 * MEMORY_SHARE:g} % of the available memory): shorten the "
-            f"stop time or lengthen the step")
+            f"{limit / 1e9:.3g} GB ({100 * MEMORY_SHARE:g} % of the available memory): {remedy}")

@@ -55,7 +55,7 @@ from ..files.values import INTEGER
 from .fmu import FmuError, check_archive, label_copy, one_line
 from .interrupt import remove_folder, temporary_folder
 from .ssp_schema import validate_ssp
-from .system import System
+from .simulate import SystemSpec
 
 DEFAULT_SSD = "SystemStructure.ssd"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
@@ -333,15 +333,16 @@ class SspSystem:
                                       "(unit conversions are not supported)")
 
     # -- use ----------------------------------------------------------------------------------------
-    def system(self) -> System:
+    def system(self) -> SystemSpec:
         """The archive's system: its components, connections, start values and experiment times."""
-        return System(dict(self.fmus), tuple(self.connections), dict(self.start_values), self.start_time,
-                      self.stop_time)
+        return SystemSpec(dict(self.fmus), tuple(self.connections), dict(self.start_values),
+                          start_time=self.start_time, stop_time=self.stop_time)
 
-    def arguments(self, **overrides: Any) -> dict[str, Any]:
+    def arguments(self, **overrides: object) -> dict[str, object]:
         """The keyword arguments of :func:`.simulate.simulate_system` for this system, with
-        ``overrides`` (e.g. ``step=1e-4``) added; an override of ``None`` keeps the SSP's value."""
-        return self.system().arguments(**overrides)
+        ``overrides`` (e.g. ``step=1e-4``) added (:meth:`.simulate.SystemSpec.extended`); an override of
+        ``None`` keeps the SSP's value."""
+        return self.system().extended(**overrides).arguments()
 
     def close(self) -> None:
         """Remove the extracted FMUs (once; later calls do nothing); call after the run."""

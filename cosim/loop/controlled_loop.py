@@ -28,7 +28,7 @@ import numpy as np
 
 from ...model.system import CONNECTIONS, CONTROLLER, PLANT, RECORD
 from ..fmi.fmu import FmuFile
-from ..fmi.master import Result
+from ..fmi.result import Result
 from .scenario import Metrics, Scenario, table
 
 #: The controlled loop's refinement (:mod:`.controlled`): the step capped while the plant slips.

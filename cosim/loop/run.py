@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..fmi.fmu import FmuFile
-from ..fmi.master import Result
+from ..fmi.result import Result
 from .controlled_loop import rms_error_bound, run_controlled_loop, weighted_metrics
 from .scenario import Metrics, Scenario, metrics, run_scenario
 

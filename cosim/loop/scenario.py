@@ -22,7 +22,8 @@ from ..files.csv_text import WRITE_BYTES
 from ..files.table import read_table, write_table
 from ..fmi.fmu import FmuFile
 from ..fmi.grid import Grid
-from ..fmi.master import Algorithm, Component, Master, Result
+from ..fmi.master import Algorithm, Component, Master
+from ..fmi.result import Result
 from ..fmi.memory import available_memory, refusal
 
 #: The start values a :class:`Scenario` sets from its own fields (variable -> field): an override of one

@@ -43,7 +43,7 @@ from ..files import csv_text
 from ..files.table import MAX_BYTES, MAX_ROWS, read_table, write_table
 from ..files.values import shown, split_pair
 from ..fmi.fmu import FmuFile
-from ..fmi.master import CosimError
+from ..fmi.errors import CosimError
 from ..fmi.memory import MEMORY_SHARE, available_memory
 from ..loop.scenario import Scenario, closed_loop, metrics, table, total_steps
 
