@@ -204,11 +204,9 @@ def test_system_rules_with_an_ssp(plant_file, controller_file):
     assert system.fmus == {"plant": plant_file, "controller": "c.fmu", "extra": "e.fmu"}
     assert list(system.fmus) == ["plant", "controller", "extra"]  # replaced in place, the new one after
     assert (system.start_time, system.stop_time) == (0.0, 1.0)
-    arguments = system.extended(step=1e-3, record=None).arguments()
-    assert {k: arguments[k] for k in ("fmus", "connections", "start_values", "start_time", "stop_time", "step",
-                                      "record")} == {
-        "fmus": system.fmus, "connections": system.connections, "start_values": system.start_values,
-        "start_time": 0.0, "stop_time": 1.0, "step": 1e-3, "record": None}
+    assert system.extended(step=1e-3, record=None).arguments() == {
+        "fmus": system.fmus, "connections": list(system.connections), "start_values": system.start_values,
+        "start_time": 0.0, "stop_time": 1.0, "step": 1e-3}
     assert ssp.extended() == ssp
     with pytest.raises(ConfigError, match="^plant.theta controller.theta: controller.theta is connected twice$"):
         ssp.extended(connections=[("plant.x", "controller.theta"), ("plant.theta", "controller.theta")])

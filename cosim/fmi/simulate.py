@@ -222,8 +222,12 @@ class SystemSpec:
                        **{name: value for name, value in changes.items() if value is not None})
 
     def arguments(self) -> dict[str, object]:
-        """The keyword arguments of :func:`simulate_system` and :func:`run_system` for this system."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        """The keyword arguments of :func:`simulate_system` and :func:`run_system` for this system: the
+        fields that differ from their defaults (``connections`` as a list)."""
+        args = {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) != f.default}
+        if "connections" in args:
+            args["connections"] = list(self.connections)
+        return args
 
 
 def _connection(pair: object) -> tuple[str, str]:
@@ -283,18 +287,50 @@ def _takes_spec(spec: Callable[P, SystemSpec]) -> Callable[[Callable[[SystemSpec
 
 @_takes_spec(SystemSpec)
 def run_system(spec: SystemSpec) -> Result:
-    """:func:`run_spec` of the arguments (:class:`SystemSpec`): the result, a failed step reported in
-    ``Result.failure`` instead of raised."""
+    """Co-simulate the system of the arguments and return the whole result, a failed step reported in
+    ``Result.failure`` instead of raised (:func:`run_spec`).
+
+    Parameters
+    ----------
+    fmus, connections, start_values, input, interpolation, start_time, stop_time, step, algorithm, record,
+    loop_iterations, loop_tolerance, integer_to_real, stop, tolerance, error_scales, min_step, max_step, refine
+        The fields of :class:`SystemSpec` (its docstring says what each means), checked once there:
+        a wrong type or value is a :class:`~.errors.ConfigError` naming the argument.
+
+    Returns
+    -------
+    Result
+        The rows (``data``), the steps taken, the ``failure`` that ended the run or ``None``, the FMU that
+        asked to stop (``stopped_by``) or ``None``, the logs; with ``tolerance`` the controlled mode's
+        ``summary``.
+    """
     return run_spec(spec)
 
 
 @_takes_spec(SystemSpec)
 def simulate_system(spec: SystemSpec) -> np.ndarray:
-    """Co-simulate the system of the arguments (:class:`SystemSpec`): the structured array of ``time``
-    and the recorded variables (Real ``f8``, Integer and Enumeration ``i4``, Boolean ``?``, String
-    ``O``). An FMU that asks to stop ends the rows at its last successful time. A failed FMI call
-    during the steps or an unconverged loop raises :class:`~.errors.CosimError` (an
-    :class:`~.errors.FmiCallError` for a call) with the failure's message."""
+    """Co-simulate the system of the arguments and return its rows. An FMU that asks to stop ends the
+    rows at its last successful time.
+
+    Parameters
+    ----------
+    fmus, connections, start_values, input, interpolation, start_time, stop_time, step, algorithm, record,
+    loop_iterations, loop_tolerance, integer_to_real, stop, tolerance, error_scales, min_step, max_step, refine
+        The fields of :class:`SystemSpec` (its docstring says what each means), checked once there:
+        a wrong type or value is a :class:`~.errors.ConfigError` naming the argument.
+
+    Returns
+    -------
+    numpy.ndarray
+        The structured array of ``time`` and the recorded variables (Real ``f8``, Integer and
+        Enumeration ``i4``, Boolean ``?``, String ``O``).
+
+    Raises
+    ------
+    CosimError
+        A failed FMI call during the steps (an :class:`~.errors.FmiCallError`) or an unconverged loop,
+        with the failure's message.
+    """
     result = run_spec(spec)
     failure = result.failure
     if failure is not None:
