@@ -78,7 +78,7 @@ def adaptation_gains(params, amplitude, rate):
     e_ref = 0.01 * theta_a
     scales = (w0, w1, w2, w0 * float(params["theta0"]))
     phis = (theta_a, theta_a, theta_a, 1.0)
-    return tuple(float(rate) * w / (phi * e_ref) for w, phi in zip(scales, phis))
+    return tuple(float(rate) * w / (phi * e_ref) for w, phi in zip(scales, phis, strict=True))
 
 
 def friction_mode(p, omega, u, K, theta0):
@@ -111,7 +111,7 @@ class RiseAndReturnReference:
         self.accels = [a, 0.0, -a, 0.0, a]
         self.starts, self.initial = [], []
         t, x, v = 0.0, 0.0, 0.0
-        for d, acc in zip(durations, self.accels):
+        for d, acc in zip(durations, self.accels, strict=True):
             self.starts.append(t)
             self.initial.append((x, v))
             x, v, t = x + v * d + 0.5 * acc * d * d, v + acc * d, t + d

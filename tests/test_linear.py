@@ -23,6 +23,7 @@ velocity must vanish at each returned zero to ``1e-9*max|v|``, and every sign ch
 """
 import math
 import random
+from itertools import pairwise
 
 import mpmath as mp
 import pytest
@@ -56,7 +57,7 @@ def _exact_response(J, c, k, t):
             E = mp.expm(mp.matrix([[0, 1, 0], [-km / Jm, -cm / Jm, 1 / Jm], [0, 0, 0]]) * tm)
             levels.append([E[0, 0], E[0, 1], E[1, 0], E[1, 1], E[0, 2], E[1, 2]])
     low, high = levels
-    for name, a, b in zip(Response._fields, low, high):
+    for name, a, b in zip(Response._fields, low, high, strict=True):
         if abs(b) >= UNDERFLOW_REF:
             assert abs(a - b) <= REFERENCE_AGREEMENT * abs(b), f"mpmath reference of {name} not converged"
     return high
@@ -103,7 +104,7 @@ def _check_response(J, c, k, t):
     ref = _exact_response(J, c, k, t)
     rel = REL_TOL * (1.0 + mode.q * t)
     failures = []
-    for name, g, r in zip(Response._fields, got, ref):
+    for name, g, r in zip(Response._fields, got, ref, strict=True):
         if abs(r) < UNDERFLOW_REF:
             if not abs(g) < UNDERFLOW_GOT:
                 failures.append(f"{name}: got {g!r}, exact {mp.nstr(r, 5)} (should underflow)")
@@ -169,7 +170,7 @@ def _sign_changes(mode, x0, v0, f, t_end):
         if resolved:
             points.append((t, v))
     brackets = []
-    for (ta, va), (tb, vb) in zip(points, points[1:]):
+    for (ta, va), (tb, vb) in pairwise(points):
         if (va > 0.0) == (vb > 0.0):
             continue
         while tb - ta > BISECTION_WIDTH * t_end:

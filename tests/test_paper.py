@@ -25,9 +25,9 @@ import math
 import numpy as np
 import pytest
 
+from ballscrew_cosim.cosim.loop.scenario import COLUMNS
 from ballscrew_cosim.cosim.studies import paper
 from ballscrew_cosim.cosim.studies.paper import runs as paper_runs
-from ballscrew_cosim.cosim.loop.scenario import COLUMNS
 from ballscrew_cosim.model.params import preset
 from ballscrew_cosim.model.trajectories import make_profile
 

@@ -20,7 +20,8 @@ def test_spread_is_twice_the_change_at_half_the_step():
     assert U.spread(1.0, 0.9) == pytest.approx(0.2)
     assert U.spread(0.9, 1.0) == pytest.approx(0.2)
     assert U.spread(2.0, 2.0) == 0.0 and U.spread(math.inf, math.inf) == 0.0 and U.spread(None, None) == 0.0
-    assert U.spread(1.0, None) == math.inf and U.spread(1.0, math.inf) == math.inf and U.spread(math.nan, 1.0) == math.inf
+    assert U.spread(1.0, None) == math.inf and U.spread(1.0, math.inf) == math.inf
+    assert U.spread(math.nan, 1.0) == math.inf
     assert U.spread(1.0, 0.0, ratio=0.1) == pytest.approx(1 / 0.9)  # a tenth of the tolerance
 
 

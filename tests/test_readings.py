@@ -10,12 +10,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim.loop.reference_loop import Diverged, run_direct
 from ballscrew_cosim.cosim.fmi.fmu import FmuFile
-from ballscrew_cosim.cosim.studies.paper import readings, readings_criteria as rc
+from ballscrew_cosim.cosim.loop.reference_loop import Diverged, run_direct
+from ballscrew_cosim.cosim.loop.scenario import run_scenario
+from ballscrew_cosim.cosim.studies.paper import readings
+from ballscrew_cosim.cosim.studies.paper import readings_criteria as rc
 from ballscrew_cosim.cosim.studies.paper.readings import SCREEN_STEP, Job, Reading, run_job, screen
 from ballscrew_cosim.cosim.studies.paper.readings_report import never_together, parse_csv, render_csv
-from ballscrew_cosim.cosim.loop.scenario import run_scenario
 from ballscrew_cosim.model.control import Controller, ControllerMode, ControllerParams, Reference
 from ballscrew_cosim.model.trajectories import HOLD, PROFILE_INDEX, RiseHoldReturn, make_profile
 
@@ -202,7 +203,7 @@ def test_screening_reproduces_its_own_table():
     screened = screen(SMALL, h)
     rows = parse_csv(render_csv(screened))
     assert [int(r["met"]) for r in rows] == sorted((s.met for s in screened), reverse=True)
-    for row, s in zip(rows, screened):
+    for row, s in zip(rows, screened, strict=True):
         runs = {key: run_job(Job(s.reading, key, s.kc_pi if key.startswith("pi_") else rc.RUNS[key][2], h))
                 for key in rc.RUNS}
         verdicts = rc.judge(runs, s.kc_pi)

@@ -10,8 +10,8 @@ simulated; that prefix still contains 4 (E) and 6 (F) stick/slip switches.
 import numpy as np
 import pytest
 
-from tests.reference_hybrid import breakaway_torque, simulate
 from tests.data import plant_cases
+from tests.reference_hybrid import breakaway_torque, simulate
 
 PARAM_NAMES = ("J", "B", "Br", "Kr", "theta0", "A", "lead")
 PREFIX_SECONDS = 1.5
@@ -24,7 +24,7 @@ def cases():
 
 @pytest.mark.parametrize("name", ["E_table1_triangle", "F_dualmode_sine"])
 def test_matches_shared_reference(cases, name):
-    params = dict(zip(PARAM_NAMES, cases[f"{name}__params"]))
+    params = dict(zip(PARAM_NAMES, cases[f"{name}__params"], strict=True))
     h = float(cases[f"{name}__step"])
     n = int(round(PREFIX_SECONDS / h))
     res = simulate(params, cases[f"{name}__torque"][:n], h)

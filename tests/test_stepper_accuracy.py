@@ -36,8 +36,8 @@ import pytest
 
 from ballscrew_cosim.model.params import PRESETS, PlantParams
 from ballscrew_cosim.model.plant import Mode, Plant, PlantState
-from tests.reference_hybrid import simulate
 from tests.data import plant_cases
+from tests.reference_hybrid import simulate
 
 # Tolerances: a stated margin of about 20x above the worst case measured over the 18 reference cases
 # of the earlier version of this file, which also ran the stick profile (theta 5.0e-11 of max |theta|
@@ -113,7 +113,8 @@ def test_matches_radau_reference(preset, profile, h):
     omega_err = np.max(np.abs(got["omega"] - ref["omega"]))
     assert omega_err <= OMEGA_TOL * omega_scale, f"omega error {omega_err:.3e} rad/s, scale {omega_scale:.3e} rad/s"
     friction_err = np.max(np.abs(got["friction_torque"] - ref["friction_torque"]))
-    assert friction_err <= FRICTION_TOL * np.max(np.abs(ref["friction_torque"])), f"friction error {friction_err:.3e} N.m"
+    assert friction_err <= FRICTION_TOL * np.max(np.abs(ref["friction_torque"])), (
+        f"friction error {friction_err:.3e} N.m")
     assert np.array_equal(got["sticking"], ref["sticking"]), (
         f"stick/slip flags differ at {np.flatnonzero(got['sticking'] != ref['sticking'])[:10]}")
     assert int(np.sum(np.abs(np.diff(got["sticking"])))) == switches, "switch counts differ"

@@ -16,6 +16,7 @@ omega to ``THETA_TOL * max(max |omega_ref|, theta0/h)``, the stick/slip flags an
 counts equal.
 """
 import math
+from itertools import pairwise
 
 import numpy as np
 import pytest
@@ -80,7 +81,7 @@ def test_stick_on_boundary_matches_reference(case, side, outward_velocity, multi
     assert np.all(np.abs(theta - ref["theta"]) <= THETA_TOL * theta_scale + 2.0 * abs(omega0) * t), where
     assert np.all(np.abs(omega - ref["omega"]) <= THETA_TOL * omega_scale + 2.0 * abs(omega0)), where
     assert np.array_equal(sticking, ref["sticking"]), f"flags {sticking} vs {ref['sticking']}"
-    switches = sum(1 for a, b in zip(states, states[1:]) if (a.mode == Mode.STICK) != (b.mode == Mode.STICK))
+    switches = sum(1 for a, b in pairwise(states) if (a.mode == Mode.STICK) != (b.mode == Mode.STICK))
     switches += int(state.mode != states[0].mode)
     assert switches == ref["switches"][-1], f"{switches} switches vs the reference's {ref['switches'][-1]}"
 

@@ -6,7 +6,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ...model.params import PlantParams
-
 from ..fmi.fmu import FmuFile
 from ..fmi.grid import Grid
 

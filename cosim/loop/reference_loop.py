@@ -10,7 +10,6 @@ import numpy as np
 from ...model.control import Reference
 from ...model.plant import Mode, Plant, PlantState
 from ...model.trajectories import make_profile
-
 from ..fmi.grid import Grid
 from ..fmi.master import Algorithm
 from .scenario import Scenario

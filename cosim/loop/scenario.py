@@ -17,7 +17,6 @@ import numpy as np
 
 from ...model.params import PARAMETER_NAMES, PlantParams
 from ...model.system import COLUMNS, COMPONENTS, CONNECTIONS, CONTROLLER, PLANT, RECORD, SIGNALS, LoopSetup
-
 from ..files.csv_text import WRITE_BYTES
 from ..files.table import read_table, write_table
 from ..fmi.fmu import FmuFile

@@ -1,7 +1,7 @@
 """``ballscrew bench``, section "accuracy against cost" (issue 13): fixed and accuracy-controlled
 stepping of the PI+AFF 400 nm dual-mode loop over :data:`STOP` s (three slips), each point its wall
-time (the least of :data:`REPEATS` runs), its steps and the time-weighted RMS deviation of ``plant.x`` from a fine reference divided by
-the amplitude; a log-log plot of both lines.
+time (the least of :data:`REPEATS` runs), its steps and the time-weighted RMS deviation of ``plant.x`` from a fine
+reference divided by the amplitude; a log-log plot of both lines.
 
 The reference is a converged run of the project itself: the controlled mode (extrapolated torque,
 slip refinement) at tolerance 1e-4 with ``initial = max_step =`` :data:`REFERENCE_STEP` (rows every
@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files.plot import plt, save_png
 from ..fmi.controlled import Control, run_controlled
 from ..fmi.fmu import FmuFile
 from ..loop.controlled_loop import REFINE
-from ..files.plot import plt, save_png
 from ..loop.scenario import Scenario, closed_loop
 
 STOP = 1.0  # [s]: slips at about 0.255, 0.439 and 0.574 s

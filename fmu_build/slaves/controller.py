@@ -6,17 +6,24 @@ current communication point and the current inputs (direct feedthrough, declared
 from __future__ import annotations
 
 import copy
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 from pythonfmu import Boolean, Integer, Real
 from pythonfmu.default_experiment import DefaultExperiment
 
-from .slave import ModelSlave
-from .variables import Var, finite, nonnegative, one_of, positive
-from ...model.control import (Controller, ControllerParams, ControllerState, FFCoefficients,
-                            Reference, model_coefficients)
+from ...model.control import (
+    Controller,
+    ControllerParams,
+    ControllerState,
+    FFCoefficients,
+    Reference,
+    model_coefficients,
+)
 from ...model.params import PlantParams, check_value
 from ...model.trajectories import PROFILES, make_profile
+from .slave import ModelSlave
+from .variables import Var, finite, nonnegative, one_of, positive
 
 _TABLE1 = PlantParams()
 _DEFAULTS = ControllerParams()  # the gains of Eq. 6-10 and the mode
@@ -80,7 +87,7 @@ VARIABLES = (
           check=finite(f"w{i}_start")) for i, unit in enumerate(_W_UNITS)),
     *(Var(f"{n}_model", Real, "parameter", "fixed", getattr(_TABLE1, n), f"Design model {n} (Eq. 14)", unit,
           check=_model_check(n))
-      for n, unit in zip(_MODEL_NAMES, ("kg.m2", "N.m.s/rad", "N.m.s/rad", "N.m/rad", "1"))),
+      for n, unit in zip(_MODEL_NAMES, ("kg.m2", "N.m.s/rad", "N.m.s/rad", "N.m/rad", "1"), strict=True)),
     Var("lead", Real, "parameter", "fixed", _TABLE1.lead, "Ball-screw lead: x = lead*theta (> 0)", "m/rad",
         check=lambda value: check_value("lead", value)),
     Var("external_reference", Boolean, "parameter", "fixed", False,

@@ -22,11 +22,11 @@ class PassthroughSlave(Fmi2Slave):
         self.y = self.u
         return True
 
-    def to_xml(self, model_options: dict[str, str] = dict()) -> Element:
+    def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
         """pythonfmu's modelDescription with ``dependencies=""`` on the output: ``y`` changes only in
         ``do_step``, not when ``u`` is set. pythonfmu writes no ``dependencies``, which FMI 2.0 reads as
         "depends on every input": two passthroughs wired in a ring counted as an algebraic loop."""
-        root = super().to_xml(model_options)
+        root = super().to_xml({} if model_options is None else model_options)
         for unknown in root.find("ModelStructure").iter("Unknown"):
             unknown.set("dependencies", "")
         return root

@@ -4,10 +4,10 @@ from __future__ import annotations
 from pythonfmu import Boolean, Real
 from pythonfmu.default_experiment import DefaultExperiment
 
-from .slave import ModelSlave
-from .variables import Var, finite
 from ...model.params import PARAMETER_NAMES, PlantParams, check_value
 from ...model.plant import Mode, Plant, PlantState
+from .slave import ModelSlave
+from .variables import Var, finite
 
 _DEFAULTS = PlantParams()  # Table 1 as printed
 

@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import math
 import operator
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 from xml.etree.ElementTree import Element
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -232,14 +233,14 @@ class ModelSlave(Fmi2Slave):
         non-finite inputs up to date (``x - x == 0`` exactly for finite ``x``), which ``do_step`` checks.
         Any other list: each variable's checked setter."""
         variables = self._variables(vrs, kind)
-        for vr, var in zip(vrs, variables):
+        for vr, var in zip(vrs, variables, strict=True):
             if var.causality == Fmi2Causality.output:
                 raise ValueError(f"value reference {vr} ({var.name}) cannot be set: its causality is output")
         names = [v.name for v in variables]
         attributes, nonfinite = self.__dict__, self._nonfinite
         if kind is not Real or not all(v.causality == Fmi2Causality.input for v in variables):
             def put(values) -> None:
-                for var, value in zip(variables, values):
+                for var, value in zip(variables, values, strict=True):
                     var.setter(value)
         elif len(names) == 1:
             name = names[0]
@@ -252,7 +253,7 @@ class ModelSlave(Fmi2Slave):
                     nonfinite.add(name)
         else:
             def put(values) -> None:
-                for name, value in zip(names, values):
+                for name, value in zip(names, values, strict=True):
                     value = attributes[name] = float(value)
                     if value - value == 0.0:
                         nonfinite.discard(name)
@@ -299,8 +300,9 @@ class ModelSlave(Fmi2Slave):
         raise ValueError(f"value references {list(vrs)}: {self.modelName} has no String variables")
 
     # -- modelDescription ------------------------------------------------------------------------
-    def to_xml(self, model_options: dict[str, str] = dict()) -> Element:
-        return model_description.complete(super().to_xml(model_options), self.VARIABLES)
+    def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
+        root = super().to_xml({} if model_options is None else model_options)
+        return model_description.complete(root, self.VARIABLES)
 
     # -- life cycle --------------------------------------------------------------------------------
     @entry

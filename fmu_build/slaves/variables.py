@@ -5,8 +5,9 @@ error: the variable, the value and the limit).
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping
+from typing import Any
 
 from pythonfmu import Boolean, Integer, Real
 
@@ -42,7 +43,8 @@ class Var:
             object.__setattr__(self, "saved", self.causality != "output")
 
 
-_ACCEPTED = {Real: ((int, float), float), Integer: (int, int), Boolean: (bool, bool)}  # FMI type: (Python types, conversion)
+# FMI type: (Python types, conversion)
+_ACCEPTED = {Real: ((int, float), float), Integer: (int, int), Boolean: (bool, bool)}
 
 
 def convert(var: Var, value: Any) -> Any:

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -19,7 +19,17 @@ from ...fmi.fmu import FmuFile
 from ...loop.scenario import Scenario
 from . import InteropError, c_host, fmpy_simulators, libcosim
 from .files_under_test import Artifacts
-from .reference import PLANT_STEP, STEP, STEP_NS, closed_loop_deviation, first_divergence, master_run, plant_reference, relative_deviation, sine_torques
+from .reference import (
+    PLANT_STEP,
+    STEP,
+    STEP_NS,
+    closed_loop_deviation,
+    first_divergence,
+    master_run,
+    plant_reference,
+    relative_deviation,
+    sine_torques,
+)
 
 CLOSED_LOOP_TOLERANCE = 1e-9  # of the amplitude (max |reference|) of x and of torque
 PLANT_TOLERANCE = 1e-12  # relative, plant alone
@@ -66,7 +76,7 @@ class Context:
     plant_torques: np.ndarray
 
     @classmethod
-    def prepare(cls, artifacts: Artifacts, stop_time: float) -> "Context":
+    def prepare(cls, artifacts: Artifacts, stop_time: float) -> Context:
         """Run the master references in this process."""
         scenarios = {"dual-mode": Scenario(algorithm="jacobi", stop_time=stop_time),
                      "table1": Scenario(preset="table1", algorithm="jacobi", stop_time=stop_time),

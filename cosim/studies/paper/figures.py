@@ -35,7 +35,7 @@ def draw_figures(p: PresetResult, out: Path) -> list[Path]:
         ax.plot(ref["time"], ref["x_ref"] * NM, "k--", lw=1.4, label="desired path")
         styles = (dict(color="C0", lw=1.3), dict(color="C1", lw=2.8, alpha=0.6), dict(color="C2", lw=1.3),
                   dict(color="0.45", lw=1.0, ls=":"))
-        for key, style in zip(keys, styles):
+        for key, style in zip(keys, styles, strict=False):
             run = r[key]
             ax.plot(run.rows["time"], _clip(run.rows["x"], amp_nm * 1e-9) * NM, **style,
                     label=run.label + (" [diverged]" if run.metrics.diverged else ""))
@@ -56,7 +56,7 @@ def draw_figures(p: PresetResult, out: Path) -> list[Path]:
                      f"(maximum displacement {amp_nm} nm), preset {name}", fontsize=10)
         save(fig, f"fig{fig_no}")
     fig, axes = plt.subplots(2, 1, figsize=(8, 6.5))
-    for ax, amp_nm in zip(axes, (25, 400)):
+    for ax, amp_nm in zip(axes, (25, 400), strict=True):
         _error_panel(ax, r[f"aff_{amp_nm}"], r[f"aff_Br70_{amp_nm}"], "Br", amp_nm)
         ax.set_title(f"PI+AFF tracking error, poor Br model (maximum displacement {amp_nm} nm), preset {name}",
                      fontsize=10)
@@ -65,7 +65,7 @@ def draw_figures(p: PresetResult, out: Path) -> list[Path]:
     # Consistency (claims 1 and 3): responses normalized by the amplitude.
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
     for ax, (title, k25, k400) in zip(axes, (("PI, Kc = 125 (same gains)", "pi_25", "pi125_400"),
-                                             ("PI+AFF, Kc = 125", "aff_25", "aff_400"))):
+                                             ("PI+AFF, Kc = 125", "aff_25", "aff_400")), strict=True):
         ref = r[k25].rows
         ax.plot(ref["time"], ref["x_ref"] / np.max(ref["x_ref"]), "k--", lw=1.2, label="desired path")
         for key, color, amp_nm in ((k25, "C0", 25), (k400, "C3", 400)):
@@ -82,7 +82,7 @@ def draw_figures(p: PresetResult, out: Path) -> list[Path]:
 
     # Rate sweep.
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    for amp, color, y_div, marker in zip(AMPLITUDES, ("C0", "C3"), (1e3, 3e3), ("x", "+")):
+    for amp, color, y_div, marker in zip(AMPLITUDES, ("C0", "C3"), (1e3, 3e3), ("x", "+"), strict=True):
         pts = [s for s in p.sweep if s.amplitude == amp]
         ok = [s for s in pts if not s.metrics.diverged]
         bad = [s for s in pts if s.metrics.diverged]

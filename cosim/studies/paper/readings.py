@@ -23,13 +23,12 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import Callable, Sequence
 
 from ....model.control import Controller, ControllerParams, FFCoefficients, model_coefficients
 from ....model.params import PlantParams, preset
 from ....model.trajectories import make_profile
-
 from ...loop.reference_loop import Diverged, run_direct
 from ...loop.scenario import Scenario, run_scenario
 from . import readings_criteria as rc
@@ -70,7 +69,7 @@ class Reading:
                 f"{self.time_scale:g}s FF={self.ff}")
 
     @property
-    def pi_key(self) -> "Reading":
+    def pi_key(self) -> Reading:
         """The part of the reading the PI runs depend on (not the Eq. 14 coefficients)."""
         return replace(self, ff="micro")
 
@@ -80,7 +79,7 @@ class Reading:
     def stop_time(self) -> float:
         return make_profile(self.profile, 25e-9, self.time_scale).duration + SETTLE
 
-    def scenario(self, controller: str, amplitude: float, kc: float, poor: str | None, step: float) -> "ReadingScenario":
+    def scenario(self, controller: str, amplitude: float, kc: float, poor: str | None, step: float) -> ReadingScenario:
         return ReadingScenario(preset=BASE_PRESET, controller=controller, amplitude=amplitude, profile=self.profile,
                                time_scale=self.time_scale, plant_scale={poor: rc.POOR_FACTOR} if poor else {},
                                adaptation_rate=AFF_RATE, stop_time=self.stop_time(), step=step, reading=self, Kc=kc)
@@ -196,13 +195,13 @@ def search_gains(keys: Sequence[Reading], step: float, mapper: Mapper) -> dict[R
     then the bisections, one batch per round."""
     search = {k: {} for k in keys}
     jobs = [Job(k, "pi_25", kc, step) for k in keys for kc in rc.KC_GRID]
-    for job, res in zip(jobs, mapper(jobs)):
+    for job, res in zip(jobs, mapper(jobs), strict=True):
         search[job.reading][job.kc] = res
     bracket = {k: rc.choose_pi_gain(search[k]) for k in keys}
     for _ in range(rc.KC_BISECTIONS):
         todo = [(k, rc.bisect_gain(*bracket[k])) for k in keys if bracket[k][1] is not None]
         jobs = [Job(k, "pi_25", kc, step) for k, kc in todo]
-        for job, res in zip(jobs, mapper(jobs)):
+        for job, res in zip(jobs, mapper(jobs), strict=True):
             search[job.reading][job.kc] = res
             ok = not (res.diverged or res.overshoot > rc.NO_OVERSHOOT)
             good, bad = bracket[job.reading]
@@ -217,7 +216,7 @@ def screen(readings: Sequence[Reading], step: float = SCREEN_STEP, mapper: Mappe
     gains = search_gains(pi_keys, step, mapper)
     jobs = [Job(k, "pi_400", gains[k][0], step) for k in pi_keys]
     jobs += [Job(r, key, rc.RUNS[key][2], step) for r in readings for key in rc.RUNS if not key.startswith("pi_")]
-    results = dict(zip(((j.reading, j.key) for j in jobs), mapper(jobs)))
+    results = dict(zip(((j.reading, j.key) for j in jobs), mapper(jobs), strict=True))
     out = []
     for r in readings:
         kc, search = gains[r.pi_key]

@@ -15,7 +15,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .criteria import AMPLITUDES, DIVERGENCE_FACTOR, EQUAL_FLOOR, POOR, POOR_FACTOR, first_time, log_ratio, not_degraded, same
+from .criteria import (
+    AMPLITUDES,
+    DIVERGENCE_FACTOR,
+    EQUAL_FLOOR,
+    POOR,
+    POOR_FACTOR,
+    first_time,
+    log_ratio,
+    not_degraded,
+    same,
+)
 
 KC_FF_25, KC_FF_400 = 125.0, 1800.0  # [N.m/rad] PI+FF gains of the paper (S3, S7)
 KC_AFF = 125.0  # [N.m/rad] PI+AFF gain at both amplitudes (S5, S6)

@@ -6,8 +6,30 @@ import math
 
 from ....model.control import FFCoefficients, model_coefficients
 from ....model.params import preset as get_preset
-
-from .criteria import AMPLITUDES, CLAIM_TEXT, CRITERIA, CSV_SPACING, DIVERGENCE_FACTOR, EQUAL_FLOOR, KC_PAPER, NM, OVERSHOOT_MIN, POOR, POOR_FACTOR, RATE_RULE, RATES, RATIO_CONSISTENT, RATIO_DIFFERENT, RETUNE_KC, STOP_TIME, TAU_PAPER, TIME_SCALE, Claim, PaperResult, PresetResult
+from .criteria import (
+    AMPLITUDES,
+    CLAIM_TEXT,
+    CRITERIA,
+    CSV_SPACING,
+    DIVERGENCE_FACTOR,
+    EQUAL_FLOOR,
+    KC_PAPER,
+    NM,
+    OVERSHOOT_MIN,
+    POOR,
+    POOR_FACTOR,
+    RATE_RULE,
+    RATES,
+    RATIO_CONSISTENT,
+    RATIO_DIFFERENT,
+    RETUNE_KC,
+    STOP_TIME,
+    TAU_PAPER,
+    TIME_SCALE,
+    Claim,
+    PaperResult,
+    PresetResult,
+)
 
 
 def _f(v: float | None, digits: int = 3) -> str:
@@ -98,10 +120,12 @@ def render_report(paper: PaperResult) -> str:
         "real, but G(s) = s/(a s^3 + b s^2 + (c + Kc) s + 1/tau) has relative degree 2, so it is not SPR "
         "(its phase goes to -180 deg); the argument does not hold, and the adaptive loop is stable only for "
         "small enough gains. The sweep below measures where it goes unstable.\n")
+    bounds = ", ".join(f"{2 * get_preset(p.preset).B / paper.step:.4g} N.m/rad for `{p.preset}`"
+                       for p in paper.presets)
     add(f"Sampling: over a communication step the torque is held (zero-order hold). While the plant slips "
-        f"(damping B only) the sampled proportional loop is stable only for about Kc < 2B/h "
-        f"({', '.join(f'{2 * get_preset(p.preset).B / paper.step:.4g} N.m/rad for `{p.preset}`' for p in paper.presets)} "
-        f"at h = {paper.step:g} s; poles of the ZOH-discretized J s^2 + B s + Kc: their product is about exp(-B h/J) + Kc h^2/(2J)); "
+        f"(damping B only) the sampled proportional loop is stable only for about Kc < 2B/h ({bounds} "
+        f"at h = {paper.step:g} s; poles of the ZOH-discretized J s^2 + B s + Kc: their product is about "
+        f"exp(-B h/J) + Kc h^2/(2J)); "
         f"stick phases are damped by Br. High gains (the paper's Kc = 1800 and the re-tuning grid) therefore "
         f"need a small step in a slip-dominated preset.\n")
     for p in paper.presets:
@@ -133,7 +157,8 @@ def claim_numbers(c: Claim) -> str:
         for a in (25, 400):
             parts.append(f"{a} nm: lag FF {_lag(n[f'lag_ff_{a}'])} vs PI {_lag(n[f'lag_pi_{a}'])} "
                          f"({'ok' if n[f'faster_{a}'] else 'not much faster'}), overshoot "
-                         f"{_pct(n[f'overshoot_ff_{a}'])} ({'ok' if n[f'overshoots_{a}'] else f'needs > {100 * OVERSHOOT_MIN:g} %'})")
+                         f"{_pct(n[f'overshoot_ff_{a}'])} "
+                         f"({'ok' if n[f'overshoots_{a}'] else f'needs > {100 * OVERSHOOT_MIN:g} %'})")
         return "; ".join(parts)
     if c.number == 3:
         return (f"nRMS {_pct(n['nrms_aff_25'])} (25 nm) vs {_pct(n['nrms_aff_400'])} (400 nm), R3 = {_f(n['R3'])} "
@@ -141,7 +166,8 @@ def claim_numbers(c: Claim) -> str:
                 f"abs ln R3 = {_f(n['abs_ln_R3'])} vs PI abs ln R1 = {_f(n['abs_ln_R1'])}")
     parts = []
     for a in (25, 400):
-        items = ", ".join(f"{p} {_pct(n[f'nrms_{p}70_{a}'])} ({'+' if n[f'nrms_{p}70_{a}'] >= n[f'nrms_nominal_{a}'] else '-'}"
+        items = ", ".join(f"{p} {_pct(n[f'nrms_{p}70_{a}'])} "
+                          f"({'+' if n[f'nrms_{p}70_{a}'] >= n[f'nrms_nominal_{a}'] else '-'}"
                           f"{_f(100 * n[f'rel_change_{p}_{a}'])} %{'' if n[f'ok_{p}_{a}'] else ' FAIL'})"
                           for p in POOR)
         parts.append(f"{a} nm: nominal {_pct(n[f'nrms_nominal_{a}'])}; {items}")
@@ -173,7 +199,7 @@ def _why(c: Claim, p: PresetResult) -> str:
         if not c.holds:
             s.append("By the RMS criterion fixed in advance the claim is not reproduced.")
     elif c.number == 2:
-        for a, key in ((25, "ff_25"), (400, "ff_400")):
+        for a, _key in ((25, "ff_25"), (400, "ff_400")):
             if not n[f"overshoots_{a}"]:
                 why = ""
                 if a == 25 and in_stick_25:
@@ -269,9 +295,9 @@ def _preset_section(p: PresetResult, paper: PaperResult) -> list[str]:
     add("| --- |" + " --- |" * len(p.retune))
     keys = [f"retune_kc{kc:g}_400" for kc, _ in p.retune]
     add("| nRMS | " + " | ".join("diverged" if m.diverged else _pm(_pct(m.nrms), _u(p, k, "nrms"), 100.0, " %")
-                                for k, (_, m) in zip(keys, p.retune)) + " |")
+                                for k, (_, m) in zip(keys, p.retune, strict=True)) + " |")
     add("| overshoot | " + " | ".join("-" if m.diverged else _pm(_pct(m.overshoot), _u(p, k, "overshoot"), 100.0, " %")
-                                     for k, (_, m) in zip(keys, p.retune)) + " |")
+                                     for k, (_, m) in zip(keys, p.retune, strict=True)) + " |")
     add("")
     add("### Adaptation-rate sweep (PI+AFF, nominal plant)\n")
     add(f"![sweep](sweep_{p.preset}.png)\n")

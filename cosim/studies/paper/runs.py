@@ -3,18 +3,38 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
 from ....model.params import preset as get_preset
 from ....model.system import adaptation_gains
-
 from ...files.atomic import replacing
 from ...fmi.fmu import FmuFile
 from ...loop.scenario import Scenario, run_scenario, write_csv
-from .criteria import AMPLITUDES, CSV_SPACING, KC_FF_400, KC_PAPER, NM, POOR, POOR_FACTOR, RATES, RETUNE_KC, STOP_TIME, TAU_PAPER, TIME_SCALE, PaperResult, PresetResult, Run, SweepPoint, choose_kc, choose_rate, judge_claims, run_metrics
+from .criteria import (
+    AMPLITUDES,
+    CSV_SPACING,
+    KC_FF_400,
+    KC_PAPER,
+    NM,
+    POOR,
+    POOR_FACTOR,
+    RATES,
+    RETUNE_KC,
+    STOP_TIME,
+    TAU_PAPER,
+    TIME_SCALE,
+    PaperResult,
+    PresetResult,
+    Run,
+    SweepPoint,
+    choose_kc,
+    choose_rate,
+    judge_claims,
+    run_metrics,
+)
 from .figures import draw_figures
 from .report import render_report
 from .uncertainty import RATIO, Check, metric_spread

@@ -30,7 +30,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
-from .criteria import EQUAL_FLOOR, FASTER_FACTOR, OVERSHOOT_MIN, POOR, POOR_CHANGE, RATIO_CONSISTENT, RATIO_DIFFERENT, Claim, Run, RunMetrics
+from .criteria import (
+    EQUAL_FLOOR,
+    FASTER_FACTOR,
+    OVERSHOOT_MIN,
+    POOR,
+    POOR_CHANGE,
+    RATIO_CONSISTENT,
+    RATIO_DIFFERENT,
+    Claim,
+    Run,
+    RunMetrics,
+)
 
 #: h/2 against h: the refinement of the uncertainty check.
 RATIO = 0.5
@@ -53,7 +64,7 @@ def metric_spread(coarse: RunMetrics, fine: RunMetrics) -> dict[str, float]:
     for f in fields(RunMetrics):
         a, b = getattr(coarse, f.name), getattr(fine, f.name)
         if f.name == "final_w":
-            out.update({f"final_w{i}": spread(x, y) for i, (x, y) in enumerate(zip(a, b))})
+            out.update({f"final_w{i}": spread(x, y) for i, (x, y) in enumerate(zip(a, b, strict=True))})
         elif not isinstance(a, bool):
             out[f.name] = spread(a, b)
     return out
@@ -133,9 +144,11 @@ def survival(coarse: Claim, fine: Claim) -> Survival:
     a, b = margins(coarse), margins(fine)
     if [[label for label, _ in alts] for alts in a] != [[label for label, _ in alts] for alts in b]:
         b = [[(label, math.nan) for label, _ in alts] for alts in a]  # decided differently at h/2: u = inf
-    conditions = [[(m, spread(m, mf)) for (_, m), (_, mf) in zip(alts, alts_fine)] for alts, alts_fine in zip(a, b)]
+    conditions = [[(m, spread(m, mf)) for (_, m), (_, mf) in zip(alts, alts_fine, strict=True)]
+                  for alts, alts_fine in zip(a, b, strict=True)]
     decided = verdict(conditions)
-    listed = [(label, m, u) for alts, cond in zip(a, conditions) for (label, _), (m, u) in zip(alts, cond)]
+    listed = [(label, m, u) for alts, cond in zip(a, conditions, strict=True)
+              for (label, _), (m, u) in zip(alts, cond, strict=True)]
     return Survival(coarse.holds, fine.holds, listed, decided,
                     coarse.holds == fine.holds and decided is not None and decided == coarse.holds)
 
