@@ -39,6 +39,7 @@ from xml.dom import minidom
 from ..model import checks
 from ..model.system import COMPONENTS as INSTANCES
 from ..model.system import CONNECTIONS, MODEL_NAMES, SSP_NAME, LoopSetup
+from .slaves.model_description import attribute, child
 from .staging import publish, staged
 
 SYSTEM_NAME = "BallScrewSystem"
@@ -84,13 +85,13 @@ def read_interface(fmu: Path) -> FmuInterface:
     units = {}
     for unit in root.findall("UnitDefinitions/Unit"):
         base = unit.find("BaseUnit")
-        units[unit.get("name")] = dict(base.attrib) if base is not None else {}
+        units[attribute(unit, "name")] = dict(base.attrib) if base is not None else {}
     variables = {}
-    for sv in root.find("ModelVariables"):
+    for sv in child(root, "ModelVariables"):
         typed = sv[0]
-        variables[sv.get("name")] = FmuVariable(sv.get("name"), typed.tag, sv.get("causality", "local"),
-                                                typed.get("unit"))
-    return FmuInterface(root.get("modelName"), root.get("guid"), variables, units)
+        name = attribute(sv, "name")
+        variables[name] = FmuVariable(name, typed.tag, sv.get("causality", "local"), typed.get("unit"))
+    return FmuInterface(attribute(root, "modelName"), attribute(root, "guid"), variables, units)
 
 
 def preset_parameters(preset: str) -> dict[str, dict[str, float | int | bool]]:
@@ -128,7 +129,7 @@ def parameter_set_xml(preset: str, component: str, values: dict, interface: FmuI
     root = ET.Element(_q("ssv", "ParameterSet"), version="1.0", name=preset,
                       description=f"{component} ({interface.model_name}): preset {preset}, default scenario "
                                   "(PI+AFF, 400 nm rise-return) as model.system.LoopSetup.start_values() gives it")
-    used = sorted({interface.variables[n].unit for n in values if interface.variables[n].unit})
+    used = sorted({unit for n in values if (unit := interface.variables[n].unit)})
     parameters = ET.Element(_q("ssv", "Parameters"))
     for name, value in values.items():
         var = interface.variables.get(name)
@@ -181,7 +182,7 @@ def system_structure_xml(preset: str, interfaces: dict[str, FmuInterface], fmu_n
             attributes = {"unit": var.unit} if var.type == "Real" and var.unit else {}
             ET.SubElement(connector, _q("ssc", var.type), attributes)
             if attributes:
-                used_units.add(var.unit)
+                used_units.add(attributes["unit"])
         bindings = ET.SubElement(component, _q("ssd", "ParameterBindings"))
         ET.SubElement(bindings, _q("ssd", "ParameterBinding"), type="application/x-ssp-parameter-set",
                       source=ssv_path(preset, name))

@@ -32,7 +32,7 @@ from ..fmi.master import Result
 from .scenario import Metrics, Scenario, table
 
 #: The controlled loop's refinement (:mod:`.controlled`): the step capped while the plant slips.
-REFINE = {f"{PLANT}.sticking": None}
+REFINE: dict[str, float | None] = {f"{PLANT}.sticking": None}
 
 
 def run_controlled_loop(scenario: Scenario, plant: FmuFile, controller: FmuFile,

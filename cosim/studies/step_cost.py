@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import time
 import tracemalloc
+from collections.abc import Iterator
 from dataclasses import replace
 
 from ...model.linear import MAX_RATE
@@ -54,7 +55,7 @@ PARAMETER_SETS = {
 }
 
 
-def _calls(P: PlantParams):
+def _calls(P: PlantParams) -> Iterator[tuple[float, float, PlantState | None]]:
     """``(h, torque, start state or None for the previous end state)`` of the grid."""
     scale = P.breakaway_torque if P.breakaway_torque > 0.0 else 1.0
     for h in STEPS:
@@ -68,7 +69,8 @@ def measure_steps(P: PlantParams) -> list[dict]:
     """Each call of the grid: its time (untraced), peak extra traced memory, start and end state."""
     plant = Plant(P)
     calls = list(_calls(plant.params))
-    records, state = [], None
+    records: list[dict] = []
+    state = PlantState()  # replaced by the first call's start state
     for h, u, start in calls:
         state = start if start is not None else state
         seconds = []
@@ -80,7 +82,8 @@ def measure_steps(P: PlantParams) -> list[dict]:
         state = end
     tracemalloc.start()
     for record in records:
-        start = PlantState(*record["start"][:3], Mode(record["start"][3]))
+        theta, omega, p, mode = record["start"]
+        start = PlantState(theta, omega, p, Mode(mode))
         base = tracemalloc.get_traced_memory()[0]
         tracemalloc.reset_peak()
         plant.advance(start, record["u"], record["h"])

@@ -171,7 +171,9 @@ class BallScrewControllerSlave(ModelSlave):
 
     def _tuned(self, pending) -> dict:
         for name, value in pending.items():
-            self._by_name[name].check(value)
+            check = self._by_name[name].check
+            if check is not None:
+                check(value)
         tuned = copy.copy(self.controller)  # same state, new gains; the current one is kept for a refused step
         tuned.params = _controller_params({**self.__dict__, **pending})
         return {"controller": tuned}

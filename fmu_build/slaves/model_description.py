@@ -31,6 +31,22 @@ UNITS: dict[str, dict[str, int]] = {
 DISPLAY_UNITS: dict[str, tuple[str, float]] = {"m": ("nm", 1e9), "rad": ("urad", 1e6)}
 
 
+def child(parent: Element, tag: str) -> Element:
+    """The first ``tag`` child of ``parent``; ``ValueError`` naming both if there is none."""
+    found = parent.find(tag)
+    if found is None:
+        raise ValueError(f"modelDescription: <{parent.tag}> has no <{tag}>")
+    return found
+
+
+def attribute(element: Element, name: str) -> str:
+    """The attribute ``name`` of ``element``; ``ValueError`` naming both if it is missing."""
+    value = element.get(name)
+    if value is None:
+        raise ValueError(f"modelDescription: <{element.tag}> has no {name} attribute")
+    return value
+
+
 def complete(root: Element, variables: tuple[Var, ...]) -> Element:
     """``root`` (pythonfmu's ``fmiModelDescription``) with units and ModelStructure of ``variables``."""
     _write_units(root, {v.name: v for v in variables})
@@ -41,8 +57,8 @@ def complete(root: Element, variables: tuple[Var, ...]) -> Element:
 def _write_units(root: Element, by_name: dict[str, Var]) -> None:
     """The unit (and display unit) of each variable, and the UnitDefinitions of the units used."""
     used = set()
-    for sv in root.find("ModelVariables"):
-        var = by_name[sv.get("name")]
+    for sv in child(root, "ModelVariables"):
+        var = by_name[attribute(sv, "name")]
         if var.unit is not None:
             typed = sv[0]
             typed.set("unit", var.unit)
@@ -56,14 +72,14 @@ def _write_units(root: Element, by_name: dict[str, Var]) -> None:
         if name in DISPLAY_UNITS:
             display, factor = DISPLAY_UNITS[name]
             SubElement(unit, "DisplayUnit", name=display, factor=repr(factor))
-    root.insert(list(root).index(root.find("CoSimulation")) + 1, units)
+    root.insert(list(root).index(child(root, "CoSimulation")) + 1, units)
 
 
 def _write_structure(root: Element, variables: tuple[Var, ...]) -> None:
     """ModelStructure: Outputs with their direct input dependencies, and InitialUnknowns."""
-    structure = root.find("ModelStructure")
-    for child in list(structure):
-        structure.remove(child)
+    structure = child(root, "ModelStructure")
+    for old in list(structure):
+        structure.remove(old)
     index = {v.name: i + 1 for i, v in enumerate(variables)}
     outputs = [v for v in variables if v.causality == "output"]
     if not outputs:

@@ -1,6 +1,8 @@
 """The ball-screw plant as an FMI 2.0 Co-Simulation slave (interface: README, "Plant FMU")."""
 from __future__ import annotations
 
+from functools import partial
+
 from pythonfmu import Boolean, Real
 from pythonfmu.default_experiment import DefaultExperiment
 
@@ -14,7 +16,7 @@ _DEFAULTS = PlantParams()  # Table 1 as printed
 
 def _param(name: str, unit: str, variability: str, description: str) -> Var:
     return Var(name, Real, "parameter", variability, getattr(_DEFAULTS, name), description, unit,
-               check=lambda value, n=name: check_value(n, value))
+               check=partial(check_value, name))
 
 
 VARIABLES = (

@@ -44,7 +44,8 @@ class Var:
 
 
 # FMI type: (Python types, conversion)
-_ACCEPTED = {Real: ((int, float), float), Integer: (int, int), Boolean: (bool, bool)}
+_ACCEPTED: dict[type, tuple[type | tuple[type, ...], Callable[[Any], Any]]] = {
+    Real: ((int, float), float), Integer: (int, int), Boolean: (bool, bool)}
 
 
 def convert(var: Var, value: Any) -> Any:

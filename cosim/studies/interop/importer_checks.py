@@ -143,7 +143,7 @@ def _fmpy_ssp_steps(ctx: Context, profile: str | None = None) -> tuple[dict, np.
 
 
 def _trajectory(ctx: Context, profile: str) -> int:
-    return ctx.scenarios[profile].start_values()["controller.trajectory"]
+    return int(ctx.scenarios[profile].start_values()["controller.trajectory"])
 
 
 def fmpy_ssp_default(ctx: Context) -> Outcome:

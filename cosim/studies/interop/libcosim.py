@@ -135,4 +135,7 @@ def ssp_worker(spec: dict) -> dict:
         step_ns = spec.get("step_ns")
         execution = (CosimExecution.from_ssp_file(path, step_ns) if step_ns
                      else CosimExecution.from_ssp_file(path))  # step size from the SSD's OSP annotation
-        return _observe(execution, int(spec["steps"]), int(spec.get("expect_step_ns") or step_ns))
+        expect_ns = spec.get("expect_step_ns") or step_ns
+        if expect_ns is None:
+            raise InteropError("libcosim: the SSP run names no step to expect (expect_step_ns or step_ns)")
+        return _observe(execution, int(spec["steps"]), int(expect_ns))

@@ -8,11 +8,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ....model.control import ControllerParams
 from ...loop.scenario import Scenario, metrics
+
+if TYPE_CHECKING:  # uncertainty imports this module
+    from .uncertainty import Check
 
 NM = 1e9
 AMPLITUDES = (25e-9, 400e-9)  # [m] the paper's two trajectories
@@ -145,7 +149,7 @@ class PresetResult:
     grid_runs: dict[str, Run] = field(default_factory=dict)  # sweep and re-tune runs by key
     figures: list[Path] = field(default_factory=list)
     seconds: float = 0.0
-    check: object | None = None  # the rerun at half the step (.uncertainty.Check), if made
+    check: Check | None = None  # the rerun at half the step, if made
 
 
 @dataclass
@@ -166,7 +170,7 @@ class PaperResult:
 
 def run_metrics(rows: np.ndarray, amplitude: float, error: str | None) -> RunMetrics:
     amp = abs(amplitude)
-    finite = len(rows) > 0 and all(np.all(np.isfinite(rows[n])) for n in rows.dtype.names)
+    finite = len(rows) > 0 and all(np.all(np.isfinite(rows[n])) for n in rows.dtype.names or ())
     if len(rows):
         with np.errstate(all="ignore"):
             m = metrics(rows)
@@ -181,7 +185,8 @@ def run_metrics(rows: np.ndarray, amplitude: float, error: str | None) -> RunMet
     overshoot = (float(np.max(x)) - float(np.max(xr))) / amp if len(rows) else math.nan
     peak = float(np.max(x)) / amp if len(rows) else math.nan
     diverged = error is not None or not finite or not (mx <= DIVERGENCE_FACTOR * amp)
-    final_w = tuple(float(rows[f"w{i}"][-1]) for i in range(4)) if len(rows) else (math.nan,) * 4
+    w0, w1, w2, w3 = (float(rows[f"w{i}"][-1]) for i in range(4)) if len(rows) else (math.nan,) * 4
+    final_w = (w0, w1, w2, w3)
     return RunMetrics(rms, mx, rms / amp, mx / amp, rise, rise_ref if rise_ref is not None else math.nan,
                       overshoot, peak, stick, switches, error is None, diverged, final_w)
 

@@ -3,6 +3,7 @@ plot of claims 1 and 3 and the adaptation-rate sweep."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -33,8 +34,8 @@ def draw_figures(p: PresetResult, out: Path) -> list[Path]:
         fig, ax = plt.subplots(figsize=(8, 4.8))
         ref = r[keys[0]].rows
         ax.plot(ref["time"], ref["x_ref"] * NM, "k--", lw=1.4, label="desired path")
-        styles = (dict(color="C0", lw=1.3), dict(color="C1", lw=2.8, alpha=0.6), dict(color="C2", lw=1.3),
-                  dict(color="0.45", lw=1.0, ls=":"))
+        styles: tuple[dict[str, Any], ...] = (dict(color="C0", lw=1.3), dict(color="C1", lw=2.8, alpha=0.6),
+                                              dict(color="C2", lw=1.3), dict(color="0.45", lw=1.0, ls=":"))
         for key, style in zip(keys, styles, strict=False):
             run = r[key]
             ax.plot(run.rows["time"], _clip(run.rows["x"], amp_nm * 1e-9) * NM, **style,

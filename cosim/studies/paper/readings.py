@@ -193,13 +193,13 @@ class Screened:
 def search_gains(keys: Sequence[Reading], step: float, mapper: Mapper) -> dict[Reading, tuple[float, dict]]:
     """The S1 gain of each PI reading by :data:`~.readings_criteria.PI_GAIN_RULE`: the grid in one batch,
     then the bisections, one batch per round."""
-    search = {k: {} for k in keys}
+    search: dict[Reading, dict[float, rc.Response]] = {k: {} for k in keys}
     jobs = [Job(k, "pi_25", kc, step) for k in keys for kc in rc.KC_GRID]
     for job, res in zip(jobs, mapper(jobs), strict=True):
         search[job.reading][job.kc] = res
     bracket = {k: rc.choose_pi_gain(search[k]) for k in keys}
     for _ in range(rc.KC_BISECTIONS):
-        todo = [(k, rc.bisect_gain(*bracket[k])) for k in keys if bracket[k][1] is not None]
+        todo = [(k, rc.bisect_gain(good, bad)) for k, (good, bad) in bracket.items() if bad is not None]
         jobs = [Job(k, "pi_25", kc, step) for k, kc in todo]
         for job, res in zip(jobs, mapper(jobs), strict=True):
             search[job.reading][job.kc] = res
@@ -215,7 +215,7 @@ def screen(readings: Sequence[Reading], step: float = SCREEN_STEP, mapper: Mappe
     pi_keys = list(dict.fromkeys(r.pi_key for r in readings))
     gains = search_gains(pi_keys, step, mapper)
     jobs = [Job(k, "pi_400", gains[k][0], step) for k in pi_keys]
-    jobs += [Job(r, key, rc.RUNS[key][2], step) for r in readings for key in rc.RUNS if not key.startswith("pi_")]
+    jobs += [Job(r, key, rc.fixed_gain(key), step) for r in readings for key in rc.RUNS if not key.startswith("pi_")]
     results = dict(zip(((j.reading, j.key) for j in jobs), mapper(jobs), strict=True))
     out = []
     for r in readings:
@@ -234,7 +234,7 @@ def confirm(s: Screened, plant, controller, steps: Sequence[float] = CONFIRM_STE
     for h in steps:
         runs, rows = {}, {}
         for key in rc.RUNS:
-            kc = s.kc_pi if key.startswith("pi_") else rc.RUNS[key][2]
+            kc = s.kc_pi if key.startswith("pi_") else rc.fixed_gain(key)
             runs[key], rows[key] = run_job_fmu(Job(s.reading, key, kc, h), plant, controller)
         out[h] = (runs, rows, rc.judge(runs, s.kc_pi))
     return out

@@ -100,6 +100,15 @@ RUNS = {
 }
 
 
+def fixed_gain(key: str) -> float:
+    """The PI gain [N.m/rad] :data:`RUNS` fixes for run ``key``: every run but the ``pi_*`` ones, whose
+    gain the S1 search chooses (``ValueError`` for those)."""
+    kc = RUNS[key][2]
+    if kc is None:
+        raise ValueError(f"run {key!r} has no fixed gain: the S1 search chooses it")
+    return kc
+
+
 @dataclass(frozen=True)
 class Response:
     """Metrics of one run: errors as fractions of the amplitude, times in seconds."""
@@ -152,7 +161,8 @@ def choose_pi_gain(points: dict[float, Response]) -> tuple[float, float | None]:
         return min(gains, key=lambda k: (points[k].diverged, points[k].overshoot)), None
 
     def rise(k: float) -> float:
-        return math.inf if points[k].rise is None else points[k].rise
+        r = points[k].rise
+        return math.inf if r is None else r
 
     pairs = [(k, n) for i, k in enumerate(gains) if not over[k]
              for n in (gains[i - 1] if i else None, gains[i + 1] if i + 1 < len(gains) else None)

@@ -84,7 +84,7 @@ def run_readings(out: Path, plant, controller, workers: int | None = None,
                 raise KeyboardInterrupt
     best = screened[0]
     h = CONFIRM_STEPS[-1]
-    dual = {key: _rows(run_direct(Job(DUAL_MODE, key, DUAL_MODE_KC if key.startswith("pi_") else rc.RUNS[key][2], h)
+    dual = {key: _rows(run_direct(Job(DUAL_MODE, key, DUAL_MODE_KC if key.startswith("pi_") else rc.fixed_gain(key), h)
                                   .scenario()))
             for key in ("pi_25", "ff_25", "aff_25", "pi_400", "ff_400", "aff_400")}
     out = Path(out)
