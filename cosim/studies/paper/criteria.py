@@ -8,15 +8,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ....model.control import ControllerParams
 from ...loop.scenario import Scenario, metrics
-
-if TYPE_CHECKING:  # uncertainty imports this module
-    from .uncertainty import Check
 
 NM = 1e9
 AMPLITUDES = (25e-9, 400e-9)  # [m] the paper's two trajectories
@@ -149,7 +145,7 @@ class PresetResult:
     grid_runs: dict[str, Run] = field(default_factory=dict)  # sweep and re-tune runs by key
     figures: list[Path] = field(default_factory=list)
     seconds: float = 0.0
-    check: Check | None = None  # the rerun at half the step, if made
+    check: object | None = None  # the rerun at half the step (.uncertainty.Check), if made
 
 
 @dataclass

@@ -3,6 +3,7 @@ parameters, the re-tuning, the rate sweep, the claims with what decides them, an
 from __future__ import annotations
 
 import math
+from typing import cast
 
 from ....model.control import FFCoefficients, model_coefficients
 from ....model.params import preset as get_preset
@@ -30,6 +31,7 @@ from .criteria import (
     PaperResult,
     PresetResult,
 )
+from .uncertainty import Check
 
 
 def _f(v: float | None, digits: int = 3) -> str:
@@ -49,19 +51,27 @@ def _pm(text: str, u: float | None, scale: float = 1.0, unit: str = "") -> str:
     return text if u is None else f"{text} +- {_f(u * scale, 2)}{unit}"
 
 
+def _check(p: PresetResult) -> Check | None:
+    """``p.check``, the rerun at half the step (typed ``object`` in :mod:`.criteria`, which :mod:`.uncertainty`
+    imports)."""
+    return cast("Check | None", p.check)
+
+
 def _u(p: PresetResult, key: str, name: str) -> float | None:
     """The numerical uncertainty of metric ``name`` of run ``key``, ``None`` without a check."""
-    return None if p.check is None else p.check.u(key, name)
+    check = _check(p)
+    return None if check is None else check.u(key, name)
 
 
 def _survival(p: PresetResult, c: Claim) -> str:
     """The claim's verdict at half the step and whether it survives the uncertainty (:mod:`.uncertainty`)."""
-    if p.check is None:
+    check = _check(p)
+    if check is None:
         return ""
-    s = p.check.survival(c)
+    s = check.survival(c)
     fine = "holds" if s.holds_fine else "does not hold"
     closest = min(s.margins, key=lambda m: abs(m[1]) / m[2] if m[2] > 0 else math.inf)
-    return (f"; at h = {p.check.step:g} s it {fine}; the verdict {'survives' if s.survives else 'does NOT survive'} "
+    return (f"; at h = {check.step:g} s it {fine}; the verdict {'survives' if s.survives else 'does NOT survive'} "
             f"the numerical uncertainty (closest margin {closest[0]} = {_f(closest[1])} +- {_f(closest[2], 2)})")
 
 
@@ -255,8 +265,8 @@ def _preset_section(p: PresetResult, paper: PaperResult) -> list[str]:
     add(f"Chosen adaptation rate: **{p.rate:.3g}** (first divergence at "
         f"{'none in the sweep' if p.rate_divergent is None else f'{p.rate_divergent:.3g}'}); "
         f"re-tuned PI for 400 nm: **Kc = {p.kc_retuned:g} N.m/rad**.\n")
-    if p.check is not None:
-        half = p.check
+    half = _check(p)
+    if half is not None:
         same = (half.rate, half.rate_divergent, half.kc_retuned) == (p.rate, p.rate_divergent, p.kc_retuned)
         add(f"At h = {half.step:g} s the same rules give rate {half.rate:.3g} (first divergence "
             f"{'none' if half.rate_divergent is None else f'{half.rate_divergent:.3g}'}) and Kc = {half.kc_retuned:g}: "
@@ -322,8 +332,8 @@ def _preset_section(p: PresetResult, paper: PaperResult) -> list[str]:
     for c in p.claims:
         add(f"* **Claim {c.number}** ({c.name}): {'**holds**' if c.holds else '**does not hold**'}. "
             f"{claim_numbers(c)}{_survival(p, c)}. {_why(c, p)}")
-        if p.check is not None:
-            spread = p.check.number_spread(c)
+        if half is not None:
+            spread = half.number_spread(c)
             add("  Its numbers with their numerical uncertainty: "
                 + "; ".join(f"{k} {_f(v)} +- {_f(spread[k], 2)}" for k, v in c.numbers.items()) + ".")
     add("")
