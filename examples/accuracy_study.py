@@ -18,6 +18,7 @@ import json
 import os
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -40,7 +41,8 @@ summaries = {}
 print(f"{'mode':<22} {'steps':>15} {'wall [s]':>9} {'RMS error [nm]':>15} {'estimate [nm]':>14}")
 with read_ssp(dist / "BallScrewSystem.ssp") as system:  # the FMUs, connections and dual-mode start values
     for tolerance in (None, 1e-2, 1e-3):
-        controlled = {} if tolerance is None else {"tolerance": tolerance, "error_scales": {"plant.x": amplitude}}
+        controlled: dict[str, Any] = ({} if tolerance is None
+                                      else {"tolerance": tolerance, "error_scales": {"plant.x": amplitude}})
         began = time.perf_counter()
         result = run_system(**system.arguments(stop_time=stop, step=1e-4, record=["plant.x", "controller.x_ref"]),
                             **controlled)

@@ -12,6 +12,7 @@ Environment (all optional): ``BALLSCREW_DIST`` (default ``dist``), ``EXAMPLE_STO
 import argparse
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from pythonfmu import FmuBuilder
@@ -42,7 +43,7 @@ theta_ref = amplitude / lead * (10 * s**3 - 15 * s**4 + 6 * s**5)
 
 # 3. The plant with the dual-mode reading of Table 1 (the FMU's defaults are Table 1 as printed).
 plant = {"plant.Kr": 160.0, "plant.theta0": 1e-4}
-common = dict(stop_time=stop, step=1e-4, record=["plant.x", "plant.sticking"])
+common: dict[str, Any] = dict(stop_time=stop, step=1e-4, record=["plant.x", "plant.sticking"])
 
 
 def table(name):

@@ -37,11 +37,11 @@ plant = next(s.index for s in execution.slave_infos() if s.name.decode() == "pla
 x_ref = next(v.reference for v in execution.slave_variables(plant) if v.name.decode() == "x")
 observer = CosimObserver.create_last_value()
 execution.add_observer(observer)
-x_libcosim = []
+samples = []
 for _ in range(steps):
     execution.step()
-    x_libcosim.append(observer.last_real_values(plant, [x_ref])[0])
-x_libcosim = np.array(x_libcosim)
+    samples.append(observer.last_real_values(plant, [x_ref])[0])
+x_libcosim = np.array(samples)
 
 # This project's master: the same archive read into the arguments of simulate_system.
 with read_ssp(ssp) as system:
