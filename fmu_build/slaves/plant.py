@@ -1,20 +1,22 @@
 """The ball-screw plant as an FMI 2.0 Co-Simulation slave (interface: README, "Plant FMU")."""
 from __future__ import annotations
 
+from functools import partial
+
 from pythonfmu import Boolean, Real
 from pythonfmu.default_experiment import DefaultExperiment
 
-from .slave import ModelSlave
-from .variables import Var, finite
 from ...model.params import PARAMETER_NAMES, PlantParams, check_value
 from ...model.plant import Mode, Plant, PlantState
+from .slave import ModelSlave
+from .variables import Var, finite
 
 _DEFAULTS = PlantParams()  # Table 1 as printed
 
 
 def _param(name: str, unit: str, variability: str, description: str) -> Var:
     return Var(name, Real, "parameter", variability, getattr(_DEFAULTS, name), description, unit,
-               check=lambda value, n=name: check_value(n, value))
+               check=partial(check_value, name))
 
 
 VARIABLES = (

@@ -166,7 +166,7 @@ class PaperResult:
 
 def run_metrics(rows: np.ndarray, amplitude: float, error: str | None) -> RunMetrics:
     amp = abs(amplitude)
-    finite = len(rows) > 0 and all(np.all(np.isfinite(rows[n])) for n in rows.dtype.names)
+    finite = len(rows) > 0 and all(np.all(np.isfinite(rows[n])) for n in rows.dtype.names or ())
     if len(rows):
         with np.errstate(all="ignore"):
             m = metrics(rows)
@@ -181,7 +181,8 @@ def run_metrics(rows: np.ndarray, amplitude: float, error: str | None) -> RunMet
     overshoot = (float(np.max(x)) - float(np.max(xr))) / amp if len(rows) else math.nan
     peak = float(np.max(x)) / amp if len(rows) else math.nan
     diverged = error is not None or not finite or not (mx <= DIVERGENCE_FACTOR * amp)
-    final_w = tuple(float(rows[f"w{i}"][-1]) for i in range(4)) if len(rows) else (math.nan,) * 4
+    w0, w1, w2, w3 = (float(rows[f"w{i}"][-1]) for i in range(4)) if len(rows) else (math.nan,) * 4
+    final_w = (w0, w1, w2, w3)
     return RunMetrics(rms, mx, rms / amp, mx / amp, rise, rise_ref if rise_ref is not None else math.nan,
                       overshoot, peak, stick, switches, error is None, diverged, final_w)
 

@@ -15,7 +15,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .criteria import AMPLITUDES, DIVERGENCE_FACTOR, EQUAL_FLOOR, POOR, POOR_FACTOR, first_time, log_ratio, not_degraded, same
+from .criteria import (
+    AMPLITUDES,
+    DIVERGENCE_FACTOR,
+    EQUAL_FLOOR,
+    POOR,
+    POOR_FACTOR,
+    first_time,
+    log_ratio,
+    not_degraded,
+    same,
+)
 
 KC_FF_25, KC_FF_400 = 125.0, 1800.0  # [N.m/rad] PI+FF gains of the paper (S3, S7)
 KC_AFF = 125.0  # [N.m/rad] PI+AFF gain at both amplitudes (S5, S6)
@@ -90,6 +100,15 @@ RUNS = {
 }
 
 
+def fixed_gain(key: str) -> float:
+    """The PI gain [N.m/rad] :data:`RUNS` fixes for run ``key``: every run but the ``pi_*`` ones, whose
+    gain the S1 search chooses (``ValueError`` for those)."""
+    kc = RUNS[key][2]
+    if kc is None:
+        raise ValueError(f"run {key!r} has no fixed gain: the S1 search chooses it")
+    return kc
+
+
 @dataclass(frozen=True)
 class Response:
     """Metrics of one run: errors as fractions of the amplitude, times in seconds."""
@@ -142,7 +161,8 @@ def choose_pi_gain(points: dict[float, Response]) -> tuple[float, float | None]:
         return min(gains, key=lambda k: (points[k].diverged, points[k].overshoot)), None
 
     def rise(k: float) -> float:
-        return math.inf if points[k].rise is None else points[k].rise
+        r = points[k].rise
+        return math.inf if r is None else r
 
     pairs = [(k, n) for i, k in enumerate(gains) if not over[k]
              for n in (gains[i - 1] if i else None, gains[i + 1] if i + 1 < len(gains) else None)
