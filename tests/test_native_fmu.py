@@ -283,3 +283,22 @@ def test_refused_parameter_is_fmi2error_from_native_and_fatal_from_pythonfmu(req
         s.terminate()
         inst.free()
     assert messages[0] == messages[1] and messages[0].startswith(f"{name} = {value!r} "), messages
+
+
+@pytest.mark.parametrize("model", ["plant", "controller"])
+def test_a_non_finite_result_is_refused_with_the_pythonfmu_message_word_for_word(request, model):
+    """The message of a step whose result is not finite names every number of the step (time, step,
+    inputs, parameters, rates): the native one equals the pythonfmu one character for character (each
+    number of the message formatted into a buffer of its own; sharing one printed the time as a rate)."""
+    params, (name, value) = ({"Kc": 1e308}, ("theta", -1e3)) if model == "controller" else ({}, ("torque", 1.7e308))
+    messages = []
+    for kind in (model, f"native-{model}"):
+        inst = initialized(request.getfixturevalue(FMU_FILES[kind]), "overflow", **params)
+        inst.slave.doStep(0.0, 1e-3)
+        inst.slave.setReal([inst.vr(name)], [value])
+        refused(inst.slave.doStep, 1e-3, 1.0, status="discard")
+        messages.append(inst.last_message())
+        inst.slave.terminate()
+        inst.free()
+    assert "is not finite" in messages[0] and "t = 0.001" in messages[0] and "1.0" in messages[0], messages[0]
+    assert messages[1] == messages[0]

@@ -126,7 +126,7 @@ int model_step(Instance *inst, double t, double h, char *why, size_t n) {
         inst->derived.ref = ref_end;
         return 0;
     }
-    char r[16][32];
+    char r[17][32];   /* one buffer per number of the message: the arguments are all evaluated first */
     snprintf(why, n, "step from t = %s with h = %s refused: the controller state or its torque is not finite "
              "(integral = %s, w = [%s, %s, %s, %s], torque = %s) for Kc = %s, tau = %s, gamma0 = %s, gamma1 = %s, "
              "gamma2 = %s, gamma3 = %s, v_c = %s, input theta = %s and reference %s rad; the state is unchanged",
@@ -134,7 +134,7 @@ int model_step(Instance *inst, double t, double h, char *why, size_t n) {
              bs_repr(c.psi[1], r[4]), bs_repr(c.psi[2], r[5]), bs_repr(c.psi[3], r[6]), bs_repr(u, r[7]),
              bs_repr(P->Kc, r[8]), bs_repr(P->tau, r[9]), bs_repr(P->gamma[0], r[10]), bs_repr(P->gamma[1], r[11]),
              bs_repr(P->gamma[2], r[12]), bs_repr(P->gamma[3], r[13]), bs_repr(P->v_c, r[14]), bs_repr(theta, r[15]),
-             bs_repr(ref_end.theta, r[0]));
+             bs_repr(ref_end.theta, r[16]));
     return 1;
 }
 

@@ -75,7 +75,7 @@ int model_step(Instance *inst, double t, double h, char *why, size_t n) {
     bs_plant *plant = &inst->derived.plant;
     bs_plant_state state = state_of(inst->d.state);
     double torque = inst->d.values[VR_torque];
-    char r[12][32];
+    char r[15][32];   /* one buffer per number of the message: the arguments are all evaluated first */
     if (bs_plant_advance(plant, &state, torque, h) != BS_STEP_DONE) {
         snprintf(why, n, "more than %d stick/slip switches in one step of %s s", BS_MAX_EVENTS_PER_STEP,
                  bs_repr(h, r[0]));
@@ -92,7 +92,7 @@ int model_step(Instance *inst, double t, double h, char *why, size_t n) {
              bs_repr(h, r[1]), bs_repr(torque, r[2]), bs_repr(state.theta, r[3]), bs_repr(state.omega, r[4]),
              bs_repr(state.p, r[5]), bs_repr(P->J, r[6]), bs_repr(P->B, r[7]), bs_repr(P->Br, r[8]),
              bs_repr(P->Kr, r[9]), bs_repr(P->A, r[10]), bs_repr(P->theta0, r[11]),
-             bs_repr(P->B / P->J, r[0]), bs_repr((P->B + P->Br) / P->J, r[1]), bs_repr(plant->K / P->J, r[2]));
+             bs_repr(P->B / P->J, r[12]), bs_repr((P->B + P->Br) / P->J, r[13]), bs_repr(plant->K / P->J, r[14]));
     return 1;
 }
 
