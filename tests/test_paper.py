@@ -21,13 +21,14 @@ to their 1e-4 s values instead, so that a regression in the physics or the contr
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
 
+from ballscrew_cosim.cosim.loop.scenario import COLUMNS
 from ballscrew_cosim.cosim.studies import paper
 from ballscrew_cosim.cosim.studies.paper import runs as paper_runs
-from ballscrew_cosim.cosim.loop.scenario import COLUMNS
 from ballscrew_cosim.model.params import preset
 from ballscrew_cosim.model.trajectories import make_profile
 
@@ -195,3 +196,24 @@ def test_rate_rule_and_divergence():
     assert r_div == 10.0 and rate == 0.1  # one decade of margin below the first divergence
     assert math.isclose(paper.choose_rate(pts[:4])[0], 0.1) and paper.choose_rate(pts[:4])[1] is None
 
+
+
+def test_the_native_pair_gives_the_same_verdicts_and_digits(dual_mode, tmp_path, native_plant_file,
+                                                             native_controller_file):
+    """Issue 20 items 4 and 7: the same reproduction with the native FMUs writes the same ``report.md``
+    (every printed digit; only the wall times differ), the same CSVs byte for byte and the same
+    verdicts with the same deciding numbers (what ``ballscrew paper`` prints)."""
+    from ballscrew_cosim.cosim.studies.paper.report import claim_numbers
+
+    native = paper.reproduce(["dual-mode"], tmp_path, STEP, plant=native_plant_file,
+                             controller=native_controller_file)
+
+    def text(result):
+        return re.sub(r"([Ww]all time) \d+ s", r"\1 N s", result.report.read_text())
+
+    assert text(native) == text(dual_mode) and text(dual_mode).count("Wall time N s") == 1
+    assert [(c.number, c.holds, claim_numbers(c)) for c in native.claims()] == \
+           [(c.number, c.holds, claim_numbers(c)) for c in dual_mode.claims()]
+    csvs = sorted(p.relative_to(dual_mode.out) for p in (dual_mode.out / "csv").rglob("*.csv"))
+    assert len(csvs) > 20
+    assert all((native.out / p).read_bytes() == (dual_mode.out / p).read_bytes() for p in csvs)

@@ -1,5 +1,6 @@
-"""Options and outputs that several commands share: the default FMU files, the accuracy-controlled
-mode's options (``run`` and ``simulate``) and the checks of the output paths."""
+"""Options and outputs that several commands share: the FMU files (the pythonfmu pair of ``dist/`` or the
+native pair of ``dist/native/``), the accuracy-controlled mode's options (``run`` and ``simulate``) and
+the checks of the output paths."""
 from __future__ import annotations
 
 import argparse
@@ -14,12 +15,30 @@ from .argtypes import UsageError, output_path, positive, positive_pairs, refused
 DIST = Path("dist")
 PLANT_FMU = DIST / f"{MODEL_NAMES[PLANT]}.fmu"
 CONTROLLER_FMU = DIST / f"{MODEL_NAMES[CONTROLLER]}.fmu"
+#: The folder of each FMU kind ``--fmus`` names: the pythonfmu FMUs (the design card's artifacts) or the
+#: native C FMUs of the same model, which the build writes into ``dist/native/`` (``fmu_build.native_build.FOLDER``).
+FMU_FOLDERS = {"python": DIST, "native": DIST / "native"}
 
 
 def add_fmu_options(command: argparse.ArgumentParser) -> None:
-    """``--plant`` and ``--controller-fmu``, the built FMUs of ``dist/`` by default."""
-    command.add_argument("--plant", type=Path, default=PLANT_FMU)
-    command.add_argument("--controller-fmu", type=Path, default=CONTROLLER_FMU)
+    """``--fmus {python,native}`` and ``--plant``, ``--controller-fmu`` (which win over ``--fmus``); read
+    them with :func:`chosen_fmus`."""
+    command.add_argument("--fmus", choices=list(FMU_FOLDERS), default="python",
+                         help="the FMU pair: python, the pythonfmu FMUs of dist/ (default), or native, the C FMUs "
+                              "of the same model in dist/native/ (the same results, faster)")
+    command.add_argument("--plant", type=Path, default=None, help="a plant FMU (default: the --fmus pair's)")
+    command.add_argument("--controller-fmu", type=Path, default=None,
+                         help="a controller FMU (default: the --fmus pair's)")
+
+
+def chosen_fmus(args: argparse.Namespace) -> None:
+    """Set ``args.plant`` and ``args.controller_fmu`` not given on the command line to the files of the
+    ``--fmus`` folder (:data:`FMU_FOLDERS`)."""
+    folder = FMU_FOLDERS[args.fmus]
+    if args.plant is None:
+        args.plant = folder / PLANT_FMU.name
+    if args.controller_fmu is None:
+        args.controller_fmu = folder / CONTROLLER_FMU.name
 
 
 def add_controlled_options(command: argparse.ArgumentParser, scales: str) -> None:

@@ -15,7 +15,7 @@ from ..fmi.interrupt import INTERRUPTED, interrupt_flag
 from ..loop.manifest import load_fmu
 from ..loop.scenario import check_memory
 from .argtypes import output_path, positive, refused
-from .common import add_fmu_options
+from .common import add_fmu_options, chosen_fmus
 
 
 class _Interrupted(Exception):
@@ -40,6 +40,7 @@ def command(args: argparse.Namespace) -> int:
     from ..studies.paper.report import claim_numbers
     from ..studies.paper.runs import reproduce, runs_per_preset, total_steps
 
+    chosen_fmus(args)
     with refused():  # before the runs: a bad folder fails now, not after them
         check_folder(args.out, "--out")
     if args.readings:

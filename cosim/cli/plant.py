@@ -7,12 +7,14 @@ from pathlib import Path
 from ...model.params import PRESETS, preset
 from ..fmi.grid import Grid
 from .argtypes import positive, refused
-from .common import PLANT_FMU
+from .common import FMU_FOLDERS, PLANT_FMU
 
 
 def add_parser(sub) -> None:
     plant = sub.add_parser("plant", help="run the plant FMU alone on a sine torque")
-    plant.add_argument("--fmu", type=Path, default=PLANT_FMU)
+    plant.add_argument("--fmus", choices=list(FMU_FOLDERS), default="python",
+                       help="python: dist/BallScrewPlant.fmu (default); native: dist/native/BallScrewPlant.fmu")
+    plant.add_argument("--fmu", type=Path, default=None, help="a plant FMU (default: the --fmus one)")
     plant.add_argument("--preset", choices=list(PRESETS), default="dual-mode")
     plant.add_argument("--torque-factor", type=positive, default=2.0,
                        help="torque amplitude as a multiple of the breakaway torque (default 2)")
@@ -25,11 +27,12 @@ def add_parser(sub) -> None:
 def command(args: argparse.Namespace) -> int:
     from ..loop.plant_run import run_plant
 
+    fmu = args.fmu if args.fmu is not None else FMU_FOLDERS[args.fmus] / PLANT_FMU.name
     params = preset(args.preset)
     amplitude = args.torque_factor * params.breakaway_torque
     with refused():
         Grid.of(0.0, args.stop_time, args.step)
-    summary = run_plant(args.fmu, params, amplitude, args.frequency, args.stop_time, args.step)
+    summary = run_plant(fmu, params, amplitude, args.frequency, args.stop_time, args.step)
     print(f"plant FMU alone, preset {args.preset}: torque {amplitude:.4g} N.m "
           f"({args.torque_factor:g} x breakaway) at {args.frequency:g} Hz, {summary.steps} steps of {args.step:g} s")
     print(f"  breakaway torque Kr*(1+A)*theta0 = {params.breakaway_torque:.4g} N.m, "

@@ -19,7 +19,14 @@ from ..loop.manifest import load_fmu
 from ..loop.run import RunReport, run_loop
 from ..loop.scenario import SCENARIO_VARIABLES, Scenario, check_memory, qualified, total_steps
 from .argtypes import UsageError, amplitude_nm, output_path, positive, positive_pairs, refused
-from .common import add_controlled_options, add_fmu_options, check_outputs, controlled_options, write_summary
+from .common import (
+    add_controlled_options,
+    add_fmu_options,
+    check_outputs,
+    chosen_fmus,
+    controlled_options,
+    write_summary,
+)
 
 LABELS = {"pi": "PI", "ff": "PI+FF", "aff": "PI+AFF"}
 #: The option that sets each field of :class:`Scenario` named in :data:`SCENARIO_VARIABLES`.
@@ -89,6 +96,7 @@ def command(args: argparse.Namespace) -> int:
     from ..loop.plots import plot_run
     from ..loop.scenario import write_csv
 
+    chosen_fmus(args)
     check_outputs(args, [args.plant, args.controller_fmu], (".csv",))
     error_scales = controlled_options(args)
     with load_fmu(args.plant, "plant") as plant, load_fmu(args.controller_fmu, "controller") as controller:

@@ -15,7 +15,7 @@ from ..files.paths import check_file
 from ..fmi.interrupt import INTERRUPTED
 from ..loop.manifest import load_fmu
 from .argtypes import UsageError, amplitude_nm, count, natural, output_path, positive, refused
-from .common import add_fmu_options, check_outputs
+from .common import add_fmu_options, check_outputs, chosen_fmus
 
 
 def add_parser(sub) -> None:
@@ -56,6 +56,7 @@ def command(args: argparse.Namespace) -> int:
         write_rows,
     )
 
+    chosen_fmus(args)
     inputs = [args.plant, args.controller_fmu]
     if args.plot_only:
         plot = args.plot or args.out.with_suffix(".png")
