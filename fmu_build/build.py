@@ -76,6 +76,8 @@ FMUS: dict[str, FmuSpec] = {
 PASSTHROUGH = FmuSpec("Passthrough", "passthrough", "PassthroughSlave")
 #: Every FMU the build can make, by the name its command line takes.
 SPECS: dict[str, FmuSpec] = {**FMUS, "passthrough": PASSTHROUGH}
+#: The benchmark's native floor (``native_build.NATIVE_PASSTHROUGH``), built on demand into ``native/``.
+NATIVE_PASSTHROUGH_NAME = "native-passthrough"
 
 
 def project_version() -> str:
@@ -238,7 +240,7 @@ def build_all(out_dir: Path, names: list[str] | None = None) -> list[Path]:
     version = project_version()
     out_dir = Path(out_dir)
     with staged(out_dir) as stage:
-        built = {name: _build(SPECS[name], stage, version) for name in (names or list(FMUS))}
+        built = {name: _build(SPECS[name], stage, version) for name in (names or list(FMUS)) if name in SPECS}
         staged_files = [path for path, _ in built.values()]
         entries = {name: entry for name, (_, entry) in built.items()}
         names_out = [path.name for path in staged_files]
@@ -251,9 +253,23 @@ def build_all(out_dir: Path, names: list[str] | None = None) -> list[Path]:
             native_manifest = write_manifest(stage / FOLDER, out_dir / FOLDER, version, native_entries)
             names_out.extend(path.relative_to(stage).as_posix() for path in (*native_files, native_manifest))
             (out_dir / FOLDER).mkdir(exist_ok=True)
+        if names and NATIVE_PASSTHROUGH_NAME in names:
+            names_out.extend(_native_passthrough(stage, out_dir, version))
         manifest = write_manifest(stage, out_dir, version, entries)
         published = publish(stage, out_dir, [*names_out, manifest.name])
     return [path for path in published if path.name != MANIFEST]  # the FMUs and the SSPs, not the manifests
+
+
+def _native_passthrough(stage: Path, out_dir: Path, version: str) -> list[str]:
+    """The native passthrough in ``stage/native/`` with that folder's manifest (merged with the one of
+    ``out_dir/native/``, as :func:`write_manifest` merges): the staged names relative to ``stage``."""
+    from .native_build import FOLDER, NATIVE_PASSTHROUGH, build_native_fmu
+
+    (stage / FOLDER).mkdir(exist_ok=True)
+    fmu, entry = build_native_fmu(NATIVE_PASSTHROUGH, stage / FOLDER, version)
+    manifest = write_manifest(stage / FOLDER, out_dir / FOLDER, version, {"passthrough": entry})
+    (out_dir / FOLDER).mkdir(exist_ok=True)
+    return [path.relative_to(stage).as_posix() for path in (fmu, manifest)]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -263,9 +279,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("dist"), help="output folder (default: ./dist)")
     parser.add_argument("--ssp-only", action="store_true",
                         help=f"only write {SSP_NAME} from the FMUs already in --out (no FMU rebuilt)")
-    parser.add_argument("names", nargs="*", choices=[[], *SPECS],
-                        help="FMUs to build (default: plant and controller, then the SSP; passthrough: the "
-                             "benchmark's trivial FMU)")
+    parser.add_argument("names", nargs="*", choices=[[], *SPECS, NATIVE_PASSTHROUGH_NAME],
+                        help="FMUs to build (default: plant and controller, then the SSP; passthrough, "
+                             f"{NATIVE_PASSTHROUGH_NAME}: the benchmark's trivial FMUs, y = u)")
     args = parser.parse_args(argv)
     if args.ssp_only:
         if args.names:

@@ -20,15 +20,28 @@ import numpy as np
 import pytest
 import xmlschema
 
+from ballscrew_cosim.cosim.fmi.ssp_schema import SCHEMAS, validate_ssp
+from ballscrew_cosim.cosim.loop.scenario import Scenario
 from ballscrew_cosim.cosim.studies.interop import InteropError, c_host, fmpy_simulators, libcosim
 from ballscrew_cosim.cosim.studies.interop.files_under_test import Artifacts
-from ballscrew_cosim.cosim.studies.interop.importer_checks import CLOSED_LOOP_TOLERANCE, PLANT_TOLERANCE, START_STEPS
-from ballscrew_cosim.cosim.studies.interop.reference import (PLANT_STEP, STEP, STEP_NS, closed_loop_deviation,
-                                                     first_divergence, master_run, plant_reference,
-                                                     relative_deviation, sine_torques)
+from ballscrew_cosim.cosim.studies.interop.importer_checks import (
+    CLOSED_LOOP_TOLERANCE,
+    COMPLIANCE_CHECKERS,
+    PLANT_TOLERANCE,
+    START_STEPS,
+)
+from ballscrew_cosim.cosim.studies.interop.reference import (
+    PLANT_STEP,
+    STEP,
+    STEP_NS,
+    closed_loop_deviation,
+    first_divergence,
+    master_run,
+    plant_reference,
+    relative_deviation,
+    sine_torques,
+)
 from ballscrew_cosim.cosim.studies.interop.worker import run_worker
-from ballscrew_cosim.cosim.loop.scenario import Scenario
-from ballscrew_cosim.cosim.fmi.ssp_schema import SCHEMAS, validate_ssp
 from ballscrew_cosim.fmu_build.ssp import NS, build_ssp, ssd_name, ssv_path
 from ballscrew_cosim.model.params import PRESETS
 from ballscrew_cosim.model.system import CONNECTIONS
@@ -96,7 +109,8 @@ def test_validation_reports_a_broken_ssd(artifacts, tmp_path):
         for info in zin.infolist():
             data = zin.read(info)
             if info.filename == "SystemStructure.ssd":
-                data = data.replace(b' version="1.0" name="BallScrewSystem"', b' name="BallScrewSystem"').replace(b'kind="input"', b'kind="sideways"', 1)
+                data = data.replace(b' version="1.0" name="BallScrewSystem"', b' name="BallScrewSystem"')
+                data = data.replace(b'kind="input"', b'kind="sideways"', 1)
             if info.filename == ssv_path("table1", "plant"):
                 continue
             zout.writestr(info, data)
@@ -326,6 +340,56 @@ def test_c_host_environment_comes_from_sysconfig():
     assert env["PYTHONPATH"].split(os.pathsep) == [sysconfig.get_path("stdlib"), sysconfig.get_config_var("DESTSHARED")]
 
 
+# -- the native FMUs: a process with nothing of Python ---------------------------------------------------
+
+def _loaded(c_host_exe, plant, env_of, tmp_path) -> tuple[dict, list[str]]:
+    """The host's run on ``plant`` with ``env_of(**LD_DEBUG)`` and the libraries its loader initialized."""
+    tmp_path.mkdir(exist_ok=True)
+    ld = {"LD_DEBUG": "libs", "LD_DEBUG_OUTPUT": str(tmp_path / "ld")}
+    torques = sine_torques(DUAL, 200, PLANT_STEP)
+    data = c_host.run_plant(c_host_exe, plant, DUAL.as_dict(), torques, PLANT_STEP, env=env_of(**ld))
+    assert data["returncode"] == 0, data["stderr"][-3000:]
+    ref = plant_reference(DUAL, torques, np.full(len(torques), PLANT_STEP))
+    assert relative_deviation(data["theta"], ref["theta"]) <= PLANT_TOLERANCE
+    return data, c_host.loaded_libraries(sorted(tmp_path.glob("ld.*")))
+
+
+def test_the_native_plant_runs_in_a_host_process_with_nothing_of_python(native_plant_fmu, c_host_exe, tmp_path):
+    """Environment PATH only: the loader initializes the FMU's binary and no library named like Python;
+    the binary needs libc and libm only. The same record on the pythonfmu plant (libpython preloaded)
+    names libpython: the detector sees Python where it is."""
+    _, loaded = _loaded(c_host_exe, native_plant_fmu, c_host.bare_environment, tmp_path / "native")
+    names = [os.path.basename(lib) for lib in loaded]
+    assert "BallScrewPlant.so" in names and not [n for n in names if "python" in n.lower()], names
+    with zipfile.ZipFile(native_plant_fmu) as z:
+        (tmp_path / "plant.so").write_bytes(z.read("binaries/linux64/BallScrewPlant.so"))
+    assert c_host.needed_libraries(tmp_path / "plant.so") == ["libc.so.6", "libm.so.6"]
+    assert set(c_host.bare_environment()) == {"PATH"}
+
+
+def test_the_library_record_names_libpython_in_a_pythonfmu_host(plant_fmu, c_host_exe, tmp_path):
+    def python_env(**ld):
+        return c_host.python_host_environment() | ld
+
+    _, loaded = _loaded(c_host_exe, plant_fmu, python_env, tmp_path / "py")
+    assert any("libpython" in os.path.basename(lib) for lib in loaded), loaded
+
+
+def test_the_native_checks_are_skipped_without_native_fmus(artifacts):
+    """A folder without ``native/`` (an older build): each native row is ``skip`` naming what is missing,
+    not a failure; the compliance checker, not installed here, is a ``known`` row (a test of the rows
+    is test_interop_command_prints_the_table_and_passes)."""
+    from ballscrew_cosim.cosim.studies.interop.importer_checks import CHECKS, Context, run_check
+
+    assert artifacts.native is None
+    ctx = Context(artifacts, 0.1, {}, {"sine": {"torque": np.zeros(1)}}, DUAL, np.zeros(1))
+    native = [d for d in CHECKS if d.native]
+    assert len(native) == 6
+    for definition in native:
+        check = run_check(ctx, definition)
+        assert check.status == "skip" and "no native FMUs" in check.note, check
+
+
 # -- ballscrew interop ------------------------------------------------------------------------------------------
 
 COMMAND = [sys.executable, "-m", "ballscrew_cosim.cosim", "interop"]
@@ -350,9 +414,15 @@ def test_interop_command_prints_the_table_and_passes(fmu_dir, dist):
     lines = run.stdout.splitlines()
     assert lines[0].split()[:3] == ["importer", "what", "was"]
     for importer in ("libcosim (FMUs)", "libcosim (start)", "libcosim (SSP)", "fmpy.simulate_fmu", "fmpy.ssp",
-                     "fmpy.ssp (start)", "C host"):
-        assert any(line.startswith(importer + " ") for line in lines), importer
-    assert "FAIL" not in run.stdout
+                     "fmpy.ssp (start)", "C host", "fmpy.validate (native)", "fmpy.simulate_fmu (native)",
+                     "libcosim (native FMUs)", "libcosim (native SSP)", "C host (native)"):
+        row = next((line for line in lines if line.startswith(importer + " ")), None)
+        assert row is not None, importer
+        assert "native" not in importer or " pass " in row, row
+    checker = next(line for line in lines if line.startswith("FMI Compliance Checker (native) "))
+    installed = any(shutil.which(name) for name in COMPLIANCE_CHECKERS)
+    assert " pass " in checker if installed else (" known " in checker and "not installed" in run.stdout), checker
+    assert "FAIL" not in run.stdout and " skip " not in run.stdout
     assert left == []
 
 

@@ -302,3 +302,29 @@ def test_a_non_finite_result_is_refused_with_the_pythonfmu_message_word_for_word
         inst.free()
     assert "is not finite" in messages[0] and "t = 0.001" in messages[0] and "1.0" in messages[0], messages[0]
     assert messages[1] == messages[0]
+
+
+def test_native_passthrough_is_the_benchmark_floor_y_equals_u(tmp_path):
+    """``native-passthrough`` (the bench's native floor, built on demand into ``native/`` with its manifest
+    entry): binary needing libc only, the pythonfmu passthrough's variables, and two instances in a chain
+    through the master (Jacobi) carry a value unchanged, one step per hop (``y(t_k+1) = u(t_k)``)."""
+    from ballscrew_cosim.cosim.fmi.master import Component, Master
+    from ballscrew_cosim.fmu_build.build import build_all
+
+    (path,) = build_all(tmp_path, ["native-passthrough"])
+    assert path == tmp_path / "native" / "Passthrough.fmu"
+    assert json.loads((tmp_path / "native" / MANIFEST).read_text())["fmus"]["passthrough"]["file"] == path.name
+    with zipfile.ZipFile(path) as z:
+        (tmp_path / "p.so").write_bytes(z.read("binaries/linux64/Passthrough.so"))
+        assert not any(n.startswith("sources/framework") for n in z.namelist())
+    dynamic = subprocess.run(["readelf", "-d", str(tmp_path / "p.so")], capture_output=True, text=True,
+                             check=True).stdout
+    assert [line.split("[")[1].rstrip("]") for line in dynamic.splitlines() if "(NEEDED)" in line] == ["libc.so.6"]
+    md = read_model_description(str(path))
+    assert [(v.name, v.causality) for v in md.modelVariables] == [("u", "input"), ("y", "output")]
+    assert md.coSimulation.canGetAndSetFMUstate is False
+    with load_fmu(path, "passthrough") as fmu:
+        master = Master([Component("a", fmu), Component("b", fmu)], [("a.y", "b.u")], 1e-3, "jacobi",
+                        start_values={"a.u": 1.5}, record=["a.y", "b.y"])
+        rows = master.run(4e-3).data
+    assert list(rows["a.y"]) == [0.0, 1.5, 1.5, 1.5, 1.5] and list(rows["b.y"]) == [0.0, 0.0, 1.5, 1.5, 1.5]

@@ -13,6 +13,14 @@ FMUs share one interpreter per process):
   the direct floor per step);
 * libcosim: the same plant + controller pair and step, run by libcosim;
 * physics alone: the same loop on the ``model`` classes (:mod:`..loop.reference_loop`), no FMI;
+* the native FMUs (``dist/native/``, the same model in C), in the same run: their floor (two trivial C
+  FMUs ``y = u``, the build's ``native-passthrough``) by the direct loop and through the master, the
+  native pair through the master (connections only, 13 outputs, ``ballscrew run`` end to end), in
+  libcosim, the ``paper --readings`` runs through the FMUs with either pair, and the C physics step
+  alone (``physics_step.c`` beside this module on the ``sources/`` of the native plant FMU, checked
+  bit for bit against the FMU's run of the same torques); the targets of issue 20 item 8 are ratios of
+  these, each printed ``ok`` or ``missed`` with where the time goes (per FMI call, per master step, per
+  recorded row);
 * accuracy against cost (:mod:`.accuracy_cost`): fixed and controlled stepping of the PI+AFF 400 nm
   loop, RMS deviation from a converged reference against wall time, and ``accuracy_cost.png``;
 * worst single step: the slowest ``Plant.advance`` and its peak extra traced memory over the grid of
@@ -21,21 +29,25 @@ FMUs share one interpreter per process):
 from __future__ import annotations
 
 import json
+import os
 import platform
+import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
 import textwrap
 import time
+import zipfile
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from functools import partial
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
-from ...model.system import COMPONENTS, CONNECTIONS, CONTROLLER, PLANT
+from ...model.system import COMPONENTS, CONNECTIONS, CONTROLLER, MODEL_NAMES, PLANT
 from ..files.atomic import replacing
 from ..fmi.fmu import FmuFile
 from ..fmi.master import Component, Master
@@ -46,9 +58,22 @@ from ..loop.scenario import Scenario, closed_loop, metrics, run_scenario, write_
 from . import accuracy_cost
 from .step_cost import PARAMETER_SETS, measure_steps
 
+if TYPE_CHECKING:
+    from .paper.readings import Job
+
 DEFAULT = Scenario(stop_time=2.0)  # PI+AFF, 400 nm, dual-mode, step 1e-4
 SWITCHING = Scenario(controller="ff", stop_time=2.0)  # PI+FF at 400 nm: a stick/slip switch every ~25 ms
 END_TO_END = "ballscrew run end to end: 13 outputs recorded and the CSV written"
+NATIVE = "native"  # the native FMUs' folder of the build (fmu_build.native_build.FOLDER)
+PHYSICS_STEP = Path(__file__).resolve().parent / "physics_step.c"
+#: The core sources the C physics step needs (of the native plant FMU's ``sources/``).
+PHYSICS_SOURCES = ("linear.c", "plant.c", "checks.c")
+CFLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-fno-fast-math", "-ffp-contract=off")  # the native build's
+FMI_CALLS_PER_FLOOR_STEP = 6  # two instances x (set, step, get)
+#: ``paper --readings`` through the FMUs (its confirmation runs, ``readings.run_job_fmu``), reduced: these
+#: jobs of the dual-mode reading at the screening step, with each pair (the screening runs on the model
+#: classes, no FMU, and is the same with either pair).
+READINGS_JOBS = ("pi_25", "ff_400", "aff_400", "aff_Kr70_400")
 
 
 @dataclass
@@ -121,6 +146,71 @@ def _run_end_to_end(plant: FmuFile, controller: FmuFile, out: Path) -> None:
     (:func:`..loop.run.run_loop`: 13 outputs recorded, the metrics), and the CSV of its table written
     to ``out``."""
     write_csv(run_loop(DEFAULT, plant, controller).rows, out)
+
+
+def _native_cases(passthrough: FmuFile, plant: FmuFile, controller: FmuFile, steps: int, n: int,
+                  tmp: Path) -> list[tuple[str, Callable[[], object], int, str]]:
+    """The native FMUs' cases: their floor (direct loop, master) and the pair (connections only, 13
+    outputs recorded, ``ballscrew run`` end to end), Gauss-Seidel as the targets' pythonfmu cases."""
+    return [
+        ("native floor: trivial C pair, direct ctypes loop", partial(_direct_floor, passthrough, steps), steps, ""),
+        ("native floor: trivial C pair, project master (gauss-seidel)",
+         partial(_master_floor, passthrough, steps, "gauss-seidel"), steps, ""),
+        ("native: plant + controller, default scenario, connections only (gauss-seidel)",
+         partial(_connections_only, plant, controller, "gauss-seidel"), n, "the native pair"),
+        ("native: plant + controller, default scenario, 13 outputs recorded (gauss-seidel)",
+         partial(run_scenario, DEFAULT, plant, controller), n, "the native pair"),
+        (f"native: {END_TO_END}", partial(_run_end_to_end, plant, controller, tmp / "native_run.csv"), n,
+         "the native pair"),
+    ]
+
+
+def _readings_jobs() -> list[Job]:
+    from .paper.readings import SCREEN_STEP, Job, Reading
+
+    return [Job(Reading(), key, 125.0, SCREEN_STEP) for key in READINGS_JOBS]
+
+
+def _job_steps(job: Job) -> int:
+    scenario = job.scenario()
+    return round(float(scenario.stop_time) / float(scenario.step))
+
+
+def _readings_runs(jobs: list[Job], plant: FmuFile, controller: FmuFile) -> None:
+    from .paper.readings import run_job_fmu
+
+    for job in jobs:
+        run_job_fmu(job, plant, controller)
+
+
+def _c_physics(plant_fmu: Path, plant: FmuFile, controller: FmuFile, repeats: int, tmp: Path) -> Timing:
+    """The C physics step alone: :data:`PHYSICS_STEP` compiled with the native build's flags on the core
+    sources of the native plant FMU, stepping the torques of the native pair's default run; its final
+    angle must be the FMU's, bit for bit (else the row says so)."""
+    name = "C physics alone (the native plant's stepper, no FMI), default scenario"
+    n = round(DEFAULT.stop_time / DEFAULT.step)
+    cc = os.environ.get("CC", "cc")
+    if shutil.which(cc) is None:
+        return Timing(name, float("nan"), float("nan"), float("nan"), n, f"no C compiler {cc!r} on PATH")
+    rows, _ = run_scenario(DEFAULT, plant, controller)
+    folder = tmp / "physics_step"
+    with zipfile.ZipFile(plant_fmu) as archive:
+        archive.extractall(folder, [m for m in archive.namelist() if m.startswith("sources/")])
+    sources = folder / "sources"
+    exe = folder / "physics_step"
+    subprocess.run([cc, *CFLAGS, f"-I{sources}", "-o", str(exe), str(PHYSICS_STEP),
+                    *(str(sources / f) for f in PHYSICS_SOURCES), "-lm"], check=True, capture_output=True, timeout=300)
+    P = DEFAULT.plant_params()
+    numbers = (P.J, P.B, P.Br, P.Kr, P.theta0, P.A, P.lead, DEFAULT.step)
+    text = " ".join(repr(float(v)) for v in numbers) + "\n" + "\n".join(repr(float(u)) for u in rows["torque"][:-1])
+    times = []
+    for _ in range(repeats):
+        run = subprocess.run([str(exe), "20"], input=text, capture_output=True, text=True, check=True, timeout=300)
+        us, theta = (float(v) for v in run.stdout.split())
+        times.append(us)
+    same = theta == float(rows["theta"][-1])
+    return _timing(name, times, n, "best of 20 in C per repeat; final angle "
+                   + ("bit-identical to the native FMU's run" if same else f"DIFFERS from the FMU's ({theta!r})"))
 
 
 _LIBCOSIM = '''
@@ -205,9 +295,13 @@ def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
     the machine affects the floor and the project alike rather than one of them."""
     with tempfile.TemporaryDirectory(prefix="bench_") as folder:
         tmp = Path(folder)
-        passthrough_path, plant_path, controller_path = run_build(tmp, ["passthrough", PLANT, CONTROLLER])
-        passthrough = FmuFile(passthrough_path)
+        run_build(tmp)  # both pairs: the pythonfmu FMUs in tmp, the native ones in tmp/native
+        passthrough_path, native_passthrough_path = run_build(tmp, ["passthrough", "native-passthrough"])
+        plant_path, controller_path = (tmp / f"{MODEL_NAMES[name]}.fmu" for name in (PLANT, CONTROLLER))
+        native_plant_path, native_controller_path = (tmp / NATIVE / path.name for path in (plant_path, controller_path))
+        passthrough, native_passthrough = FmuFile(passthrough_path), FmuFile(native_passthrough_path)
         plant, controller = FmuFile(plant_path), FmuFile(controller_path)
+        native_plant, native_controller = FmuFile(native_plant_path), FmuFile(native_controller_path)
         n = round(DEFAULT.stop_time / DEFAULT.step)
         cases: list[tuple[str, Callable[[], object], int, str]] = [
             ("floor: trivial pair, direct ctypes loop", lambda: _direct_floor(passthrough, steps), steps, "")]
@@ -229,25 +323,34 @@ def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
                           partial(run_direct, scenario), n, ""))
         cases.append((END_TO_END, lambda: _run_end_to_end(plant, controller, tmp / "run.csv"), n,
                       "run_loop and write_csv of its table (default scenario, gauss-seidel)"))
+        cases += _native_cases(native_passthrough, native_plant, native_controller, steps, n, tmp)
+        jobs = _readings_jobs()
+        for kind, pair in (("pythonfmu", (plant, controller)), ("native", (native_plant, native_controller))):
+            cases.append((f"paper --readings through the FMUs, {kind} pair ({len(jobs)} runs)",
+                          partial(_readings_runs, jobs, *pair), sum(_job_steps(j) for j in jobs),
+                          "the confirmation runs of the readings study, reduced: " + ", ".join(READINGS_JOBS)))
         times: dict[str, list[float]] = {name: [] for name, _, _, _ in cases}
         for _ in range(repeats):
             for name, fn, count, _ in cases:
                 times[name] += _time(fn, count, 1)
         timings = [_timing(name, times[name], count, note) for name, _, count, note in cases]
-        n = round(DEFAULT.stop_time / DEFAULT.step)
-        cosim = _libcosim(plant_path, controller_path, DEFAULT, n, repeats)
-        if isinstance(cosim, str):
-            timings.append(Timing("libcosim: plant + controller, default scenario", float("nan"), float("nan"),
-                                  float("nan"), n, cosim))
-        else:
-            timings.append(_timing("libcosim: plant + controller, default scenario", cosim, n))
+        for label, paths in (("libcosim: plant + controller, default scenario", (plant_path, controller_path)),
+                             ("libcosim: native plant + controller, default scenario",
+                              (native_plant_path, native_controller_path))):
+            cosim = _libcosim(*paths, DEFAULT, n, repeats)
+            if isinstance(cosim, str):
+                timings.append(Timing(label, float("nan"), float("nan"), float("nan"), n, cosim))
+            else:
+                timings.append(_timing(label, cosim, n))
+        timings.append(_c_physics(native_plant_path, native_plant, native_controller, repeats, tmp))
         timings.append(_worst_step())
         accuracy = accuracy_cost.measure(plant, controller)
-        for f in (plant, controller, passthrough):
+        for f in (plant, controller, passthrough, native_plant, native_controller, native_passthrough):
             f.close()
         fmus = {"plant": plant_path, "controller": controller_path}
         throughput = {w: _sweep_throughput(fmus, w, samples=24) for w in (1, 2)}
     data = {"machine": _machine(), "timings": [asdict(f) for f in timings], "ratios": _ratios(timings),
+            "native_breakdown": _where_the_time_goes(timings),
             "sweep": {"runs per second, 1 worker": {"value": throughput[1], "target": ""},
                       "runs per second, 2 workers": {"value": throughput[2], "target": ""},
                       "2 workers / 1 worker": {"value": throughput[2] / throughput[1], "target": ">= 1.7"}},
@@ -271,7 +374,14 @@ def _ratios(timings: list[Timing]) -> dict[str, dict]:
     physics = _by_name(timings, "physics alone (model/ classes, no FMI), default")
     end_to_end = _by_name(timings, END_TO_END)
     libcosim = _by_name(timings, "libcosim")
-    return {
+    native_floor = _by_name(timings, "native floor: trivial C pair, direct")
+    native_master = _by_name(timings, "native floor: trivial C pair, project master")
+    native = _by_name(timings, "native: plant + controller, default scenario, connections only")
+    native_end_to_end = _by_name(timings, f"native: {END_TO_END}")
+    native_libcosim = _by_name(timings, "libcosim: native")
+    readings = _by_name(timings, "paper --readings through the FMUs, pythonfmu")
+    native_readings = _by_name(timings, "paper --readings through the FMUs, native")
+    ratios: dict[str, dict[str, float | str]] = {
         "master over trivial pair / direct floor": {"value": master / floor, "target": "<= 1.15"},
         "plant + controller step / direct floor": {"value": project / floor, "target": "<= 1.6"},
         "plant + controller step, 13 outputs recorded / direct floor": {"value": recorded / floor, "target": ""},
@@ -279,7 +389,44 @@ def _ratios(timings: list[Timing]) -> dict[str, dict]:
             {"value": end_to_end / floor, "target": "<= 1.8"},
         "libcosim / project (same pair, same step)": {"value": libcosim / project, "target": ">= 2.5"},
         "physics share of a project step": {"value": physics / project, "target": ""},
+        "plant + controller step, pythonfmu pair / native pair": {"value": project / native, "target": ">= 2.5"},
+        "ballscrew run end to end, pythonfmu pair / native pair":
+            {"value": end_to_end / native_end_to_end, "target": ">= 2.5"},
+        "master over the native floor / native direct floor": {"value": native_master / native_floor,
+                                                                "target": "<= 1.3"},
+        "libcosim / project, native pair": {"value": native_libcosim / native, "target": ">= 3"},
+        "paper --readings through the FMUs, pythonfmu pair / native pair":
+            {"value": readings / native_readings, "target": ">= 2.5"},
     }
+    return {name: {**r, "result": _result(float(r["value"]), str(r["target"]))} for name, r in ratios.items()}
+
+
+def _result(value: float, target: str) -> str:
+    """``ok`` or ``missed`` for a target ``<= X`` or ``>= X`` (``""`` without a target)."""
+    if not target:
+        return ""
+    bound = float(target[2:])
+    return "ok" if (value <= bound if target.startswith("<=") else value >= bound) else "missed"
+
+
+def _where_the_time_goes(timings: list[Timing]) -> list[str]:
+    """The cost of one native step taken apart: per FMI call (the native floor's direct loop makes 6),
+    the master's own cost per step (over the native floor) and per recorded row (13 outputs against
+    the connected ones), the physics (C) and what remains of a plant + controller step."""
+    floor = _by_name(timings, "native floor: trivial C pair, direct")
+    master = _by_name(timings, "native floor: trivial C pair, project master")
+    pair = _by_name(timings, "native: plant + controller, default scenario, connections only")
+    recorded = _by_name(timings, "native: plant + controller, default scenario, 13 outputs recorded")
+    end_to_end = _by_name(timings, f"native: {END_TO_END}")
+    physics = _by_name(timings, "C physics alone")
+    return [f"* per FMI call through ctypes (native floor / {FMI_CALLS_PER_FLOOR_STEP}): "
+            f"{floor / FMI_CALLS_PER_FLOOR_STEP:.3f} us",
+            f"* the master per step, over the direct loop on the native floor: {master - floor:.3f} us",
+            f"* the native pair through the master, over the master on the native floor: {pair - master:.3f} us "
+            f"(the C physics {physics:.3f} us of it; the rest the controller, the FMUs' checks and the extra "
+            "inputs and outputs)",
+            f"* per recorded row (13 outputs against the connected ones): {recorded - pair:.3f} us",
+            f"* the CSV and the metrics of `ballscrew run`, per row: {end_to_end - recorded:.3f} us"]
 
 
 def _machine() -> dict:
@@ -299,9 +446,10 @@ def _markdown(data: dict) -> str:
     for f in data["timings"]:
         lines.append(f"| {f['name']} | {f['median_us']:.2f} | {f['min_us']:.2f}-{f['max_us']:.2f} | "
                      f"{f['steps']} | {f['note']} |")
-    lines += ["", "| ratio | value | target |", "| --- | ---: | --- |"]
+    lines += ["", "| ratio | value | target | result |", "| --- | ---: | --- | --- |"]
     for name, r in data["ratios"].items():
-        lines.append(f"| {name} | {r['value']:.3f} | {r['target']} |")
+        lines.append(f"| {name} | {r['value']:.3f} | {r['target']} | {r.get('result', '')} |")
+    lines += ["", "Where a native step's time goes (medians above):", "", *data.get("native_breakdown", [])]
     lines += ["", "Sweep throughput (1 s runs of PI+AFF at 400 nm, 24 samples on a warm local cluster):", "",
               "| sweep | value | target |", "| --- | ---: | --- |"]
     for name, r in data["sweep"].items():

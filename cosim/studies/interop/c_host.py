@@ -44,6 +44,31 @@ def compiled_host(cc: str = "cc", source: Path = SOURCE) -> Iterator[Path]:
         yield exe
 
 
+def bare_environment(**extra: str) -> dict[str, str]:
+    """A host environment with nothing of Python: ``PATH`` alone (no ``LD_PRELOAD``, ``PYTHONHOME``,
+    ``PYTHONPATH``, ``LD_LIBRARY_PATH`` or virtual environment), plus ``extra``: what a native FMU needs."""
+    return {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), **extra}
+
+
+def loaded_libraries(ld_debug_files: list[Path]) -> list[str]:
+    """The shared objects the dynamic loader initialized in a process run with ``LD_DEBUG=libs`` and
+    ``LD_DEBUG_OUTPUT`` (its ``calling init: PATH`` lines, in the files it wrote)."""
+    found = []
+    for path in ld_debug_files:
+        for line in path.read_text(errors="replace").splitlines():
+            if "calling init:" in line:
+                found.append(line.split("calling init:", 1)[1].strip())
+    return found
+
+
+def needed_libraries(binary: Path) -> list[str]:
+    """The ``NEEDED`` entries of a shared object's dynamic section (``readelf -d``)."""
+    run = subprocess.run(["readelf", "-d", str(binary)], capture_output=True, text=True, timeout=TIMEOUT)
+    if run.returncode != 0:
+        raise InteropError(f"readelf -d {binary} failed ({run.returncode}): {run.stderr.strip()}")
+    return sorted(line.split("[", 1)[1].rstrip("]") for line in run.stdout.splitlines() if "(NEEDED)" in line)
+
+
 def python_host_environment() -> dict[str, str]:
     """What a non-Python process needs to run a pythonfmu FMU with this interpreter: libpython
     preloaded, PYTHONHOME and the standard library's paths; all from sysconfig, nothing fixed."""
@@ -60,10 +85,12 @@ def python_host_environment() -> dict[str, str]:
     return env
 
 
-def run_plant(exe: Path, plant_fmu: Path, parameters: dict[str, float], torques: np.ndarray, h: float) -> dict:
+def run_plant(exe: Path, plant_fmu: Path, parameters: dict[str, float], torques: np.ndarray, h: float,
+              env: dict[str, str] | None = None) -> dict:
     """Run the host ``exe`` on the plant FMU (extracted into a temporary folder, removed afterwards)
     with ``parameters`` (by name, set by value reference) and torque ``torques[k]`` [N.m] held over
-    step ``k`` of ``h`` [s]: its CSV columns, exit status, stderr and command."""
+    step ``k`` of ``h`` [s], in the environment ``env`` (default :func:`python_host_environment`, what
+    a pythonfmu FMU needs): its CSV columns, exit status, stderr and command."""
     from fmpy import extract, read_model_description
 
     md = read_model_description(str(plant_fmu))
@@ -77,7 +104,8 @@ def run_plant(exe: Path, plant_fmu: Path, parameters: dict[str, float], torques:
                "--vr-theta", str(vr["theta"]), "--vr-x", str(vr["x"]), "--vr-sticking", str(vr["sticking"])]
         for name, value in parameters.items():
             cmd += ["--set", f"{vr[name]}={float(value)!r}"]
-        run = subprocess.run(cmd, env=python_host_environment(), capture_output=True, text=True, timeout=TIMEOUT)
+        run = subprocess.run(cmd, env=python_host_environment() if env is None else env, capture_output=True,
+                             text=True, timeout=TIMEOUT)
     lines = run.stdout.strip().splitlines()
     data = np.loadtxt(lines[1:], delimiter=",", ndmin=2) if len(lines) > 1 else np.zeros((0, 4))
     return {"returncode": run.returncode, "stderr": run.stderr, "header": lines[0] if lines else "",

@@ -1,4 +1,5 @@
-"""The files under test: both FMUs and ``BallScrewSystem.ssp``, built into a folder or taken from one."""
+"""The files under test: both FMUs and ``BallScrewSystem.ssp``, built into a folder or taken from one, and
+the native pair with its SSP from the folder's ``native/`` (the build writes them there)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -8,12 +9,15 @@ from ....model.system import COMPONENTS, CONTROLLER, MODEL_NAMES, PLANT, SSP_NAM
 from ...loop.child_build import run_build
 from . import InteropError
 
+NATIVE = "native"  # the native FMUs' folder of the build (fmu_build.native_build.FOLDER)
+
 
 @dataclass
 class Artifacts:
     plant: Path
     controller: Path
     ssp: Path
+    native: Artifacts | None = None  # the native pair and its SSP, if the folder has them
 
 
 def build_artifacts(out_dir: Path) -> Artifacts:
@@ -34,7 +38,14 @@ def dist_artifacts(dist: Path, scratch: Path) -> Artifacts:
     ssp = Path(dist) / SSP_NAME
     if not ssp.is_file():
         ssp = _ssp_beside_copies(fmus, Path(scratch))
-    return Artifacts(fmus[PLANT], fmus[CONTROLLER], ssp)
+    return Artifacts(fmus[PLANT], fmus[CONTROLLER], ssp, native_artifacts(Path(dist) / NATIVE))
+
+
+def native_artifacts(folder: Path) -> Artifacts | None:
+    """The native pair and its SSP in ``folder``, or None if any of the three is missing (its checks are
+    then ``skip``)."""
+    files = [folder / f"{MODEL_NAMES[name]}.fmu" for name in (PLANT, CONTROLLER)] + [folder / SSP_NAME]
+    return Artifacts(*files) if all(f.is_file() for f in files) else None
 
 
 def _ssp_beside_copies(fmus: dict[str, Path], scratch: Path) -> Path:

@@ -7,10 +7,15 @@ tool failed) makes its check ``FAIL`` with the error's message.
 """
 from __future__ import annotations
 
+import os
 import shutil
+import subprocess
+import tempfile
 import time
-from dataclasses import dataclass, field
-from typing import Callable
+import zipfile
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -19,7 +24,17 @@ from ...fmi.fmu import FmuFile
 from ...loop.scenario import Scenario
 from . import InteropError, c_host, fmpy_simulators, libcosim
 from .files_under_test import Artifacts
-from .reference import PLANT_STEP, STEP, STEP_NS, closed_loop_deviation, first_divergence, master_run, plant_reference, relative_deviation, sine_torques
+from .reference import (
+    PLANT_STEP,
+    STEP,
+    STEP_NS,
+    closed_loop_deviation,
+    first_divergence,
+    master_run,
+    plant_reference,
+    relative_deviation,
+    sine_torques,
+)
 
 CLOSED_LOOP_TOLERANCE = 1e-9  # of the amplitude (max |reference|) of x and of torque
 PLANT_TOLERANCE = 1e-12  # relative, plant alone
@@ -66,7 +81,7 @@ class Context:
     plant_torques: np.ndarray
 
     @classmethod
-    def prepare(cls, artifacts: Artifacts, stop_time: float) -> "Context":
+    def prepare(cls, artifacts: Artifacts, stop_time: float) -> Context:
         """Run the master references in this process."""
         scenarios = {"dual-mode": Scenario(algorithm="jacobi", stop_time=stop_time),
                      "table1": Scenario(preset="table1", algorithm="jacobi", stop_time=stop_time),
@@ -200,6 +215,87 @@ def c_host_plant(ctx: Context) -> Outcome:
                           "dlopen, libpython preloaded; exit 0")
 
 
+# -- the native FMUs (dist/native/): the same checks, and a host with nothing of Python ---------------------
+
+def _native(ctx: Context) -> Context:
+    """The context with the native pair and its SSP as the artifacts (the master references are the
+    pythonfmu pair's: the native pair's runs are bit-identical, test_native_fmu)."""
+    assert ctx.artifacts.native is not None  # run_check skips the native checks without them
+    return replace(ctx, artifacts=ctx.artifacts.native)
+
+
+def fmpy_validate_native(ctx: Context) -> Outcome:
+    """``fmpy.validation.validate_fmu`` on both native FMUs: the number of problems it reports."""
+    from fmpy.validation import validate_fmu
+
+    native = _native(ctx).artifacts
+    problems = [f"{fmu.name}: {p}" for fmu in (native.plant, native.controller) for p in validate_fmu(str(fmu))]
+    return Outcome(float(len(problems)), note="; ".join(problems) or "no problem in either FMU")
+
+
+def fmpy_plant_native(ctx: Context) -> Outcome:
+    return fmpy_plant(_native(ctx))
+
+
+def libcosim_fmus_native(ctx: Context) -> Outcome:
+    return libcosim_fmus(_native(ctx))
+
+
+def libcosim_ssp_native(ctx: Context) -> Outcome:
+    return libcosim_ssp(_native(ctx))
+
+
+def c_host_native(ctx: Context) -> Outcome:
+    """The C host on the native plant in an environment of ``PATH`` only (no libpython preload, no
+    PYTHONHOME): the same angles as ``model.plant.Plant``, and nothing of Python in the process: the
+    binary needs libc and libm only (``readelf -d``) and no library with "python" in its name is loaded
+    (the loader's own record, ``LD_DEBUG=libs``), while the FMU's binary is."""
+    native = _native(ctx)
+    with tempfile.TemporaryDirectory(prefix="interop_native_host_") as tmp:
+        folder = Path(tmp)
+        identifier = native.artifacts.plant.stem
+        with zipfile.ZipFile(native.artifacts.plant) as archive:
+            binary = folder / f"{identifier}.so"
+            binary.write_bytes(archive.read(f"binaries/linux64/{identifier}.so"))
+        needed = c_host.needed_libraries(binary)
+        env = c_host.bare_environment(LD_DEBUG="libs", LD_DEBUG_OUTPUT=str(folder / "ld"))
+        with c_host.compiled_host() as exe:
+            data = c_host.run_plant(exe, native.artifacts.plant, ctx.plant_params.as_dict(), ctx.plant_torques,
+                                    PLANT_STEP, env=env)
+        loaded = c_host.loaded_libraries(sorted(folder.glob("ld.*")))
+    if data["returncode"] != 0:
+        raise InteropError(f"C host exited with status {data['returncode']}: {data['stderr'][-2000:]}")
+    python = [lib for lib in loaded if "python" in os.path.basename(lib).lower()]
+    fmu_loaded = any(os.path.basename(lib) == f"{identifier}.so" for lib in loaded)
+    outcome = _against_plant(ctx, data, np.full(len(ctx.plant_torques), PLANT_STEP),
+                             f"environment PATH only; NEEDED {', '.join(needed)}; {len(loaded)} libraries loaded, "
+                             f"none of Python; exit 0")
+    if python or not fmu_loaded or needed != ["libc.so.6", "libm.so.6"]:
+        return replace(outcome, status="FAIL", note=f"NEEDED {needed}; loaded {loaded}")
+    return outcome
+
+
+#: The FMI Compliance Checker's executable (Modelica's FMUComplianceChecker), where it is installed.
+COMPLIANCE_CHECKERS = ("fmuCheck.linux64", "fmuCheck")
+
+
+def compliance_checker_native(ctx: Context) -> Outcome:
+    """The FMI Compliance Checker on both native FMUs (exit 0 and no ``[ERROR]`` line each), or ``known``
+    "not installed" where it is not on PATH (not on the machine the checks were written on)."""
+    checker = next((c for c in COMPLIANCE_CHECKERS if shutil.which(c)), None)
+    if checker is None:
+        return Outcome(0.0, "known", f"not installed ({' or '.join(COMPLIANCE_CHECKERS)} not on PATH)")
+    native, errors = _native(ctx).artifacts, []
+    with tempfile.TemporaryDirectory(prefix="interop_fmucheck_") as tmp:
+        for fmu in (native.plant, native.controller):
+            run = subprocess.run([checker, "-h", "1e-3", "-s", "1", "-o", str(Path(tmp) / "out.csv"), str(fmu)],
+                                 capture_output=True, text=True, timeout=c_host.TIMEOUT, cwd=tmp)
+            bad = [line for line in (run.stdout + run.stderr).splitlines() if "[ERROR]" in line]
+            if run.returncode != 0 or bad:
+                errors.append(f"{fmu.name}: exit {run.returncode}, {bad[:1]}")
+    return Outcome(float(len(errors)), note="; ".join(errors) or f"{checker}: 0 errors for both FMUs")
+
+
 # -- the table of checks --------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -212,6 +308,7 @@ class Definition:
     tolerance: float
     measure: Callable[[Context], Outcome]
     requires: str | None = None
+    native: bool = False  # a check of the native FMUs: skip where the folder has none
 
 
 CHECKS: list[Definition] = [
@@ -229,6 +326,17 @@ CHECKS: list[Definition] = [
     Definition("fmpy.ssp (start)", "{start}", CLOSED_LOOP_TOLERANCE, fmpy_ssp_start),
     Definition("fmpy.simulate_fmu", "{plant}", PLANT_TOLERANCE, fmpy_plant),
     Definition("C host", "{plant}", PLANT_TOLERANCE, c_host_plant, requires="cc"),
+    Definition("fmpy.validate (native)", "both native FMUs: validate_fmu, the number of problems", 0.0,
+               fmpy_validate_native, native=True),
+    Definition("fmpy.simulate_fmu (native)", "{plant}", PLANT_TOLERANCE, fmpy_plant_native, native=True),
+    Definition("libcosim (native FMUs)", "{loop}, dual-mode; from_step_size, initial values",
+               CLOSED_LOOP_TOLERANCE, libcosim_fmus_native, native=True),
+    Definition("libcosim (native SSP)", "{loop}; from_ssp_file, native/BallScrewSystem.ssp", CLOSED_LOOP_TOLERANCE,
+               libcosim_ssp_native, native=True),
+    Definition("C host (native)", "{plant}; no libpython, no PYTHONHOME: a process with nothing of Python",
+               PLANT_TOLERANCE, c_host_native, requires="cc", native=True),
+    Definition("FMI Compliance Checker (native)", "both native FMUs, h = 1e-3 s, 1 s; exit 0, no [ERROR]", 0.0,
+               compliance_checker_native, native=True),
 ]
 
 
@@ -238,6 +346,9 @@ def run_check(ctx: Context, definition: Definition) -> Check:
     if definition.requires and shutil.which(definition.requires) is None:
         return Check(definition.importer, what, None, definition.tolerance, "skip",
                      f"no {definition.requires} on PATH")
+    if definition.native and ctx.artifacts.native is None:
+        return Check(definition.importer, what, None, definition.tolerance, "skip",
+                     "no native FMUs beside the FMUs under test (ballscrew build writes them into native/)")
     start = time.perf_counter()
     try:
         outcome = definition.measure(ctx)

@@ -20,7 +20,7 @@ def _wrap(text: str, width: int) -> list[str]:
 
 
 def _line(cells, widths: list[int]) -> str:
-    return "  ".join(cell.ljust(w) for cell, w in zip(cells, widths))
+    return "  ".join(cell.ljust(w) for cell, w in zip(cells, widths, strict=True))
 
 
 def format_table(checks: list[Check]) -> str:
