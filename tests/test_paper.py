@@ -61,12 +61,15 @@ def dual_mode(tmp_path_factory, plant_file, controller_file):
 
 
 @pytest.fixture(scope="module")
-def table1(tmp_path_factory, plant_file, controller_file):
+def table1(tmp_path_factory, native_plant_file, native_controller_file):
+    """On the native pair (faster; the same numbers as the pythonfmu pair's, which
+    test_the_native_pair_gives_the_same_verdicts_and_digits checks on the dual-mode reproduction)."""
     out = tmp_path_factory.mktemp("paper_table1")
     with pytest.MonkeyPatch.context() as patch:  # the grids run_preset reads (see the module docstring)
         patch.setattr(paper_runs, "RATES", TABLE1_RATES)
         patch.setattr(paper_runs, "RETUNE_KC", TABLE1_RETUNE_KC)
-        return paper.reproduce(["table1"], out, STEP, plant=plant_file, controller=controller_file, write=False)
+        return paper.reproduce(["table1"], out, STEP, plant=native_plant_file, controller=native_controller_file,
+                               write=False)
 
 
 def _claims(result, name):
