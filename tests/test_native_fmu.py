@@ -194,12 +194,13 @@ def test_closed_loop_native_pair_equals_pythonfmu_pair(plant_file, controller_fi
     1e-3 of the amplitude, with rollback through the FMU states) with the native pair and with the
     pythonfmu pair: every recorded signal at every point within 1e-9 of its scale (the amplitude for the
     positions; measured: identical, deviation 0)."""
+    mode = {"tolerance": 1e-3, "error_scales": {"plant.x": amplitude}} if controlled else {}
     scenario = Scenario(preset=preset, controller=controller, amplitude=amplitude,
-                        stop_time=0.25 if controlled else 1.0, step=1e-3)
+                        stop_time=0.25 if controlled else 1.0, step=1e-3, **mode)
 
     def run(plant, ctrl):
         if controlled:
-            return run_controlled_loop(scenario, plant, ctrl, 1e-3, {"plant.x": amplitude})[0]
+            return run_controlled_loop(scenario, plant, ctrl)[0]
         return run_scenario(scenario, plant, ctrl)[0]
 
     python, native = run(plant_file, controller_file), run(native_plant_file, native_controller_file)
