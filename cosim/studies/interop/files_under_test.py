@@ -44,8 +44,9 @@ def dist_artifacts(dist: Path, scratch: Path) -> Artifacts:
 def native_artifacts(folder: Path) -> Artifacts | None:
     """The native pair and its SSP in ``folder``, or None if any of the three is missing (its checks are
     then ``skip``)."""
-    files = [folder / f"{MODEL_NAMES[name]}.fmu" for name in (PLANT, CONTROLLER)] + [folder / SSP_NAME]
-    return Artifacts(*files) if all(f.is_file() for f in files) else None
+    plant, controller = (folder / f"{MODEL_NAMES[name]}.fmu" for name in (PLANT, CONTROLLER))
+    ssp = folder / SSP_NAME
+    return Artifacts(plant, controller, ssp) if all(f.is_file() for f in (plant, controller, ssp)) else None
 
 
 def _ssp_beside_copies(fmus: dict[str, Path], scratch: Path) -> Path:
