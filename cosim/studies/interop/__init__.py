@@ -32,6 +32,13 @@ fmpy.ssp); only ``FAIL`` fails the run.
   headers of the installed fmpy, runs the extracted plant FMU with libpython preloaded; against
   ``model.plant.Plant``: relative 1e-12, and the host must exit 0.
 
+* **the native FMUs** (``native/`` beside the FMUs under test; each row ``skip`` where there are none):
+  ``fmpy.validation.validate_fmu`` on both (no problem), ``fmpy.simulate_fmu`` on the plant and libcosim
+  on the pair and on ``native/BallScrewSystem.ssp`` (the tolerances above), the C host in an
+  environment of ``PATH`` alone, whose process must load the FMU's binary and no library of Python (the
+  loader's record, ``LD_DEBUG=libs``) and whose binary needs libc and libm only (``readelf -d``), and
+  the FMI Compliance Checker where ``fmuCheck.linux64`` is on PATH (else ``known``: not installed).
+
 pythonfmu FMUs share one interpreter per process, and libcosim and fmpy's simulators extract and
 load their own copies: every third-party importer therefore runs in a subprocess of its own
 (:mod:`.worker`), so that a crash is a failed check and cannot disturb the FMU instances of the
