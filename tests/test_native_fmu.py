@@ -194,12 +194,13 @@ def test_closed_loop_native_pair_equals_pythonfmu_pair(plant_file, controller_fi
     1e-3 of the amplitude, with rollback through the FMU states) with the native pair and with the
     pythonfmu pair: every recorded signal at every point within 1e-9 of its scale (the amplitude for the
     positions; measured: identical, deviation 0)."""
+    mode = {"tolerance": 1e-3, "error_scales": {"plant.x": amplitude}} if controlled else {}
     scenario = Scenario(preset=preset, controller=controller, amplitude=amplitude,
-                        stop_time=0.25 if controlled else 1.0, step=1e-3)
+                        stop_time=0.25 if controlled else 1.0, step=1e-3, **mode)
 
     def run(plant, ctrl):
         if controlled:
-            return run_controlled_loop(scenario, plant, ctrl, 1e-3, {"plant.x": amplitude})[0]
+            return run_controlled_loop(scenario, plant, ctrl)[0]
         return run_scenario(scenario, plant, ctrl)[0]
 
     python, native = run(plant_file, controller_file), run(native_plant_file, native_controller_file)
@@ -283,3 +284,48 @@ def test_refused_parameter_is_fmi2error_from_native_and_fatal_from_pythonfmu(req
         s.terminate()
         inst.free()
     assert messages[0] == messages[1] and messages[0].startswith(f"{name} = {value!r} "), messages
+
+
+@pytest.mark.parametrize("model", ["plant", "controller"])
+def test_a_non_finite_result_is_refused_with_the_pythonfmu_message_word_for_word(request, model):
+    """The message of a step whose result is not finite names every number of the step (time, step,
+    inputs, parameters, rates): the native one equals the pythonfmu one character for character (each
+    number of the message formatted into a buffer of its own; sharing one printed the time as a rate)."""
+    params, (name, value) = ({"Kc": 1e308}, ("theta", -1e3)) if model == "controller" else ({}, ("torque", 1.7e308))
+    messages = []
+    for kind in (model, f"native-{model}"):
+        inst = initialized(request.getfixturevalue(FMU_FILES[kind]), "overflow", **params)
+        inst.slave.doStep(0.0, 1e-3)
+        inst.slave.setReal([inst.vr(name)], [value])
+        refused(inst.slave.doStep, 1e-3, 1.0, status="discard")
+        messages.append(inst.last_message())
+        inst.slave.terminate()
+        inst.free()
+    assert "is not finite" in messages[0] and "t = 0.001" in messages[0] and "1.0" in messages[0], messages[0]
+    assert messages[1] == messages[0]
+
+
+def test_native_passthrough_is_the_benchmark_floor_y_equals_u(tmp_path):
+    """``native-passthrough`` (the bench's native floor, built on demand into ``native/`` with its manifest
+    entry): binary needing libc only, the pythonfmu passthrough's variables, and two instances in a chain
+    through the master (Jacobi) carry a value unchanged, one step per hop (``y(t_k+1) = u(t_k)``)."""
+    from ballscrew_cosim.cosim.fmi.master import Component, Master
+    from ballscrew_cosim.fmu_build.build import build_all
+
+    (path,) = build_all(tmp_path, ["native-passthrough"])
+    assert path == tmp_path / "native" / "Passthrough.fmu"
+    assert json.loads((tmp_path / "native" / MANIFEST).read_text())["fmus"]["passthrough"]["file"] == path.name
+    with zipfile.ZipFile(path) as z:
+        (tmp_path / "p.so").write_bytes(z.read("binaries/linux64/Passthrough.so"))
+        assert not any(n.startswith("sources/framework") for n in z.namelist())
+    dynamic = subprocess.run(["readelf", "-d", str(tmp_path / "p.so")], capture_output=True, text=True,
+                             check=True).stdout
+    assert [line.split("[")[1].rstrip("]") for line in dynamic.splitlines() if "(NEEDED)" in line] == ["libc.so.6"]
+    md = read_model_description(str(path))
+    assert [(v.name, v.causality) for v in md.modelVariables] == [("u", "input"), ("y", "output")]
+    assert md.coSimulation.canGetAndSetFMUstate is False
+    with load_fmu(path, "passthrough") as fmu:
+        master = Master([Component("a", fmu), Component("b", fmu)], [("a.y", "b.u")], 1e-3, "jacobi",
+                        start_values={"a.u": 1.5}, record=["a.y", "b.y"])
+        rows = master.run(4e-3).data
+    assert list(rows["a.y"]) == [0.0, 1.5, 1.5, 1.5, 1.5] and list(rows["b.y"]) == [0.0, 0.0, 1.5, 1.5, 1.5]
