@@ -288,14 +288,9 @@ def _takes_spec(spec: Callable[P, SystemSpec]) -> Callable[[Callable[[SystemSpec
 @_takes_spec(SystemSpec)
 def run_system(spec: SystemSpec) -> Result:
     """Co-simulate the system of the arguments and return the whole result, a failed step reported in
-    ``Result.failure`` instead of raised (:func:`run_spec`).
-
-    Parameters
-    ----------
-    fmus, connections, start_values, input, interpolation, start_time, stop_time, step, algorithm, record,
-    loop_iterations, loop_tolerance, integer_to_real, stop, tolerance, error_scales, min_step, max_step, refine
-        The fields of :class:`SystemSpec` (its docstring says what each means), checked once there:
-        a wrong type or value is a :class:`~.errors.ConfigError` naming the argument.
+    ``Result.failure`` instead of raised (:func:`run_spec`). The arguments are the fields of
+    :class:`SystemSpec` (its docstring says what each means), checked once there: a wrong type or value
+    is a :class:`~.errors.ConfigError` naming the argument.
 
     Returns
     -------
@@ -310,14 +305,8 @@ def run_system(spec: SystemSpec) -> Result:
 @_takes_spec(SystemSpec)
 def simulate_system(spec: SystemSpec) -> np.ndarray:
     """Co-simulate the system of the arguments and return its rows. An FMU that asks to stop ends the
-    rows at its last successful time.
-
-    Parameters
-    ----------
-    fmus, connections, start_values, input, interpolation, start_time, stop_time, step, algorithm, record,
-    loop_iterations, loop_tolerance, integer_to_real, stop, tolerance, error_scales, min_step, max_step, refine
-        The fields of :class:`SystemSpec` (its docstring says what each means), checked once there:
-        a wrong type or value is a :class:`~.errors.ConfigError` naming the argument.
+    rows at its last successful time. The arguments are the fields of :class:`SystemSpec`, checked
+    once there (:func:`run_system`).
 
     Returns
     -------
