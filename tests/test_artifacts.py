@@ -9,8 +9,8 @@ import textwrap
 
 import pytest
 
-from ballscrew_cosim.cosim.loop.manifest import MANIFEST, load_fmu
 from ballscrew_cosim.cosim.fmi.fmu import FmuError
+from ballscrew_cosim.cosim.loop.manifest import MANIFEST, load_fmu
 
 
 def _copy(fmu_dir, dest, edit=None):

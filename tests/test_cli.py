@@ -17,7 +17,8 @@ def ballscrew(*args, cwd=None):
 
 
 def _fmus(fmu_dir):
-    return ["--plant", str(fmu_dir / "BallScrewPlant.fmu"), "--controller-fmu", str(fmu_dir / "BallScrewController.fmu")]
+    return ["--plant", str(fmu_dir / "BallScrewPlant.fmu"),
+            "--controller-fmu", str(fmu_dir / "BallScrewController.fmu")]
 
 
 @pytest.mark.parametrize("preset", ["table1", "dual-mode"])
@@ -61,7 +62,8 @@ def test_bare_parameter_names_resolve_to_their_fmu(fmu_dir, tmp_path):
 
 def test_missing_fmu_one_line_exit_2(tmp_path):
     run = ballscrew("run", "--plant", str(tmp_path / "none.fmu"), "--out", str(tmp_path / "x.csv"))
-    assert run.returncode == 2 and run.stderr.strip() == f"ballscrew: error: FMU file '{tmp_path / 'none.fmu'}' does not exist"
+    assert run.returncode == 2
+    assert run.stderr.strip() == f"ballscrew: error: FMU file '{tmp_path / 'none.fmu'}' does not exist"
 
 
 def test_failed_run_writes_partial_csv_and_exits_1(fmu_dir, tmp_path):
@@ -98,7 +100,8 @@ def test_corrupted_fmu_one_line_exit_2(fmu_dir, tmp_path):
     bad.write_bytes((fmu_dir / "BallScrewPlant.fmu").read_bytes()[:4000])
     run = ballscrew("run", "--plant", str(bad), "--out", str(tmp_path / "x.csv"),
                     "--controller-fmu", str(fmu_dir / "BallScrewController.fmu"))
-    assert run.returncode == 2 and run.stderr.strip() == f"ballscrew: error: {bad}: not a valid FMU (File is not a zip file)"
+    assert run.returncode == 2
+    assert run.stderr.strip() == f"ballscrew: error: {bad}: not a valid FMU (File is not a zip file)"
 
 
 def test_fmu_with_another_guid_one_line_exit_2(fmu_dir, tmp_path):

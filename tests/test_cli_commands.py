@@ -179,9 +179,9 @@ def test_run_profile(fmu_dir, tmp_path, profile):
     rows = read_columns(out)
     shape = make_profile(profile, 25e-9, 0.5)
     rise_return = make_profile("rise-return", 25e-9, 0.5)
-    for t, x_ref in zip(rows["time"], rows["x_ref"]):  # lead*(x/lead): a few ulps of x
+    for t, x_ref in zip(rows["time"], rows["x_ref"], strict=True):  # lead*(x/lead): a few ulps of x
         assert abs(x_ref - shape.evaluate(t)[0]) <= 1e-12 * 25e-9, (t, x_ref)
-    assert max(abs(x - rise_return.evaluate(t)[0]) for t, x in zip(rows["time"], rows["x_ref"])) > 1e-9
+    assert max(abs(x - rise_return.evaluate(t)[0]) for t, x in zip(rows["time"], rows["x_ref"], strict=True)) > 1e-9
 
 
 # -- run --algorithm, and the printed summary against the CSV ---------------------------------------------
@@ -220,9 +220,9 @@ def test_run_summary_equals_the_csv(runs, algorithm):
     assert printed_agrees(rms, 1e9 * rms_value) and printed_agrees(rms_percent, 100.0 * rms_value / 400e-9)
     assert printed_agrees(peak, 1e9 * max(abs(v) for v in e))
     assert printed_agrees(stick_percent, 100.0 * sum(sticking) / len(sticking))
-    assert int(switches) == sum(a != b for a, b in zip(sticking, sticking[1:])) > 0
+    assert int(switches) == sum(a != b for a, b in zip(sticking, sticking[1:], strict=False)) > 0
     assert all(printed_agrees(w, rows[f"w{i}"][-1]) for i, w in enumerate(final_w))
-    assert e == [r - x for r, x in zip(rows["x_ref"], rows["x"])]  # the column the RMS is of: x_ref - x
+    assert e == [r - x for r, x in zip(rows["x_ref"], rows["x"], strict=True)]  # the column the RMS is of: x_ref - x
 
 
 def test_algorithm_changes_the_run(runs):

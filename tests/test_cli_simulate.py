@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 
 from ballscrew_cosim.cosim.cli.simulate import start_values
+from ballscrew_cosim.cosim.files.table import read_table, read_table_and_note
 from ballscrew_cosim.cosim.fmi.errors import ConfigError
 from ballscrew_cosim.cosim.fmi.simulate import SystemSpec
-from ballscrew_cosim.cosim.files.table import read_table, read_table_and_note
-from ballscrew_cosim.cosim.loop.scenario import Scenario, read_csv
 from ballscrew_cosim.cosim.fmi.ssp_reader import read_ssp
+from ballscrew_cosim.cosim.loop.scenario import Scenario, read_csv
 from ballscrew_cosim.model.system import CONNECTIONS, RECORD, SIGNALS
 from tests.cli_batch import ROOT, TIMEOUT, cli_batch, limit_memory
 
@@ -131,7 +131,7 @@ def test_hostile_values_one_line_exit_2_nothing_written(fmu_dir, conformance_fmu
          "is also an input"),
     ]
     argv = [["simulate", *map(str, args)] for args, _ in cases]
-    wrong = [(args[-3:], code, err) for (args, needle), (code, err, _) in zip(cases, cli_batch(argv))
+    wrong = [(args[-3:], code, err) for (args, needle), (code, err, _) in zip(cases, cli_batch(argv), strict=True)
              if not (code == 2 and len(err.strip().splitlines()) == 1 and needle in err)]
     assert not wrong
     assert sorted(p.name for p in work.iterdir()) == before  # nothing written, not even a partial file

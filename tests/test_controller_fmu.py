@@ -9,8 +9,14 @@ import zipfile
 import pytest
 from fmpy.validation import validate_fmu
 
-from ballscrew_cosim.model.control import (Controller, ControllerMode, ControllerParams, FFCoefficients, Reference,
-                           model_coefficients)
+from ballscrew_cosim.model.control import (
+    Controller,
+    ControllerMode,
+    ControllerParams,
+    FFCoefficients,
+    Reference,
+    model_coefficients,
+)
 from ballscrew_cosim.model.params import PRESETS
 from ballscrew_cosim.model.trajectories import RiseAndReturn
 from tests.fmi_helpers import assert_bundles, assert_imports_only_stdlib_and_own_package, initialized, refused

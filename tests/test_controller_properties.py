@@ -54,7 +54,7 @@ def test_outputs_finite_or_step_refused(controller_file, mode, Kc, tau, gamma, v
                 assert "refused" in inst.last_message(), inst.last_message()
                 break
             values = s.getReal([inst.vr(n) for n in OUTPUTS])
-            assert all(math.isfinite(v) for v in values), dict(zip(OUTPUTS, values))
+            assert all(math.isfinite(v) for v in values), dict(zip(OUTPUTS, values, strict=True))
     finally:
         s.terminate()
         inst.free()

@@ -27,8 +27,8 @@ import time
 import numpy as np
 import pytest
 
-from ballscrew_cosim.cosim.loop.reference_loop import run_direct
 from ballscrew_cosim.cosim.fmi.fmu import FmuFile
+from ballscrew_cosim.cosim.loop.reference_loop import run_direct
 from ballscrew_cosim.cosim.loop.scenario import Scenario, run_scenario
 from ballscrew_cosim.model.control import ControllerParams, FFCoefficients, model_coefficients
 from ballscrew_cosim.model.params import preset
@@ -85,7 +85,7 @@ def _order(hs, ds) -> tuple[float, np.ndarray]:
 def _report(record_property, label: str, hs, ds, amplitude: float) -> tuple[float, np.ndarray]:
     fit, successive = _order(hs, ds)
     lines = [f"{label}:", "      h [s]      D(h) [m]    D/amplitude"]
-    lines += [f"    {h:8.1e}   {d:11.4e}   {d / amplitude:11.4e}" for h, d in zip(hs, ds)]
+    lines += [f"    {h:8.1e}   {d:11.4e}   {d / amplitude:11.4e}" for h, d in zip(hs, ds, strict=True)]
     lines.append(f"    observed order: least squares {fit:.4f}, successive "
                  + ", ".join(f"{s:.4f}" for s in successive))
     print("\n" + "\n".join(lines))
@@ -149,7 +149,7 @@ def reference():
                   f"steps, {res['total_switches']} switches, {elapsed:.2f} s")
             bounds = np.cumsum([0] + [g.size for g in grids])
             out = {}
-            for h, lo, hi in zip(H_LIST, bounds[:-1], bounds[1:]):
+            for h, lo, hi in zip(H_LIST, bounds[:-1], bounds[1:], strict=True):
                 out[h] = {k: (v[lo:hi] if isinstance(v, np.ndarray) else v) for k, v in res.items()}
             cache[key] = out
         return cache[key]
@@ -281,7 +281,7 @@ def test_breakaway_case_against_the_measured_accuracy(cosim, reference, record_p
     fit, successive = _report(record_property, "GS vs reference, aff, 400 nm", H_LIST, ds, LARGE)
     print("\n".join(lines))
     assert ds[-1] < ds[0]
-    for h, d, count in zip(H_LIST, ds, counts):
+    for h, d, count in zip(H_LIST, ds, counts, strict=True):
         measured_d, measured_count = BREAKAWAY_MEASURED[h]
         assert abs(d / LARGE - measured_d) <= BREAKAWAY_D_TOLERANCE * measured_d, (h, d / LARGE, measured_d)
         assert count == measured_count, (h, count, measured_count)

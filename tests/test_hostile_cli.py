@@ -442,7 +442,8 @@ def test_summary_breakaway_follows_set(fmu_dir, tmp_path):
     run = ballscrew("run", "--set", "plant.theta0=5e-5", "--stop-time", "0.01", "--out", str(tmp_path / "r.csv"),
                     *_fmus(fmu_dir))
     assert run.returncode == 0, run.stderr
-    assert "breakaway torque Kr*(1+A)*theta0 = 0.0084 N.m, breakaway travel lead*theta0 = 50 nm" in run.stdout, run.stdout
+    assert ("breakaway torque Kr*(1+A)*theta0 = 0.0084 N.m, breakaway travel lead*theta0 = 50 nm"
+            in run.stdout), run.stdout
 
 
 def test_sigterm_mid_run_keeps_the_rows_and_the_temporary_folder_clean(fmu_dir, tmp_path, child_env):

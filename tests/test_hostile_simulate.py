@@ -76,7 +76,7 @@ def test_hostile_simulate_refused_in_one_line(conformance_fmus, child_env, tmp_p
                                     r"than the limit of \d+"),
     }
     results = cli_batch([["simulate", *argv, "--out", str(out)] for argv, _ in cases.values()], child_env)
-    for (case, (_, message)), (code, stderr, same_cwd) in zip(cases.items(), results):
+    for (case, (_, message)), (code, stderr, same_cwd) in zip(cases.items(), results, strict=True):
         assert code == 2 and re.fullmatch(rf"ballscrew: error: {message}\n", stderr), (case, code, stderr)
         assert same_cwd, f"{case}: the working folder changed"
         assert not out.exists(), case
@@ -86,15 +86,15 @@ def test_hostile_simulate_refused_in_one_line(conformance_fmus, child_env, tmp_p
 def test_available_memory_counts_the_address_space_limit(child_env):
     """Under an address-space limit below the machine's memory, the memory counted is at most what the
     limit leaves above the process's address space (it was MemAvailable alone, 24 GB under 4 GiB)."""
-    script = textwrap.dedent("""
+    script = textwrap.dedent(f"""
         import resource
         from ballscrew_cosim.cosim.fmi.memory import available_memory
-        resource.setrlimit(resource.RLIMIT_AS, (%d, %d))
+        resource.setrlimit(resource.RLIMIT_AS, ({MEMORY_LIMIT}, {MEMORY_LIMIT}))
         with open("/proc/self/status") as f:  # before: the address space only grows
             used = next(int(line.split()[1]) * 1024 for line in f if line.startswith("VmSize:"))
-        room = %d - used
+        room = {MEMORY_LIMIT} - used
         print(available_memory(), room)
-    """ % (MEMORY_LIMIT, MEMORY_LIMIT, MEMORY_LIMIT))
+    """)
     child = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60, env=child_env)
     available, room = map(int, child.stdout.split())
     assert 0 < available <= room < MEMORY_LIMIT, (available, room)

@@ -68,7 +68,8 @@ def _ballscrew(*args: str) -> list[str]:
 
 def _commands(part: str, fmu_dir: Path, out: Path) -> list[tuple[list[str], int]]:
     """The child processes of ``part``, each with its expected exit status."""
-    fmus = ["--plant", str(fmu_dir / "BallScrewPlant.fmu"), "--controller-fmu", str(fmu_dir / "BallScrewController.fmu")]
+    fmus = ["--plant", str(fmu_dir / "BallScrewPlant.fmu"),
+            "--controller-fmu", str(fmu_dir / "BallScrewController.fmu")]
     short = ["--stop-time", "0.05", "--step", "1e-3"]
     return {
         "extractions": [(_python(EXTRACTIONS, PLANT=fmu_dir / "BallScrewPlant.fmu"), 0)],

@@ -247,11 +247,11 @@ def test_bundles_only_the_plant_and_what_it_imports(plant_fmu):
 def test_runs_with_only_fmpy_on_an_isolated_path(plant_fmu, tmp_path, child_env):
     """Load and step the FMU in a subprocess whose sys.path holds only the standard library and
     fmpy with its own dependencies (no project packages, no site-packages)."""
-    import fmpy
-    import numpy
     import attr
     import attrs
+    import fmpy
     import lxml
+    import numpy
     site = tmp_path / "site"
     site.mkdir()
     for module in (fmpy, numpy, attr, attrs, lxml):

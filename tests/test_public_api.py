@@ -12,9 +12,9 @@ import pytest
 import ballscrew_cosim.cosim as api
 
 #: The names the README's API examples use; the API may hand out more, never fewer.
-REQUIRED = {"simulate_system", "run_system", "read_ssp", "SspSystem", "SystemSpec", "Master", "Component", "Result",
-            "FmuFile", "CosimError", "ConfigError", "FmuError", "FmiCallError", "Scenario", "run_loop", "RunReport", "preset", "PRESETS",
-            "PlantParams", "ControllerParams"}
+REQUIRED = {"simulate_system", "run_system", "read_ssp", "SspSystem", "SystemSpec", "Master", "Component",
+            "Result", "FmuFile", "CosimError", "ConfigError", "FmuError", "FmiCallError", "Scenario", "run_loop",
+            "RunReport", "preset", "PRESETS", "PlantParams", "ControllerParams"}
 
 
 def test_every_required_name_is_public():

@@ -12,9 +12,9 @@ import pytest
 
 from ballscrew_cosim.cosim.fmi import fmu as fmu_module
 from ballscrew_cosim.cosim.fmi.fmu import FmuError
-from ballscrew_cosim.cosim.loop.scenario import Scenario, closed_loop
 from ballscrew_cosim.cosim.fmi.simulate import simulate_system
 from ballscrew_cosim.cosim.fmi.ssp_reader import read_ssp
+from ballscrew_cosim.cosim.loop.scenario import Scenario, closed_loop
 from ballscrew_cosim.model.system import COMPONENTS, CONNECTIONS, RECORD, LoopSetup
 
 SSD = "SystemStructure.ssd"
@@ -151,7 +151,8 @@ HOSTILE = {
                                                     b'</ssd:Connectors><ssd:Elements>')}, {},
                           "system 'BallScrewSystem': system-level connectors are not supported"),
     "signal dictionary": ({SSD: (b"</ssd:Connections>", b'</ssd:Connections><ssd:SignalDictionaries>'
-                                 b'<ssd:SignalDictionary name="d" source="resources/d.ssb"/></ssd:SignalDictionaries>')},
+                                 b'<ssd:SignalDictionary name="d" source="resources/d.ssb"/>'
+                                 b'</ssd:SignalDictionaries>')},
                           {}, "signal dictionaries are not supported"),
     "unit conversion on a connection": ({SSD: (_CONNECTION, b'endElement="plant" endConnector="torque">'
                                                b'<ssc:LinearTransformation factor="2"/></ssd:Connection>')}, {},

@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from ballscrew_cosim.cosim.studies import sweep
 from ballscrew_cosim.cosim.loop.scenario import Scenario, metrics, run_scenario
+from ballscrew_cosim.cosim.studies import sweep
 from ballscrew_cosim.cosim.studies.sweep import METRICS, Range, local_cluster, read_rows, run_sweep, samples, write_rows
 
 RANGES = [Range("Kr", 0.7, 1.3), Range("theta0", 0.7, 1.3), Range("Br", 0.7, 1.3)]
@@ -45,8 +45,8 @@ def test_same_file_whatever_the_number_of_workers(fmus, two_worker_client, tmp_p
 def test_reused_instances_equal_fresh_runs(fmus, two_worker_client, plant_file, controller_file):
     rows = run_sweep(BASE, ["aff"], RANGES, 5, 3, fmus, client=two_worker_client)
     factors = samples(RANGES, 5, 3)
-    for row, f in zip(rows, factors):
-        scale = {r.name: float(v) for r, v in zip(RANGES, f)}
+    for row, f in zip(rows, factors, strict=True):
+        scale = {r.name: float(v) for r, v in zip(RANGES, f, strict=True)}
         assert [row[n] for n in scale] == list(scale.values())
         table, _ = run_scenario(Scenario(**{**BASE.__dict__, "plant_scale": scale}), plant_file, controller_file)
         m = metrics(table)
@@ -87,7 +87,8 @@ def test_sweep_size_limits(monkeypatch, fmus):
     assert sweep.sweep_size(2, 3, 10, "grid") == 2000 and sweep.sweep_size(2, 3, 10, "random") == 20
     monkeypatch.setattr(sweep, "samples", None)  # building the samples would fail with a TypeError
     monkeypatch.setattr(sweep, "local_cluster", None)
-    with pytest.raises(ValueError, match=r"^100000 samples \(grid\) on 2 ranges for 1 controller\(s\): 10000000000 runs"):
+    with pytest.raises(ValueError,
+                       match=r"^100000 samples \(grid\) on 2 ranges for 1 controller\(s\): 10000000000 runs"):
         run_sweep(BASE, ["aff"], RANGES[:2], 100000, 0, fmus, method="grid", workers=1)
 
 

@@ -12,8 +12,8 @@ from typing import Any
 
 from ..files.atomic import after_written
 from ..files.values import parse_pairs
-from ..fmi.interrupt import interrupt_flag
 from ..fmi.errors import ConfigError
+from ..fmi.interrupt import interrupt_flag
 from ..fmi.simulate import SystemSpec
 from ..fmi.values import value_from_text
 from .argtypes import UsageError, finite, natural, output_path, positive, refused
@@ -68,11 +68,11 @@ def add_parser(sub) -> None:
 def command(args: argparse.Namespace) -> int:
     from contextlib import ExitStack
 
+    from ..files.plot import plot_table
     from ..files.table import write_table
     from ..fmi.fmu import open_files
     from ..fmi.simulate import run_spec
     from ..fmi.ssp_reader import read_ssp
-    from ..files.plot import plot_table
 
     if args.system is None and not args.fmu:
         raise UsageError("give a system: SYSTEM.ssp or at least one --fmu NAME=PATH")

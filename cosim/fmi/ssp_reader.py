@@ -54,8 +54,8 @@ from fmpy.ssp.ssd import ns as NS
 from ..files.values import INTEGER
 from .fmu import FmuError, check_archive, label_copy, one_line
 from .interrupt import remove_folder, temporary_folder
-from .ssp_schema import validate_ssp
 from .simulate import SystemSpec
+from .ssp_schema import validate_ssp
 
 DEFAULT_SSD = "SystemStructure.ssd"
 FMU_TYPE = "application/x-fmu-sharedlibrary"

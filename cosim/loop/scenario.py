@@ -22,8 +22,8 @@ from ..files.table import read_table, write_table
 from ..fmi.fmu import FmuFile
 from ..fmi.grid import Grid
 from ..fmi.master import Algorithm, Component, Master
-from ..fmi.result import Result
 from ..fmi.memory import available_memory, refusal
+from ..fmi.result import Result
 
 #: The start values a :class:`Scenario` sets from its own fields (variable -> field): an override of one
 #: would run something other than what the scenario (and a summary of it) says.

@@ -29,21 +29,20 @@ import tempfile
 import threading
 import time
 import weakref
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 from distributed.diagnostics.plugin import WorkerPlugin
 
 from ...model.params import PARAMETER_NAMES
 from ...model.system import COMPONENTS, CONTROLLER, PLANT, SIGNAL
-
 from ..files import csv_text
 from ..files.table import MAX_BYTES, MAX_ROWS, read_table, write_table
 from ..files.values import shown, split_pair
-from ..fmi.fmu import FmuFile
 from ..fmi.errors import CosimError
+from ..fmi.fmu import FmuFile
 from ..fmi.memory import MEMORY_SHARE, available_memory
 from ..loop.scenario import Scenario, closed_loop, metrics, table, total_steps
 
@@ -55,7 +54,7 @@ class Range:
     high: float
 
     @classmethod
-    def parse(cls, text: str) -> "Range":
+    def parse(cls, text: str) -> Range:
         expected = f"expected NAME=LOW:HIGH with NAME one of {', '.join(PARAMETER_NAMES)}"
         name, span = split_pair(text, "--vary", expected)
         low, sep, high = span.partition(":")
@@ -343,7 +342,7 @@ def run_sweep(base: Scenario, controllers: list[str], ranges: list[Range], n: in
     jobs = []
     for controller in controllers:
         for i, f in enumerate(factors):
-            scale = {r.name: float(v) for r, v in zip(ranges, f)}
+            scale = {r.name: float(v) for r, v in zip(ranges, f, strict=True)}
             scenario = Scenario(**{**base.__dict__, "controller": controller, "plant_scale": scale})
             scenario.start_values()  # bad controller or profile names fail here, on the client
             jobs.append((controller, i, scale, scenario))
