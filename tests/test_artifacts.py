@@ -9,7 +9,7 @@ import textwrap
 
 import pytest
 
-from ballscrew_cosim.cosim.fmi.fmu import FmuError
+from ballscrew_cosim.cosim.fmi.errors import FmuError
 from ballscrew_cosim.cosim.loop.manifest import MANIFEST, load_fmu
 
 

@@ -11,8 +11,8 @@ import pytest
 from fmpy.model_description import ModelDescription, ModelExchange, ScalarVariable, Unknown
 
 from ballscrew_cosim.cosim.fmi.dependencies import exchange_passes, feedthrough, find_loop
-from ballscrew_cosim.cosim.fmi.errors import ConfigError
-from ballscrew_cosim.cosim.fmi.fmu import FmuError, FmuFile
+from ballscrew_cosim.cosim.fmi.errors import ConfigError, FmuError
+from ballscrew_cosim.cosim.fmi.fmu import FmuFile
 from ballscrew_cosim.cosim.fmi.simulate import simulate_system
 from ballscrew_cosim.fmu_build.build import PASSTHROUGH, build_fmu
 from ballscrew_cosim.model.system import COMPONENTS, CONNECTIONS

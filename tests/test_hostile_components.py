@@ -17,13 +17,14 @@ from contextlib import ExitStack
 import pytest
 
 from ballscrew_cosim.cosim.fmi import fmu as fmu_module
-from ballscrew_cosim.cosim.fmi.fmu import MAX_COMPONENTS, FmuError, open_files
+from ballscrew_cosim.cosim.fmi.errors import FmuError
+from ballscrew_cosim.cosim.fmi.fmu import MAX_COMPONENTS, open_files
 from ballscrew_cosim.cosim.fmi.simulate import simulate_system
 from tests.cli_batch import ROOT, limit_memory
 
 _MANY = textwrap.dedent("""
     import json, os, sys, tempfile, time
-    from ballscrew_cosim.cosim.fmi.fmu import FmuError
+    from ballscrew_cosim.cosim.fmi.errors import FmuError
     from ballscrew_cosim.cosim.fmi.simulate import simulate_system
 
     path, n = sys.argv[1], int(sys.argv[2])

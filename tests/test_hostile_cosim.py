@@ -26,9 +26,9 @@ from fmpy.fmi1 import FMICallException
 
 from ballscrew_cosim.cosim.fmi import fmu as fmu_module
 from ballscrew_cosim.cosim.fmi import saved_state
-from ballscrew_cosim.cosim.fmi.errors import ConfigError, CosimError
+from ballscrew_cosim.cosim.fmi.errors import ConfigError, CosimError, FmuError
 from ballscrew_cosim.cosim.fmi.fixed import Snapshot
-from ballscrew_cosim.cosim.fmi.fmu import FmuError, FmuFile
+from ballscrew_cosim.cosim.fmi.fmu import FmuFile
 from ballscrew_cosim.cosim.fmi.grid import Grid
 from ballscrew_cosim.cosim.fmi.master import Component, Master
 from ballscrew_cosim.cosim.loop.reference_loop import run_direct

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from ballscrew_cosim.cosim.fmi import fmu as fmu_module
-from ballscrew_cosim.cosim.fmi.fmu import FmuError
+from ballscrew_cosim.cosim.fmi.errors import FmuError
 from ballscrew_cosim.cosim.fmi.simulate import simulate_system
 from ballscrew_cosim.cosim.fmi.ssp_reader import read_ssp
 from ballscrew_cosim.cosim.loop.scenario import Scenario, closed_loop

@@ -10,8 +10,7 @@ import argparse
 import sys
 
 from ..files.atomic import WriteError
-from ..fmi.errors import CosimError
-from ..fmi.fmu import FmuError
+from ..fmi.errors import CosimError, FmuError
 from . import bench, build, interop, paper, plant, run, simulate, ssp, sweep
 from .argtypes import UsageError
 

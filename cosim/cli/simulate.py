@@ -116,7 +116,7 @@ def command(args: argparse.Namespace) -> int:
             with after_written(args.out):
                 write_summary(args.summary, result.summary)
     components = ", ".join(f"{n} = {f.model_identifier}" for n, f in files.items())
-    connections = system.connections
+    connections = tuple(system.connections)
     print(f"simulate: {len(files)} component{'s' if len(files) > 1 else ''} ({components}), "
           f"{len(connections)} connection{'' if len(connections) == 1 else 's'}, {args.algorithm}")
     print(f"  {result.steps} steps from t = {data['time'][0]:.9g} s to {t_end}, {len(data)} rows of "

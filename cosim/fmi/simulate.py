@@ -42,7 +42,7 @@ from collections.abc import Iterable as IterableABC
 from contextlib import ExitStack
 from dataclasses import KW_ONLY, dataclass, fields, replace
 from pathlib import Path
-from typing import ParamSpec, TypeVar
+from typing import Any, ParamSpec, TypeVar
 
 import numpy as np
 from fmpy.util import auto_interval
@@ -203,7 +203,7 @@ class SystemSpec:
 
     def extended(self, fmus: Mapping[str, str | Path | FmuFile] | None = None,
                  connections: Iterable[tuple[str, str]] = (), start_values: Mapping[str, object] | None = None,
-                 **changes: object) -> SystemSpec:
+                 **changes: Any) -> SystemSpec:
         """This system with more (the one rule by which an SSP's system and a caller's additions meet):
         ``fmus`` of an instance already here replace its FMU in place, new ones follow; a connection to
         an input already connected replaces that connection, others follow; ``start_values`` override;

@@ -52,7 +52,8 @@ from fmpy.ssp.ssd import Parameter, ParameterSet, handle_system
 from fmpy.ssp.ssd import ns as NS
 
 from ..files.values import INTEGER
-from .fmu import FmuError, check_archive, label_copy, one_line
+from .errors import FmuError
+from .fmu import check_archive, label_copy, one_line
 from .interrupt import remove_folder, temporary_folder
 from .simulate import SystemSpec
 from .ssp_schema import validate_ssp
@@ -338,7 +339,7 @@ class SspSystem:
         return SystemSpec(dict(self.fmus), tuple(self.connections), dict(self.start_values),
                           start_time=self.start_time, stop_time=self.stop_time)
 
-    def arguments(self, **overrides: object) -> dict[str, object]:
+    def arguments(self, **overrides: Any) -> dict[str, object]:
         """The keyword arguments of :func:`.simulate.simulate_system` for this system, with
         ``overrides`` (e.g. ``step=1e-4``) added (:meth:`.simulate.SystemSpec.extended`); an override of
         ``None`` keeps the SSP's value."""

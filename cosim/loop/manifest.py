@@ -16,7 +16,8 @@ from importlib import metadata
 from pathlib import Path
 
 from ...model.system import PROJECT
-from ..fmi.fmu import FmuError, FmuFile
+from ..fmi.errors import FmuError
+from ..fmi.fmu import FmuFile
 
 MANIFEST = "manifest.json"  # written by fmu_build.build.write_manifest
 ENTRY_KEYS = ("file", "model_identifier", "guid", "sha256")  # the ones checked here (see fmu_build.build)

@@ -42,7 +42,7 @@ from ..files import csv_text
 from ..files.table import MAX_BYTES, MAX_ROWS, read_table, write_table
 from ..files.values import shown, split_pair
 from ..fmi.errors import CosimError
-from ..fmi.fmu import FmuFile
+from ..fmi.fmu import FmuFile, Instance
 from ..fmi.memory import MEMORY_SHARE, available_memory
 from ..loop.scenario import Scenario, closed_loop, metrics, table, total_steps
 
@@ -133,15 +133,15 @@ METRICS = ("rms_error", "max_error", "stick_fraction", "switches", "w0", "w1", "
 
 
 # -- on the workers -------------------------------------------------------------------------------------
-_WORKER_CACHE: dict[str, object] = {}
+_WORKER_CACHE: dict[str, tuple[dict[str, FmuFile], dict[str, Instance]]] = {}
 
 
-def _worker_fmus(blobs: dict[str, bytes]) -> dict[str, FmuFile]:
+def _worker_fmus(blobs: dict[str, bytes]) -> tuple[dict[str, FmuFile], dict[str, Instance]]:
     """This worker's FMU files, loaded once per content. The archives exist on disk only while
     :class:`FmuFile` reads and extracts them."""
     key = hashlib.sha256(b"".join(blobs[k] for k in sorted(blobs))).hexdigest()
     if key not in _WORKER_CACHE:
-        files = {}
+        files: dict[str, FmuFile] = {}
         with tempfile.TemporaryDirectory(prefix="bscosim_worker_") as folder:
             for name, data in blobs.items():
                 path = Path(folder) / f"{name}.fmu"
