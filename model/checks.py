@@ -64,7 +64,8 @@ def _limited(name: str, value: object, limit: float, unit: str, lower: bool) -> 
     x = number(name, value)
     if x < limit if lower else x > limit:
         relation = ">=" if lower else "<="
-        raise ValueError(f"{name} = {value!r} is out of range (must be {relation} {limit:g}{' ' + unit if unit else ''})")
+        suffix = f" {unit}" if unit else ""
+        raise ValueError(f"{name} = {value!r} is out of range (must be {relation} {limit:g}{suffix})")
     if not math.isfinite(x):  # NaN, or the infinity on the side of the limit
         raise ValueError(f"{name} = {value!r} is not finite (must be a finite number)")
     return x

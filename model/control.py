@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 from . import checks
 from .params import PlantParams
@@ -101,7 +101,7 @@ class Controller:
             checks.finite(f"w{i} start", w)
         if self.params.mode == ControllerMode.PI:
             self.psi0 = (0.0, 0.0, 0.0, 0.0)
-        self.state = ControllerState(0.0, tuple(self.psi0))
+        self.state = ControllerState(0.0, cast("tuple[float, float, float, float]", tuple(self.psi0)))
 
     def torque(self, ref: Reference, theta: float) -> float:
         """``u`` [N.m] of Eq. 6 and Eq. 7 for the current state and measured ``theta`` [rad]."""

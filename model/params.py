@@ -39,7 +39,7 @@ def check_value(name: str, value: float) -> float:
     return x
 
 
-def check_model(P: "PlantParams") -> None:
+def check_model(P: PlantParams) -> None:
     """The limits on combinations of parameters beyond which the model is meaningless in floats
     (``ValueError`` naming the quantity, its value and the limit). Each is derived, not chosen:
 
@@ -97,7 +97,7 @@ class PlantParams:
         """Nut travel before breakaway, ``lead*theta0`` [m]."""
         return self.lead * self.theta0
 
-    def scaled(self, **factors: float) -> "PlantParams":
+    def scaled(self, **factors: float) -> PlantParams:
         """Copy with some parameters multiplied by factors, e.g. ``scaled(Kr=0.7)`` (poor-model runs)."""
         return replace(self, **{name: getattr(self, name) * f for name, f in factors.items()})
 

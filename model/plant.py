@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Callable
 from enum import IntEnum
 from typing import NamedTuple
 
@@ -27,6 +28,7 @@ from .params import PlantParams
 
 _MAX_EVENTS_PER_STEP = 10_000
 _ARITHMETIC_ITERATIONS = 40  # of _bracketed_root before it may bisect the floats (see there)
+_NO_RESPONSE = Response(*(6 * (math.nan,)))  # the cache's placeholder while its step size is NaN (nothing cached)
 
 
 class Mode(IntEnum):
@@ -56,7 +58,7 @@ class Plant:
         self.stick = LinearMode(params.J, params.B + params.Br, params.K)  # Eq. 4 in p
         self.slip = LinearMode(params.J, params.B, 0.0)  # J*theta'' + B*theta' = u -/+ Kr*theta0
         self._cache_h = math.nan
-        self._cache: tuple[Response, Response] | None = None
+        self._cache = (_NO_RESPONSE, _NO_RESPONSE)
 
     # -- outputs ---------------------------------------------------------------------------------
     def friction_torque(self, state: PlantState) -> float:
@@ -115,7 +117,7 @@ class Plant:
         if h != self._cache_h:
             self._cache = (self.stick.response(h), self.slip.response(h))
             self._cache_h = h
-        return self._cache  # type: ignore[return-value]
+        return self._cache
 
     def _mode_inputs(self, state: PlantState, torque: float) -> tuple[LinearMode, float, float]:
         """The mode's linear system, its position coordinate and its constant force."""
@@ -183,7 +185,8 @@ class Plant:
             return new, None
         return self.settle(new, torque), t_event
 
-    def _first_event(self, state, lin, x0, v0, f, h) -> float | None:
+    def _first_event(self, state: PlantState, lin: LinearMode, x0: float, v0: float, f: float,
+                     h: float) -> float | None:
         """Time of the first switch in ``(0, h]``, or ``None``.
 
         In stick the search covers at most two periods of an oscillatory mode, which bounds the work
@@ -215,7 +218,7 @@ class Plant:
             zeros = lin.velocity_zeros(x0, v0, f, 2.0 * lin.period)
             edges = [0.0, *zeros]
         touch = 4.0 * math.ulp(theta0)
-        for i, (ta, tb) in enumerate(zip(edges, edges[1:])):
+        for i, (ta, tb) in enumerate(zip(edges, edges[1:], strict=False)):
             for bound in (theta0, -theta0):  # p monotone on [ta, tb]: a crossing brackets
                 def beyond(t: float, bound: float = bound) -> float:
                     return self._beyond(lin, x0, v0, f, bound, t)
@@ -225,8 +228,9 @@ class Plant:
                         # p turns at tb, on the boundary within rounding: it touches the limit with
                         # zero velocity and stays in stick (a tangency, not a breakaway)
                         continue
-                    return _bracketed_root(beyond, lambda t, bound=bound: math.copysign(
-                        self._velocity(lin, x0, v0, f, t), bound), ta, tb)
+                    def outward(t: float, bound: float = bound) -> float:  # d(beyond)/dt
+                        return math.copysign(self._velocity(lin, x0, v0, f, t), bound)
+                    return _bracketed_root(beyond, outward, ta, tb)
                 if 0.0 <= da <= touch < db and f * math.copysign(1.0, bound) > self.params.breakaway_torque:
                     # p is on the boundary at a turn (a tangency above, or the step's start with an
                     # inward velocity whose reversal is below the time resolution) and the torque
@@ -253,7 +257,7 @@ class Plant:
         return r.vx * x0 + r.vv * v0 + r.vf * f
 
 
-def _bracketed_root(g, dg, ta: float, tb: float) -> float:
+def _bracketed_root(g: Callable[[float], float], dg: Callable[[float], float], ta: float, tb: float) -> float:
     """Root of ``g`` in ``[ta, tb]`` where ``g(ta)`` and ``g(tb)`` differ in sign (or ``g(tb) = 0``).
 
     Newton steps from the bracket end nearer the root, falling back to bisection whenever a step
@@ -289,4 +293,5 @@ def _bracketed_root(g, dg, ta: float, tb: float) -> float:
 def _float_midpoint(ta: float, tb: float) -> float:
     """The float halfway between ``0 <= ta < tb`` in the order of the floats (of their bit patterns)."""
     a, b = (struct.unpack("<q", struct.pack("<d", x))[0] for x in (ta, tb))
-    return struct.unpack("<d", struct.pack("<q", (a + b) // 2))[0]
+    midpoint: float = struct.unpack("<d", struct.pack("<q", (a + b) // 2))[0]
+    return midpoint

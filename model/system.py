@@ -94,7 +94,8 @@ def adaptation_gains(model: PlantParams, amplitude: float, rate: float = 1.0) ->
     e_ref = 0.01 * theta_amp
     scales = (model.K, model.B + model.Br, model.J, model.breakaway_torque)
     phis = (theta_amp, theta_amp, theta_amp, 1.0)
-    return tuple(rate * w / (phi * e_ref) for w, phi in zip(scales, phis))
+    gains = [rate * w / (phi * e_ref) for w, phi in zip(scales, phis, strict=True)]
+    return gains[0], gains[1], gains[2], gains[3]
 
 
 #: Default multiplier of :func:`adaptation_gains` per preset, chosen by the rule of the paper report

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from . import checks
 
@@ -53,7 +53,7 @@ class PiecewiseAcceleration:
         return x0 + v0 * dt + 0.5 * a * dt * dt, v0 + a * dt, a
 
 
-def _check_blended_move(move) -> None:
+def _check_blended_move(move: RiseAndReturn | RiseHoldReturn) -> None:
     """The checks shared by the blended moves: finite ``amplitude`` and ``t_start``, ``rise_time`` and
     ``blend`` > 0 with ``blend < rise_time/2`` (the two blends of a rise must not overlap)."""
     checks.finite("amplitude", move.amplitude)
@@ -72,6 +72,7 @@ class RiseAndReturn:
     rise_time: float = 1.0  # time from the start to the maximum [s]
     blend: float = 0.02  # half-duration of the constant-acceleration turn [s]
     t_start: float = 0.0  # [s]
+    _motion: PiecewiseAcceleration = field(init=False, repr=False, compare=False)  # set by __post_init__
 
     def __post_init__(self) -> None:
         _check_blended_move(self)
@@ -104,6 +105,7 @@ class RiseHoldReturn:
     blend: float = 0.02  # duration of each constant-acceleration blend [s]
     t_start: float = 0.0  # [s]
     hold: float = HOLD  # time at the maximum [s]
+    _motion: PiecewiseAcceleration = field(init=False, repr=False, compare=False)  # set by __post_init__
 
     def __post_init__(self) -> None:
         _check_blended_move(self)
@@ -175,12 +177,16 @@ class Sine:
         return A * math.sin(phase), A * w * math.cos(phase), -A * w * w * math.sin(phase)
 
 
+#: Any of the reference profiles: each has ``duration`` [s] and ``evaluate(t)`` -> (x, v, a).
+Profile = RiseAndReturn | Quintic | Sine | RiseHoldReturn
+
 #: Profiles by name, with the index used by the controller FMU's ``trajectory`` parameter.
 PROFILES = {"rise-return": RiseAndReturn, "quintic": Quintic, "sine": Sine, "rise-hold-return": RiseHoldReturn}
 PROFILE_INDEX = {name: i for i, name in enumerate(PROFILES)}
 
 
-def make_profile(name: str, amplitude: float, time_scale: float, blend: float = 0.02, t_start: float = 0.0):
+def make_profile(name: str, amplitude: float, time_scale: float, blend: float = 0.02,
+                 t_start: float = 0.0) -> Profile:
     """Build a profile from the controller FMU's parameters: ``time_scale`` is the rise time, the move
     time or the period [s]; ``blend`` is used by the rise-and-return moves only (the rise-hold-return
     move holds for :data:`HOLD`)."""

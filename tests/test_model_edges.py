@@ -1,0 +1,135 @@
+"""Edges of ``model/`` that the first mutation round found unpinned (issue 23, items 4-6).
+
+* A slip-mode state with ``|p| < theta0`` (``Plant.advance`` and the plant FMU's state check both
+  accept it) moving back is settled at once: it is the stick state on the boundary ``p = +-theta0``
+  with the same velocity (``Plant.settle``), so slip(+) at ``p = theta0/2``, ``omega = -1e-4 rad/s``,
+  ``u = 0`` sticks for the whole step: theta -1.72e-9 rad after 1 ms (Table 1), not the -8.27e-8 rad
+  of 1 ms of slip. Checked against the Radau reference (``tests/reference_hybrid.py``) started in
+  stick at ``p = +-theta0``, to ``THETA_TOL`` of ``theta0`` (as ``test_stepper_boundary.py``), through
+  ``Plant.advance`` and through the plant FMU's state restore.
+* ``LinearMode.velocity_zeros`` returns the zeros in the open interval ``(0, t_end)``: a zero exactly
+  at ``t_end`` is not returned, in each of its three branches (real, critical, complex eigenvalues).
+  The oscillatory zeros are checked against the closed form ``n*pi/q`` of a free damped oscillator.
+* The work of locating an event is bounded: Newton's steps from the bracket end (``_bracketed_root``)
+  take 15 to 33 evaluations of ``LinearMode.response`` for a whole step with one breakaway (measured
+  on the cases below), bisection alone (Newton's step reversed: every step leaves the bracket) 111 to
+  131. The bound is 40 per step.
+"""
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from ballscrew_cosim.model.linear import LinearMode
+from ballscrew_cosim.model.params import PRESETS
+from ballscrew_cosim.model.plant import Mode, Plant, PlantState
+from tests.fmi_helpers import initialized
+from tests.reference_hybrid import simulate
+
+THETA_TOL = 1e-9  # of theta0, as test_stepper_boundary.py (achieved: below 1e-6 of it, i.e. 1e-13 rad)
+H = 1e-3  # [s]
+OMEGA = 1e-4  # [rad/s] the speed of the slip state moving back
+TABLE1 = PRESETS["table1"]
+
+
+def _inside_slip(sign: float) -> PlantState:
+    """Slip(+) (sign +1) or slip(-) at ``p = sign*theta0/2``, moving back at ``OMEGA``."""
+    return PlantState(0.0, -sign * OMEGA, sign * TABLE1.theta0 / 2, Mode.SLIP_POS if sign > 0 else Mode.SLIP_NEG)
+
+
+def _reference(sign: float) -> dict:
+    """The Radau reference over one step from the settled state: stick at ``p = sign*theta0``."""
+    return simulate(TABLE1.as_dict(), [0.0], H, omega_start=-sign * OMEGA, p_start=sign * TABLE1.theta0)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0], ids=["slip+", "slip-"])
+def test_a_slip_state_inside_the_stick_region_is_settled_at_once(sign):
+    ref = _reference(sign)
+    plant = Plant(TABLE1)
+    start = _inside_slip(sign)
+    assert plant.settle(start, 0.0) == PlantState(0.0, -sign * OMEGA, sign * TABLE1.theta0, Mode.STICK)
+    end = plant.advance(start, 0.0, H)
+    assert end.mode == Mode.STICK and ref["sticking"][-1] == 1.0 and ref["switches"][-1] == 0
+    assert abs(end.theta - ref["theta"][-1]) <= THETA_TOL * TABLE1.theta0, (end, ref["theta"][-1])
+    assert abs(end.p - ref["p"][-1]) <= THETA_TOL * TABLE1.theta0, (end, ref["p"][-1])
+    assert end.theta == pytest.approx(-sign * 1.7234e-9, rel=1e-4)  # the value of the issue, not 1 ms of slip
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0], ids=["slip+", "slip-"])
+def test_the_plant_fmu_restores_such_a_state_and_settles_it_at_once(plant_file, sign):
+    """The FMU's state check accepts the state (Table 1 defaults); the step from it equals
+    ``Plant.advance`` exactly (the same code) and so the reference."""
+    inst = initialized(plant_file, f"inside_slip_{sign:+.0f}")
+    s = inst.slave
+    state = json.loads(bytes(s.serializeFMUstate(s.getFMUstate())))
+    start = _inside_slip(sign)
+    state["state"] = [start.theta, start.omega, start.p, int(start.mode)]
+    restored = s.deSerializeFMUstate(json.dumps(state).encode())
+    s.setFMUstate(restored)
+    s.freeFMUstate(restored)
+    assert s.getBoolean([inst.vr("sticking")]) == [False]
+    s.setReal([inst.vr("torque")], [0.0])
+    s.doStep(0.0, H)
+    theta, p = s.getReal([inst.vr("theta"), inst.vr("p")])
+    assert s.getBoolean([inst.vr("sticking")]) == [True]
+    assert (theta, p) == (Plant(TABLE1).advance(start, 0.0, H).theta, Plant(TABLE1).advance(start, 0.0, H).p)
+    assert abs(theta - _reference(sign)["theta"][-1]) <= THETA_TOL * TABLE1.theta0
+    s.terminate()
+    inst.free()
+
+
+# -- velocity zeros: the open interval ------------------------------------------------------------------
+
+def test_a_zero_at_t_end_is_outside_the_open_interval_oscillatory():
+    """``J = 1, c = 0.2, k = 4`` from ``x0 = 1, v0 = 0, f = 0``: ``v = -(k/q)*exp(s*t)*sin(q*t)``, zeros
+    at ``n*pi/q`` with ``q = sqrt(k/J - (c/(2J))**2)`` (to 1e-12 relative). With ``t_end`` on the second
+    zero (the very float the function returns for it) only the first is returned; on the first, none."""
+    mode = LinearMode(1.0, 0.2, 4.0)
+    q = math.sqrt(4.0 - 0.1 ** 2)
+    zeros = mode.velocity_zeros(1.0, 0.0, 0.0, 10.0)
+    assert len(zeros) == math.floor(10.0 * q / math.pi)
+    for n, z in enumerate(zeros, 1):
+        assert z == pytest.approx(n * math.pi / q, rel=1e-12)
+    assert mode.velocity_zeros(1.0, 0.0, 0.0, zeros[1]) == [zeros[0]]
+    assert mode.velocity_zeros(1.0, 0.0, 0.0, zeros[0]) == []
+    assert mode.velocity_zeros(1.0, 0.0, 0.0, math.nextafter(zeros[1], math.inf)) == zeros[:2]
+
+
+@pytest.mark.parametrize("c, k", [(3.0, 1.0), (2.0, 1.0)], ids=["real", "critical"])
+def test_a_zero_at_t_end_is_outside_the_open_interval_non_oscillatory(c, k):
+    """From ``x0 = 1, v0 = 1`` under ``f = -3`` the velocity turns once (real or double eigenvalue);
+    with ``t_end`` on that zero nothing is returned, just after it the zero."""
+    mode = LinearMode(1.0, c, k)
+    (zero,) = mode.velocity_zeros(1.0, 1.0, -3.0, 10.0)
+    r = mode.response(zero)
+    assert abs(r.vx * 1.0 + r.vv * 1.0 + r.vf * -3.0) <= 1e-12  # it is a zero of the velocity
+    assert mode.velocity_zeros(1.0, 1.0, -3.0, zero) == []
+    assert mode.velocity_zeros(1.0, 1.0, -3.0, math.nextafter(zero, math.inf)) == [zero]
+
+
+# -- the work of locating an event ----------------------------------------------------------------------
+
+MAX_RESPONSES = 40  # per step with one breakaway (measured 15..33; 111..131 with bisection alone)
+
+
+@pytest.mark.parametrize("preset, h, p0", [
+    ("table1", 1.0, 0.99), ("dual-mode", 1e-3, 0.99), ("dual-mode", 1e-2, 0.99),
+    ("dual-mode", 1.0, 0.0), ("dual-mode", 1.0, 0.5), ("dual-mode", 1.0, 0.99),
+])
+def test_a_breakaway_is_located_in_a_bounded_number_of_evaluations(monkeypatch, preset, h, p0):
+    """Stick at rest at ``p0*theta0`` under twice the breakaway torque: one switch (to slip(+)) in
+    the step, found with at most ``MAX_RESPONSES`` transition evaluations for the whole step."""
+    P = PRESETS[preset]
+    calls = []
+    response = LinearMode.response
+
+    def counted(self: LinearMode, t: float):
+        calls.append(t)
+        return response(self, t)
+
+    monkeypatch.setattr(LinearMode, "response", counted)
+    end = Plant(P).advance(PlantState(0.0, 0.0, p0 * P.theta0, Mode.STICK), 2.0 * P.breakaway_torque, h)
+    assert end.mode == Mode.SLIP_POS and end.p == P.theta0
+    assert len(calls) <= MAX_RESPONSES, f"{len(calls)} evaluations of LinearMode.response for one breakaway"
