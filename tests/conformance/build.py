@@ -21,7 +21,7 @@ from pathlib import Path
 import fmpy
 
 FOLDER = Path(__file__).resolve().parent
-MODELS = ("Types", "Stair", "Gain", "Integrator", "Clock", "FixedStep")
+MODELS = ("Types", "Stair", "Gain", "Integrator", "Clock", "FixedStep", "Warn")
 STRING_CAPACITY = 64  # framework.h: bytes of a String value, the terminating NUL included
 COMPILE_TIMEOUT = 120  # s
 ZIP_TIME = (1980, 1, 1, 0, 0, 0)

@@ -14,7 +14,8 @@ from .build import build_all
 
 @pytest.fixture(scope="session")
 def conformance_fmus(tmp_path_factory) -> dict[str, Path]:
-    """Model name -> path of its FMU (``Types``, ``Stair``, ``Gain``, ``Integrator``, ``Clock``, ``FixedStep``)."""
+    """Model name -> path of its FMU (``Types``, ``Stair``, ``Gain``, ``Integrator``, ``Clock``, ``FixedStep``,
+    ``Warn``)."""
     out = tmp_path_factory.mktemp("conformance")
     yield build_all(out)
     shutil.rmtree(out, ignore_errors=True)

@@ -184,9 +184,11 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
     if (!allowed(inst, ALL_PHASES, "fmi2SetDebugLogging")) return fmi2Error;
     for (size_t i = 0; i < nCategories; ++i) {
         if (categories == NULL || categories[i] == NULL ||
-            (strcmp(categories[i], "logEvents") != 0 && strcmp(categories[i], "logStatusError") != 0)) {
+            (strcmp(categories[i], "logEvents") != 0 && strcmp(categories[i], "logStatusWarning") != 0 &&
+             strcmp(categories[i], "logStatusError") != 0)) {
             log_message(inst, fmi2Error, "logStatusError",
-                        "fmi2SetDebugLogging: category %zu is not one of logEvents, logStatusError", i);
+                        "fmi2SetDebugLogging: category %zu is not one of logEvents, logStatusWarning, logStatusError",
+                        i);
             return fmi2Error;
         }
     }
@@ -295,7 +297,9 @@ static fmi2Status get_values(Instance *inst, const fmi2ValueReference vr[], size
             default: ((fmi2Integer *)values)[i] = value->integer; break;
         }
     }
-    return fmi2OK;
+    if (!inst->d.read_warning) return fmi2OK;
+    log_message(inst, fmi2Warning, "logStatusWarning", "%s: a warning from every read (read_warning)", function);
+    return fmi2Warning;
 }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
@@ -461,11 +465,13 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                     inst->d.time, inst->d.stop_time_defined ? inst->d.stop_time : INFINITY);
         return fmi2Error;
     }
-    switch (model_step(inst, t_end)) {
+    StepResult result = model_step(inst, t_end);
+    switch (result) {
         case STEP_OK:
+        case STEP_WARNING:
             inst->d.time = t_end;
             model_outputs(inst);
-            return fmi2OK;
+            return result == STEP_OK ? fmi2OK : fmi2Warning;
         case STEP_TERMINATE:
             inst->d.terminated = fmi2True;
             inst->d.phase = PHASE_STEP_FAILED;
@@ -478,6 +484,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
             model_outputs(inst);
             log_message(inst, fmi2Discard, "logStatusError",
                         "fmi2DoStep: the model cannot go on from t = %.17g (no termination asked)", inst->d.time);
+            return fmi2Discard;
+        case STEP_REFUSED:  /* the model logged the error: the last message, as pythonfmu's */
+            inst->d.terminated = fmi2True;
+            inst->d.phase = PHASE_STEP_FAILED;
+            model_outputs(inst);
             return fmi2Discard;
         default:
             inst->d.phase = PHASE_ERROR;

@@ -48,6 +48,7 @@ typedef struct {
     fmi2Real stop_time;          /* s */
     fmi2Boolean terminated;      /* the model asked to end the simulation (fmi2Terminated) */
     fmi2Real internal[INTERNAL_SLOTS];
+    fmi2Boolean read_warning;    /* set by a model: every get call answers fmi2Warning (and logs it) */
     Value values[NUMBER_OF_VARIABLES];
 } ModelData;
 
@@ -58,13 +59,15 @@ typedef struct {
     fmi2Boolean logging_on;
 } Instance;
 
-typedef enum { STEP_OK, STEP_TERMINATE, STEP_DISCARD, STEP_ERROR } StepResult;
+typedef enum { STEP_OK, STEP_WARNING, STEP_TERMINATE, STEP_DISCARD, STEP_REFUSED, STEP_ERROR } StepResult;
 
 /* A model's functions (model.c). */
 void model_start(Instance *inst);       /* states from the parameters at d.time (before and in initialization) */
 void model_outputs(Instance *inst);     /* outputs from the inputs and states (after every set, step, start) */
-/* Advance from d.time to t_end; on STEP_TERMINATE (asks to end the simulation) and STEP_DISCARD (cannot
- * go on, without asking to end it) set d.time to the time reached; on STEP_ERROR log why. */
+/* Advance from d.time to t_end; on STEP_TERMINATE (asks to end the simulation), STEP_DISCARD (cannot
+ * go on, without asking to end it) and STEP_REFUSED (refuses the step as pythonfmu does: fmi2Discard with
+ * fmi2Terminated true after an error) set d.time to the time reached; on STEP_WARNING (completed, but
+ * fmi2Warning), STEP_REFUSED and STEP_ERROR log why. */
 StepResult model_step(Instance *inst, fmi2Real t_end);
 
 /* For models: log a message (a status other than fmi2OK always, fmi2OK if logging is on). The text is
