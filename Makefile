@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv fmu run test lint explore paper interop bench clean
+.PHONY: venv fmu run test lint explore paper interop bench clean mutate
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -54,3 +54,15 @@ clean:
 # to be pinned as an @example. See tests/properties.py.
 explore: $(STAMP)
 	HYPOTHESIS_PROFILE=explore $(BIN)/python -m pytest -q tests/test_stepper_invariants.py tests/test_controller_properties.py
+
+# Mutation testing with cosmic-ray (not in CI): model/ and the FMI master, each module against the test
+# files that cover it (pyproject.toml, [tool.ballscrew-mutate]); the report with every survivor (file and
+# line) in build/mutation/report.md. The mutants are applied in place and undone: commit first. Sessions
+# resume where they stopped; MODULES="model/plant.py ..." runs some, MUTATE_OPTIONS=--fresh starts over.
+MUTATE_STAMP := $(VENV)/.installed-mutate
+$(MUTATE_STAMP): $(STAMP)
+	$(BIN)/python -m pip install -q -e '.[test,mutate]'
+	touch $(MUTATE_STAMP)
+
+mutate: $(MUTATE_STAMP)
+	$(BIN)/python -m tests.mutate $(MUTATE_OPTIONS) $(MODULES)
