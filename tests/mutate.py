@@ -11,19 +11,23 @@ file back; a run therefore needs the modules committed (refused otherwise), and 
 driver restores each module's text afterwards. Per module: the covering tests are run once unmutated
 (they must pass; the per-mutant timeout is 4x their time, at least 60 s; a mutant that runs past it
 counts as killed, as cosmic-ray counts it), then every mutant. Sessions live in ``build/mutation/``
-and are resumed when the module is unchanged (``--fresh`` starts over). The report,
+and are resumed when the module is unchanged (``--fresh`` starts over; ``--retest-survivors`` runs
+the survivors again, after tests were added). The report,
 ``build/mutation/report.md``, gives per module the mutants, killed, survived and the score
 ``killed/(killed + survived)``, and lists every survivor with its file, line, operator and mutated line.
 
-Usage: ``python -m tests.mutate [--fresh] [module ...]`` (default: every configured module).
+Usage: ``python -m tests.mutate [--fresh | --retest-survivors] [module ...]`` (default: every configured
+module).
 """
 from __future__ import annotations
 
 import argparse
 import hashlib
+import sqlite3
 import subprocess
 import sys
 import time
+from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -91,8 +95,9 @@ def _committed(module: str) -> bool:
     return subprocess.run(["git", "diff", "--quiet", "HEAD", "--", module], cwd=ROOT).returncode == 0
 
 
-def run_module(module: str, tests: list[str], operators: list[str], fresh: bool) -> None:
-    """Baseline, then the session of ``module`` (resumed if its text is unchanged)."""
+def run_module(module: str, tests: list[str], operators: list[str], fresh: bool, retest: bool) -> None:
+    """Baseline, then the session of ``module`` (resumed if its text is unchanged; with ``retest`` its
+    survivors pending again)."""
     config, db, digest_file = _session_files(module)
     text = (ROOT / module).read_bytes()
     digest = hashlib.sha256(text).hexdigest()
@@ -111,6 +116,9 @@ def run_module(module: str, tests: list[str], operators: list[str], fresh: bool)
             subprocess.run([_tool("cosmic-ray"), "init", str(config), str(db)], cwd=ROOT, check=True)
             subprocess.run([_tool("cr-filter-operators"), str(db), str(config)], cwd=ROOT, check=True)
             digest_file.write_text(digest)
+        elif retest:
+            with closing(sqlite3.connect(db)) as connection, connection:  # a job without a result is pending
+                connection.execute("DELETE FROM work_results WHERE test_outcome = 'SURVIVED'")
         subprocess.run([_tool("cosmic-ray"), "exec", str(config), str(db)], cwd=ROOT, check=True)
     finally:
         if (ROOT / module).read_bytes() != text:  # an interrupted mutant: put the module back
@@ -168,7 +176,9 @@ def _cell(text: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tests.mutate", description=__doc__.split("\n\n")[0])
     parser.add_argument("modules", nargs="*", help="modules to mutate (default: every configured one)")
-    parser.add_argument("--fresh", action="store_true", help="start every session over")
+    choice = parser.add_mutually_exclusive_group()
+    choice.add_argument("--fresh", action="store_true", help="start every session over")
+    choice.add_argument("--retest-survivors", action="store_true", help="run the survivors again (new tests)")
     args = parser.parse_args(argv)
     config = settings()
     modules = args.modules or list(config["modules"])
@@ -180,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"{dirty[0]} has uncommitted changes: the mutants are applied in place, commit it first")
     OUT.mkdir(parents=True, exist_ok=True)
     for module in modules:
-        run_module(module, config["modules"][module], config["operators"], args.fresh)
+        run_module(module, config["modules"][module], config["operators"], args.fresh, args.retest_survivors)
     text = report([outcome(m) for m in modules if _session_files(m)[1].exists()])
     (OUT / "report.md").write_text(text)
     print(text)
