@@ -9,7 +9,8 @@
   ``Plant.advance`` and through the plant FMU's state restore.
 * ``LinearMode.velocity_zeros`` returns the zeros in the open interval ``(0, t_end)``: a zero exactly
   at ``t_end`` is not returned, in each of its three branches (real, critical, complex eigenvalues).
-  The oscillatory zeros are checked against the closed form ``n*pi/q`` of a free damped oscillator.
+  The oscillatory zeros are checked against the closed form ``n*pi/q`` of a free damped oscillator,
+  and the zeros of every branch do not depend on the scale of the motion (the mode is homogeneous).
 * The work of locating an event is bounded: Newton's steps from the bracket end (``_bracketed_root``)
   take 15 to 33 evaluations of ``LinearMode.response`` for a whole step with one breakaway (measured
   on the cases below), bisection alone (Newton's step reversed: every step leaves the bracket) 111 to
@@ -108,6 +109,18 @@ def test_a_zero_at_t_end_is_outside_the_open_interval_non_oscillatory(c, k):
     assert mode.velocity_zeros(1.0, 1.0, -3.0, zero) == []
     assert mode.velocity_zeros(1.0, 1.0, -3.0, math.nextafter(zero, math.inf)) == [zero]
 
+
+
+@pytest.mark.parametrize("c, k", [(3.0, 1.0), (2.0, 1.0), (0.2, 4.0)], ids=["real", "critical", "complex"])
+@pytest.mark.parametrize("scale", [2.0 ** -900, 2.0 ** -500, 2.0 ** 500, 2.0 ** 900])
+def test_the_zeros_do_not_depend_on_the_scale_of_the_motion(c, k, scale):
+    """The mode is linear and homogeneous in ``(x0, v0, f)``: scaling all three by a power of two
+    scales every intermediate exactly, so the zeros are bit-identical (a product of two tiny values
+    that underflows, in place of their ratio, would lose them)."""
+    mode = LinearMode(1.0, c, k)
+    for x0, v0, f in [(1.0, 1.0, -3.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (-0.5, 2.0, 1.0)]:
+        zeros = mode.velocity_zeros(x0, v0, f, 10.0)
+        assert mode.velocity_zeros(scale * x0, scale * v0, scale * f, 10.0) == zeros
 
 # -- the work of locating an event ----------------------------------------------------------------------
 
