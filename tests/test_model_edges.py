@@ -11,6 +11,8 @@
   at ``t_end`` is not returned, in each of its three branches (real, critical, complex eigenvalues).
   The oscillatory zeros are checked against the closed form ``n*pi/q`` of a free damped oscillator,
   and the zeros of every branch do not depend on the scale of the motion (the mode is homogeneous).
+* ``LinearMode.response`` of an overdamped mode stays finite and exact over long times (against the
+  eigenvalue closed form in mpmath).
 * The work of locating an event is bounded: Newton's steps from the bracket end (``_bracketed_root``)
   take 15 to 33 evaluations of ``LinearMode.response`` for a whole step with one breakaway (measured
   on the cases below), bisection alone (Newton's step reversed: every step leaves the bracket) 111 to
@@ -21,6 +23,7 @@ from __future__ import annotations
 import json
 import math
 
+import mpmath as mp
 import pytest
 
 from ballscrew_cosim.model.linear import LinearMode
@@ -80,6 +83,25 @@ def test_the_plant_fmu_restores_such_a_state_and_settles_it_at_once(plant_file, 
     s.terminate()
     inst.free()
 
+
+
+# -- transition coefficients over long times ---------------------------------------------------------
+
+@pytest.mark.parametrize("t", [3.0, 10.0, 100.0, 700.0, 1000.0])
+def test_an_overdamped_mode_over_long_times(t):
+    """``J = 1, c = 3, k = 1`` (eigenvalues ``(-3 +- sqrt(5))/2``) over up to 1000 s, where
+    ``sinh(q*t)`` overflows although every coefficient is tiny and finite: against the eigenvalue
+    closed form in 50-digit mpmath, ``y1 = (e1 - e2)/(l1 - l2)``, to 1e-12 relative (the exponent
+    ``l1*t`` carries ``t*|l1|`` ulps: 4e-14 at 1000 s)."""
+    with mp.workdps(50):
+        l1, l2 = (-3 + mp.sqrt(5)) / 2, (-3 - mp.sqrt(5)) / 2
+        e1, e2 = mp.exp(l1 * t), mp.exp(l2 * t)
+        y1, dy1 = (e1 - e2) / (l1 - l2), (l1 * e1 - l2 * e2) / (l1 - l2)
+        Y = ((e1 - 1) / l1 - (e2 - 1) / l2) / (l1 - l2)
+        exact = [float(v) for v in (dy1 + 3 * y1, y1, -y1, dy1, Y, y1)]
+    got = LinearMode(1.0, 3.0, 1.0).response(t)
+    for name, value, reference in zip(got._fields, got, exact, strict=True):
+        assert math.isfinite(value) and abs(value - reference) <= 1e-12 * abs(reference), name
 
 # -- velocity zeros: the open interval ------------------------------------------------------------------
 
