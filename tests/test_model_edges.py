@@ -11,6 +11,8 @@
   at ``t_end`` is not returned, in each of its three branches (real, critical, complex eigenvalues).
   The oscillatory zeros are checked against the closed form ``n*pi/q`` of a free damped oscillator,
   and the zeros of every branch do not depend on the scale of the motion (the mode is homogeneous).
+* A stick step whose ends are inside the stick region with a breakaway between them is not taken for
+  a step without an event (the velocity changes sign: ``p`` is not monotone), against the reference.
 * ``LinearMode.response`` of an overdamped mode stays finite and exact over long times (against the
   eigenvalue closed form in mpmath).
 * The work of locating an event is bounded: Newton's steps from the bracket end (``_bracketed_root``)
@@ -102,6 +104,22 @@ def test_an_overdamped_mode_over_long_times(t):
     got = LinearMode(1.0, 3.0, 1.0).response(t)
     for name, value, reference in zip(got._fields, got, exact, strict=True):
         assert math.isfinite(value) and abs(value - reference) <= 1e-12 * abs(reference), name
+
+
+@pytest.mark.parametrize("omega", [6.0, 6.5])
+def test_a_breakaway_between_two_ends_inside_the_stick_region(omega):
+    """Dual-mode, stick at ``p = 0`` thrown outward at ``omega`` [rad/s], no torque, one 10 ms step:
+    ``p`` passes ``theta0`` (a breakaway, then a slip and a return to stick: 2 switches) although the
+    stick solution ends inside, at 0.92 and 0.99 ``theta0`` with the velocity reversed. Against the
+    Radau reference, theta to ``THETA_TOL`` of ``max(|theta|, theta0)``, p to that of ``theta0``."""
+    P, h = PRESETS["dual-mode"], 1e-2
+    ref = simulate(P.as_dict(), [0.0], h, omega_start=omega, p_start=0.0)
+    assert ref["switches"][-1] == 2 and ref["sticking"][-1] == 1.0
+    end = Plant(P).advance(PlantState(0.0, omega, 0.0, Mode.STICK), 0.0, h)
+    assert end.mode == Mode.STICK
+    scale = max(abs(ref["theta"][-1]), P.theta0)
+    assert abs(end.theta - ref["theta"][-1]) <= THETA_TOL * scale, (end, ref["theta"][-1])
+    assert abs(end.p - ref["p"][-1]) <= THETA_TOL * P.theta0, (end, ref["p"][-1])
 
 # -- velocity zeros: the open interval ------------------------------------------------------------------
 
