@@ -12,7 +12,7 @@ driver restores each module's text afterwards. Per module: the covering tests ar
 (they must pass; the per-mutant timeout is 4x their time, at least 60 s; a mutant that runs past it
 counts as killed, as cosmic-ray counts it), then every mutant. Sessions live in ``build/mutation/``
 and are resumed when the module is unchanged (``--fresh`` starts over; ``--retest-survivors`` runs
-the survivors again, after tests were added). The report,
+only the survivors again, after tests were added, and no pending mutant). The report,
 ``build/mutation/report.md``, gives per module the mutants, killed, survived and the score
 ``killed/(killed + survived)``, and lists every survivor with its file, line, operator and mutated line.
 
@@ -23,11 +23,9 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import sqlite3
 import subprocess
 import sys
 import time
-from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -96,8 +94,8 @@ def _committed(module: str) -> bool:
 
 
 def run_module(module: str, tests: list[str], operators: list[str], fresh: bool, retest: bool) -> None:
-    """Baseline, then the session of ``module`` (resumed if its text is unchanged; with ``retest`` its
-    survivors pending again)."""
+    """Baseline, then the session of ``module`` (resumed if its text is unchanged), or with ``retest``
+    its survivors again."""
     config, db, digest_file = _session_files(module)
     text = (ROOT / module).read_bytes()
     digest = hashlib.sha256(text).hexdigest()
@@ -116,14 +114,29 @@ def run_module(module: str, tests: list[str], operators: list[str], fresh: bool,
             subprocess.run([_tool("cosmic-ray"), "init", str(config), str(db)], cwd=ROOT, check=True)
             subprocess.run([_tool("cr-filter-operators"), str(db), str(config)], cwd=ROOT, check=True)
             digest_file.write_text(digest)
-        elif retest:
-            with closing(sqlite3.connect(db)) as connection, connection:  # a job without a result is pending
-                connection.execute("DELETE FROM work_results WHERE test_outcome = 'SURVIVED'")
-        subprocess.run([_tool("cosmic-ray"), "exec", str(config), str(db)], cwd=ROOT, check=True)
+        if resumed and retest:
+            _retest_survivors(db, _pytest(tests), timeout)
+        else:
+            subprocess.run([_tool("cosmic-ray"), "exec", str(config), str(db)], cwd=ROOT, check=True)
     finally:
         if (ROOT / module).read_bytes() != text:  # an interrupted mutant: put the module back
             (ROOT / module).write_bytes(text)
             print(f"{module}: restored after an interrupted mutant", flush=True)
+
+
+def _retest_survivors(db: Path, test_command: str, timeout: float) -> None:
+    """Each survivor of the session in ``db`` mutated and tested again (cosmic-ray's own worker), its
+    result replaced."""
+    from cosmic_ray.mutating import mutate_and_test
+    from cosmic_ray.work_db import WorkDB, use_db
+    from cosmic_ray.work_item import TestOutcome
+
+    with use_db(str(db), WorkDB.Mode.open) as work_db:
+        survivors = [item for item, result in work_db.completed_work_items
+                     if result.test_outcome == TestOutcome.SURVIVED]
+        for item in survivors:
+            work_db.set_result(item.job_id, mutate_and_test(item.mutations, test_command, timeout))
+        print(f"{len(survivors)} survivors tested again", flush=True)
 
 
 def outcome(module: str) -> Outcome:
