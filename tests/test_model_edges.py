@@ -151,6 +151,17 @@ def test_a_zero_at_t_end_is_outside_the_open_interval_non_oscillatory(c, k):
 
 
 
+def test_a_zero_that_rounds_to_the_start_is_outside_the_open_interval():
+    """``J = 1, c = 3, k = 1`` (eigenvalue gap ``sqrt(5)``), ``x0 = 0``, ``f`` chosen so that
+    ``alpha = 1``: the zero is at ``log1p(-v0)/sqrt(5)``, ``-v0/sqrt(5)`` to 1e-12 for a tiny ``v0``.
+    At ``v0 = -1e-300`` it is returned; at ``v0 = -5e-324`` it rounds to ``t = 0``: not in ``(0, t_end)``."""
+    mode = LinearMode(1.0, 3.0, 1.0)
+    gap = mode.lam1 - mode.lam2
+    (zero,) = mode.velocity_zeros(0.0, -1e-300, gap + mode.lam1 * 1e-300, 10.0)
+    assert zero == pytest.approx(1e-300 / math.sqrt(5.0), rel=1e-12)
+    assert mode.velocity_zeros(0.0, -5e-324, gap + mode.lam1 * 5e-324, 10.0) == []
+
+
 @pytest.mark.parametrize("c, k", [(3.0, 1.0), (2.0, 1.0), (0.2, 4.0)], ids=["real", "critical", "complex"])
 @pytest.mark.parametrize("scale", [2.0 ** -900, 2.0 ** -500, 2.0 ** 500, 2.0 ** 900])
 def test_the_zeros_do_not_depend_on_the_scale_of_the_motion(c, k, scale):
