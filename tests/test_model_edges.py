@@ -87,6 +87,16 @@ def test_the_plant_fmu_restores_such_a_state_and_settles_it_at_once(plant_file, 
 
 
 
+@pytest.mark.parametrize("sign", [1.0, -1.0], ids=["+theta0", "-theta0"])
+def test_a_wide_stick_region_breaks_away_on_its_boundary(sign):
+    """``theta0 = 2 rad`` (above 1, which no preset has): stick on ``p = sign*theta0`` moving outward
+    settles into slip there, as for a small ``theta0``."""
+    plant = Plant(TABLE1.scaled(theta0=2.0 / TABLE1.theta0))
+    state = PlantState(0.0, sign * 1e-3, sign * 2.0, Mode.STICK)
+    assert plant.settle(state, 0.0) == PlantState(0.0, sign * 1e-3, sign * 2.0,
+                                                  Mode.SLIP_POS if sign > 0 else Mode.SLIP_NEG)
+
+
 # -- transition coefficients over long times ---------------------------------------------------------
 
 @pytest.mark.parametrize("t", [3.0, 10.0, 100.0, 700.0, 1000.0])
@@ -160,6 +170,16 @@ def test_a_zero_that_rounds_to_the_start_is_outside_the_open_interval():
     (zero,) = mode.velocity_zeros(0.0, -1e-300, gap + mode.lam1 * 1e-300, 10.0)
     assert zero == pytest.approx(1e-300 / math.sqrt(5.0), rel=1e-12)
     assert mode.velocity_zeros(0.0, -5e-324, gap + mode.lam1 * 5e-324, 10.0) == []
+
+
+@pytest.mark.parametrize("c, k", [(2.0, 1.0), (1e-9, 1.0)], ids=["critical", "complex, short window"])
+def test_a_motion_at_rest_has_no_zero(c, k):
+    """At rest at the equilibrium (``x0 = f/k``, ``v0 = 0``) the velocity is zero throughout: no sign
+    change, in the branch of ``velocity_zeros`` that solves ``(alpha + beta*t) = 0`` (here ``beta = 0``)."""
+    mode = LinearMode(1.0, c, k)
+    t_end = 10.0 if c == 2.0 else 1e-7  # the complex mode over q*t_end <= 1e-6 takes the same branch
+    assert mode.velocity_zeros(0.0, 0.0, 0.0, t_end) == []
+    assert mode.velocity_zeros(0.5, 0.0, 0.5 * k, t_end) == []
 
 
 @pytest.mark.parametrize("c, k", [(3.0, 1.0), (2.0, 1.0), (0.2, 4.0)], ids=["real", "critical", "complex"])
