@@ -148,6 +148,13 @@ def test_a_zero_at_t_end_is_outside_the_open_interval_oscillatory():
     assert mode.velocity_zeros(1.0, 0.0, 0.0, math.nextafter(zeros[1], math.inf)) == zeros[:2]
 
 
+def test_a_slow_oscillation_over_a_long_window_keeps_every_zero():
+    """``J = 1, c = 0, k = 1e-6``: ``q = 1e-3`` 1/s, zeros of ``v = cos(q*t)`` from ``x0 = 0, v0 = 1``
+    at ``(n - 1/2)*pi/q``: three in 1e4 s (to 1e-12 relative)."""
+    zeros = LinearMode(1.0, 0.0, 1e-6).velocity_zeros(0.0, 1.0, 0.0, 1e4)
+    assert zeros == pytest.approx([(n - 0.5) * math.pi / 1e-3 for n in (1, 2, 3)], rel=1e-12)
+
+
 @pytest.mark.parametrize("c, k", [(3.0, 1.0), (2.0, 1.0)], ids=["real", "critical"])
 def test_a_zero_at_t_end_is_outside_the_open_interval_non_oscillatory(c, k):
     """From ``x0 = 1, v0 = 1`` under ``f = -3`` the velocity turns once (real or double eigenvalue);
