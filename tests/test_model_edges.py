@@ -29,7 +29,7 @@ import mpmath as mp
 import pytest
 
 from ballscrew_cosim.model.linear import LinearMode
-from ballscrew_cosim.model.params import PRESETS
+from ballscrew_cosim.model.params import PRESETS, PlantParams
 from ballscrew_cosim.model.plant import Mode, Plant, PlantState
 from tests.fmi_helpers import initialized
 from tests.reference_hybrid import simulate
@@ -85,6 +85,20 @@ def test_the_plant_fmu_restores_such_a_state_and_settles_it_at_once(plant_file, 
     s.terminate()
     inst.free()
 
+
+
+def test_a_breakaway_inside_a_slightly_underdamped_step():
+    """``J = 1, B = 2, Kr = 1.5`` (stick eigenvalues ``-1 +- 0.707i``: ``disc = -0.5``), stick at ``p = 0``
+    thrown outward at 1e-2 rad/s, one step between the second and third velocity zeros: both ends
+    inside the stick region with outward velocities, ``p`` at 3.4 ``theta0`` in between (a breakaway,
+    a slip, a return: 2 switches). Against the Radau reference as above."""
+    P = PlantParams(J=1.0, B=2.0, Br=0.0, Kr=1.5, A=0.0, theta0=1e-3)
+    h = 7.5347  # [s] between the zeros at 5.31 and 9.76 s
+    ref = simulate(P.as_dict(), [0.0], h, omega_start=1e-2, p_start=0.0)
+    assert ref["switches"][-1] == 2 and ref["sticking"][-1] == 1.0
+    end = Plant(P).advance(PlantState(0.0, 1e-2, 0.0, Mode.STICK), 0.0, h)
+    scale = max(abs(ref["theta"][-1]), P.theta0)
+    assert end.mode == Mode.STICK and abs(end.theta - ref["theta"][-1]) <= THETA_TOL * scale, (end, ref["theta"][-1])
 
 
 @pytest.mark.parametrize("sign", [1.0, -1.0], ids=["+theta0", "-theta0"])
