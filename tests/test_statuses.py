@@ -98,9 +98,9 @@ def test_a_discard_without_terminated_in_the_controlled_mode_is_a_failure(fmus):
     assert result.data["time"][-1] == pytest.approx(8.8, abs=1e-12) and result.data["s.counter"][-1] == 9
 
 
-@pytest.mark.xfail(strict=True, reason="the controlled mode's stop row reads no recorded-only output: its values "
-                                       "are those of the step before (counter 9 at 9 s; the fixed mode and fmpy: 10)")
 def test_the_stop_row_of_the_controlled_mode_holds_the_outputs_at_the_stop(fmus):
+    """The controlled mode's stop row reads the recorded-only outputs too (before the one stepping kernel
+    it held those of the step before: counter 9 at 9 s; the fixed mode and fmpy: 10)."""
     controlled = run_system({"s": fmus["Stair"]}, **STAIR)
     fixed = run_system({"s": fmus["Stair"]}, step=0.2)
     assert controlled.data[-1].tolist() == fixed.data[-1].tolist() == (9.0, 10, 10.0)
