@@ -280,3 +280,26 @@ def test_failed_call_writes_the_rows_so_far_and_exits_1(fmu_dir, tmp_path):
     assert data["time"].tolist() == [0.0, 1e-4]
     assert out.read_text().splitlines()[-1] == f"# {note}"
     assert (tmp_path / "fail.png").is_file()
+
+
+def test_a_library_refusal_names_the_option_of_its_argument():
+    """The library's messages name its arguments; the command line puts the option first (issue 19
+    item 4), unless the message already names it."""
+    from ballscrew_cosim.cosim.cli.main import OPTIONS, refusal
+    from ballscrew_cosim.cosim.fmi.errors import FmuError
+
+    message = "loop of direct feedthrough: a.y -> b.u: give loop_iterations to iterate it, or use jacobi"
+    assert refusal(ConfigError(message, "loop_iterations")) == f"--loop-iterations: {message}"
+    assert refusal(ConfigError("--step 0.3 does not divide the run", "step")) == "--step 0.3 does not divide the run"
+    assert refusal(ConfigError("component names must be unique", None)) == "component names must be unique"
+    assert refusal(FmuError("x.fmu: not a valid FMU")) == "x.fmu: not a valid FMU"
+    assert all(option.startswith("--") for option in OPTIONS.values())
+
+
+def test_a_loop_iteration_without_a_loop_is_refused_naming_the_option(conformance_fmus, tmp_path):
+    out = tmp_path / "out.csv"
+    run = subprocess.run([sys.executable, "-m", "ballscrew_cosim.cosim", "simulate", "--fmu",
+                          f"g={conformance_fmus['Gain']}", "--loop-iterations", "5", "--out", str(out)],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and run.stderr.startswith("ballscrew: error: --loop-iterations: "), run.stderr
+    assert len(run.stderr.splitlines()) == 1 and not out.exists()

@@ -69,10 +69,12 @@ def test_hostile_simulate_refused_in_one_line(conformance_fmus, child_env, tmp_p
                                               r"\(a zip archive\)"),
         "20001 outputs under the address-space limit": (
             [f"--fmu=a={_rewrite(gain, tmp_path / 'many.fmu', _many_outputs)}", "--stop-time", "2", "--step", "1e-4"],
-            r"stop time 2 s with step 0\.0001 s: 20001 recorded rows need [0-9.]+ GB of memory, more than the limit "
+            r"--stop-time: stop time 2 s with step 0\.0001 s: 20001 recorded rows need [0-9.]+ GB of memory, more "
+            r"than the limit "
             r"of [0-9.]+ GB \(50 % of the available memory\).*"),
         "a million input columns": ([f"--fmu=t={types}", "--input", str(wide)],
-                                    rf"input table '{re.escape(str(wide))}': the header has 1000001 columns, more "
+                                    rf"--input: input table '{re.escape(str(wide))}': the header has 1000001 "
+                                    r"columns, more "
                                     r"than the limit of \d+"),
     }
     results = cli_batch([["simulate", *argv, "--out", str(out)] for argv, _ in cases.values()], child_env)

@@ -10,9 +10,26 @@ import argparse
 import sys
 
 from ..files.atomic import WriteError
-from ..fmi.errors import CosimError, FmuError
+from ..fmi.errors import ConfigError, CosimError, FmuError
 from . import bench, build, interop, paper, plant, run, simulate, ssp, sweep
 from .argtypes import UsageError
+
+#: The option of each argument of the library that a :class:`~..fmi.errors.ConfigError` may name: the
+#: library's messages speak of its own arguments, the command line of its options.
+OPTIONS = {"step": "--step", "stop_time": "--stop-time", "start_time": "--start-time",
+           "loop_iterations": "--loop-iterations", "loop_tolerance": "--loop-tolerance",
+           "integer_to_real": "--integer-to-real", "tolerance": "--tolerance", "min_step": "--min-step",
+           "max_step": "--max-step", "error_scales": "--error-scale", "refine": "--refine", "input": "--input",
+           "interpolation": "--interpolation", "algorithm": "--algorithm", "record": "--record",
+           "start_values": "--set", "connections": "--connect", "fmus": "--fmu"}
+
+
+def refusal(exc: Exception) -> str:
+    """The one line of a refusal: a :class:`~..fmi.errors.ConfigError` names the option of the argument
+    it refuses, unless its message already does."""
+    option = OPTIONS.get(exc.argument) if isinstance(exc, ConfigError) and exc.argument else None
+    return f"{option}: {exc}" if option and option not in str(exc) else str(exc)
+
 
 #: The commands, in the order of ``ballscrew --help``.
 COMMANDS = (build, ssp, plant, run, sweep, paper, bench, simulate, interop)
@@ -39,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except (UsageError, FmuError, CosimError) as exc:  # the user's input was refused; anything else is a bug
-        print(f"ballscrew: error: {exc}", file=sys.stderr)
+        print(f"ballscrew: error: {refusal(exc)}", file=sys.stderr)
         return 2
     except WriteError as exc:  # the machine refused an output (full disk): neither bad input nor a bug
         print(f"ballscrew: error: {exc}", file=sys.stderr)
