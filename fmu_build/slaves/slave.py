@@ -56,17 +56,9 @@ _NOT_INITIALIZED = ", not initialized (call exitInitializationMode first)"
 _WHY = {"instantiated": _NOT_INITIALIZED, "initialization": _NOT_INITIALIZED, "stepping": "", "terminated": ""}
 _META = ("_phase", "_time", "_pending", "_model", "_owner")  # the FMU state's keys besides the variables
 _INF = math.inf
-# How far a communication point may lie from the FMU's time, relative to that time: rounding only.
-# FMI 2.0 (fmi2DoStep): currentCommunicationPoint is the end of the previous step, which the FMU holds
-# as t + h of that step (the host's own t and h, so nothing accumulates in the FMU). Measured over
-# 1e6 steps of h = 1e-6, 3e-5, 1e-4, 1e-3 and 0.1 s: a host computing t_k = t0 + k*h (our master and
-# direct loop, libcosim's integer nanoseconds) differs from t_(k-1) + h by at most 1.0 eps (2.2e-16)
-# relative; a host accumulating time += h (fmpy.ssp) passes exactly t + h (difference 0), although
-# its time drifts from k*h by up to 2.2e-11 relative over those 1e6 steps: what counts is the
-# previous point plus the step, not k*h; fmpy.simulate_fmu passes h = t_next - t, for which
-# t + h == t_next exactly (Sterbenz; the plant FMU run 1e6 steps of 1e-5 s in it, all accepted).
-# 1e-12 is about 4500 eps: rounding passes, any real jump (a crafted state or host going back or
-# forward) is refused.
+#: How far a communication point may lie from the FMU's time, relative to that time (FMI 2.0
+#: fmi2DoStep: it is the end of the previous step, held as that step's t + h): rounding passes (hosts
+#: computing t0 + k*h differ by at most 1 eps), a real jump back or forward is refused (docs/fmus.md).
 _TIME_SLACK = 1e-12
 _MESSAGE_CHARS = 300  # a refused state's message is cut there (its values come from untrusted bytes)
 
