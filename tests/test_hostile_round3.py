@@ -28,7 +28,8 @@ from pathlib import Path
 
 import pytest
 
-from ballscrew_cosim.cosim.fmi.fmu import MAX_MESSAGE, FmuFile, LogRecord, shown
+from ballscrew_cosim.cosim.files.values import SHOWN, shown
+from ballscrew_cosim.cosim.fmi.fmu import MAX_MESSAGE, FmuFile, LogRecord
 from ballscrew_cosim.cosim.fmi.ssp_schema import MAX_ATTRIBUTES, MAX_DEPTH, validate_ssp
 from tests.cli_batch import cli_batch
 
@@ -155,7 +156,7 @@ def test_messages(conformance_fmus, tmp_path, child_env):
             r"fmi2Instantiate: the GUID differs from the modelDescription's \{423e94e1-6f72-50b5-a1ed-0eba12b06e89\}"),
         "a 60 KB string": (
             ["--fmu", f"t={types}", "--set", f"t.p_string={long}"],
-            rf"t: setting p_string = '{'x' * 76}\.\.\. \(60000 characters\) failed at t = 0 s \(status error\); "
+            rf"t: setting p_string = '{'x' * SHOWN}'\.\.\. \(60000 characters\) failed at t = 0 s \(status error\); "
             r"log: fmi2SetString: a string of 60000 bytes for p_string \(at most 63\)"),
         "--error-scale on a parameter": (
             ["--fmu", f"i={integrator}", "--tolerance", "1e-3", "--error-scale", "i.x0=1", "--record", "i.x0"],
@@ -185,8 +186,9 @@ def test_plot_of_values_near_the_largest_double(conformance_fmus, tmp_path, chil
 
 
 def test_long_values_and_log_messages_are_cut(conformance_fmus):
-    assert shown("y" * 80) == repr("y" * 80)[:77] + "... (80 characters)"
-    assert shown("y" * 78) == repr("y" * 78) and shown(1.5) == "1.5"
+    assert shown("y" * (SHOWN + 1)) == repr("y" * SHOWN) + f"... ({SHOWN + 1} characters)"
+    assert shown("y" * SHOWN) == repr("y" * SHOWN) and shown(1.5) == "1.5"
+    assert shown(list(range(100))) == repr(list(range(100)))[:SHOWN] + f"... ({len(repr(list(range(100))))} characters)"
     with FmuFile(conformance_fmus["Gain"]) as fmu:
         instance = fmu.instantiate("g")
         try:

@@ -18,9 +18,13 @@ SHOWN = 120
 T = TypeVar("T")
 
 
-def shown(text: str) -> str:
-    """``repr`` of ``text``, cut to :data:`SHOWN` characters with the length said."""
-    return repr(text) if len(text) <= SHOWN else f"{text[:SHOWN]!r}... ({len(text)} characters)"
+def shown(value: object, limit: int = SHOWN) -> str:
+    """``repr`` of ``value`` for a message, cut to ``limit`` characters with the length said (a 60 KB
+    value is not echoed whole): a text as ``'abc...'... (N characters)``, anything else by its ``repr``."""
+    if isinstance(value, str):
+        return repr(value) if len(value) <= limit else f"{value[:limit]!r}... ({len(value)} characters)"
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
 
 
 def split_pair(item: str, option: str, expected: str) -> tuple[str, str]:

@@ -349,15 +349,6 @@ def _shortened(message: str, limit: int = 300) -> str:
     return message if len(message) <= limit else message[:limit - 3] + "..."
 
 
-def shown(value: object, limit: int = 80) -> str:
-    """``repr(value)`` for a message, cut to ``limit`` characters (a 60 KB ``--set`` string was echoed
-    whole), with the length of what was cut."""
-    text = repr(value)
-    if len(text) <= limit:
-        return text
-    return f"{text[:limit - 3]}... ({len(value) if isinstance(value, str) else len(text)} characters)"
-
-
 def one_line(message: str) -> str:
     """``Fatal py exception encountered: [call] ...\nValueError('text')`` becomes ``text``."""
     match = _PYTHONFMU_FATAL.match(message.strip())

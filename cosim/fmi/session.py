@@ -21,9 +21,10 @@ from typing import Any
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
+from ..files.values import shown
 from . import memory
 from .errors import DISCARD, ConfigError, CosimError, FmiCallError, status_name
-from .fmu import Instance, shown
+from .fmu import Instance
 from .ports import COLUMN_DTYPE, KIND_OF, KINDS, REAL, STRING, Buffer, Kind, Port
 from .recording import Field, Recorder
 from .result import Failure, Result, Summary
