@@ -266,10 +266,16 @@ def test_check_memory_limit(monkeypatch):
 
 # -- 10. a stuck sweep worker ------------------------------------------------------------------------
 STUCK_WORKER = """
-    import math, os, signal, time
+    import faulthandler, math, os, signal, time
+    faulthandler.dump_traceback_later(200, exit=True)  # a hang shows where, before the test's 240 s
     from distributed import Client
     from ballscrew_cosim.cosim.loop.scenario import Scenario
-    from ballscrew_cosim.cosim.studies.sweep import METRICS, Range, local_cluster, run_sweep
+    from ballscrew_cosim.cosim.studies.sweep import METRICS, RESULT_TIMEOUT, Range, local_cluster, run_sweep
+
+    TIMED_OUT = ("no result within the sample timeout of 8 s (worker stuck or too slow); its worker gets no "
+                 "more samples")
+    NOT_SENT = (f"no result: the sample finished, but its worker did not send the row within {RESULT_TIMEOUT:g} s "
+                "(worker stuck); it gets no more samples")
 
     cluster = local_cluster(2)
     client = Client(cluster)
@@ -291,8 +297,8 @@ STUCK_WORKER = """
     failed = [r for r in rows if r["error"]]
     assert len(rows) == 12 and [r["sample"] for r in rows] == list(range(12)), rows
     assert 1 <= len(failed) <= 2, [r["error"] for r in rows]
-    for r in failed:
-        assert "no result within the sample timeout of 8 s" in r["error"], r["error"]
+    for r in failed:  # the sample in flight on the stopped worker, and one it finished but had not sent
+        assert r["error"] in (TIMED_OUT, NOT_SENT), r["error"]
         assert all(math.isnan(r[m]) for m in METRICS)
     assert all(not math.isnan(r["rms_error"]) for r in rows if not r["error"])
     assert elapsed < 90, elapsed

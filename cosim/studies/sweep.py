@@ -4,14 +4,14 @@ Samples scale plant parameters relative to the preset (``Kr=0.7:1.3``: uniform b
 times the preset value), Monte-Carlo from a seeded generator or on a grid; the controller keeps the
 design values (as in the paper's poor-model runs). They run on a ``LocalCluster`` of worker processes
 (one per core, one thread each: every pythonfmu call holds the GIL) or on an existing cluster by
-address. The FMU files travel to the workers once (scattered bytes); each worker loads them once and
+address. The FMU files travel to the workers once (a worker plugin); each worker loads them once and
 reuses one pair of instances, resetting it (``fmi2Reset``) between samples. A failed sample is a row
 with its error, not a failed sweep. Rows are ordered by sample index, so the file is the same, byte
 for byte, whatever the number of workers.
 
 Workers leave nothing in the temporary folder (each used to leave a ``bscosim_worker_*`` folder and
 two extractions, 3 MB): the archives exist only while they are extracted, the extractions are
-removed when the worker closes (:class:`ReleaseWorkerFmus`) or else when its process exits
+removed when the worker closes (:class:`WorkerFmus`) or else when its process exits
 (:class:`~.fmu.FmuFile`'s finalizer), and a local cluster's scratch folder goes with the cluster.
 """
 from __future__ import annotations
@@ -133,17 +133,26 @@ METRICS = ("rms_error", "max_error", "stick_fraction", "switches", "w0", "w1", "
 
 
 # -- on the workers -------------------------------------------------------------------------------------
+_WORKER_BLOBS: dict[str, dict[str, bytes]] = {}
 _WORKER_CACHE: dict[str, tuple[dict[str, FmuFile], dict[str, Instance]]] = {}
 
 
-def _worker_fmus(blobs: dict[str, bytes]) -> tuple[dict[str, FmuFile], dict[str, Instance]]:
-    """This worker's FMU files, loaded once per content. The archives exist on disk only while
-    :class:`FmuFile` reads and extracts them."""
-    key = hashlib.sha256(b"".join(blobs[k] for k in sorted(blobs))).hexdigest()
+def fmus_digest(blobs: dict[str, bytes]) -> str:
+    """The sha256 of a sweep's FMU archives (by component name): the key of a worker's copy."""
+    digest = hashlib.sha256()
+    for name in sorted(blobs):
+        digest.update(f"{name}:{len(blobs[name])}:".encode())
+        digest.update(blobs[name])
+    return digest.hexdigest()
+
+
+def _worker_fmus(key: str) -> tuple[dict[str, FmuFile], dict[str, Instance]]:
+    """This worker's FMU files of the archives ``key`` (:class:`WorkerFmus`), loaded once. The archives
+    exist on disk only while :class:`FmuFile` reads and extracts them."""
     if key not in _WORKER_CACHE:
         files: dict[str, FmuFile] = {}
         with tempfile.TemporaryDirectory(prefix="bscosim_worker_") as folder:
-            for name, data in blobs.items():
+            for name, data in _WORKER_BLOBS[key].items():
                 path = Path(folder) / f"{name}.fmu"
                 path.write_bytes(data)
                 files[name] = FmuFile(path)
@@ -151,27 +160,38 @@ def _worker_fmus(blobs: dict[str, bytes]) -> tuple[dict[str, FmuFile], dict[str,
     return _WORKER_CACHE[key]
 
 
-class ReleaseWorkerFmus(WorkerPlugin):
-    """At the close of each worker: free its reused instances and remove its extractions.
-    ``idempotent``: registering it again (every sweep on the same client) keeps the workers' caches."""
+class WorkerFmus(WorkerPlugin):
+    """A sweep's FMU archives on every worker, those that join later included, so that a sample needs
+    no other worker's data; at the close of a worker, its reused instances freed and its extractions
+    removed. (Scattered to the workers instead, the archives kept one replica under Dask's active
+    memory manager, and a sample waited for ever on a stopped worker that held it.) ``idempotent``: a
+    sweep on the same client with the same archives keeps the workers' loaded FMUs."""
 
-    name = "ballscrew-cosim-release-fmus"
     idempotent = True
 
+    def __init__(self, blobs: dict[str, bytes]):
+        self.blobs = blobs
+        self.key = fmus_digest(blobs)
+        self.name = f"ballscrew-cosim-fmus-{self.key[:16]}"
+
+    def setup(self, worker) -> None:
+        _WORKER_BLOBS[self.key] = self.blobs
+
     def teardown(self, worker) -> None:
-        while _WORKER_CACHE:
-            _, (files, instances) = _WORKER_CACHE.popitem()
-            for instance in instances.values():
-                instance.free()
-            for fmu in files.values():
-                fmu.close()
+        _WORKER_BLOBS.pop(self.key, None)
+        files, instances = _WORKER_CACHE.pop(self.key, ({}, {}))
+        for instance in instances.values():
+            instance.free()
+        for fmu in files.values():
+            fmu.close()
 
 
-def run_sample(blobs: dict[str, bytes], scenario: Scenario, index: int) -> dict:
-    """One sample: a full co-simulation on this worker's reused instances; never raises. A failed
+def run_sample(key: str, scenario: Scenario, index: int) -> dict:
+    """One sample on the FMUs ``key`` (:class:`WorkerFmus`): a full co-simulation on this worker's
+    reused instances; never raises. A failed
     run's row has its error and no metrics (NaN in the file: the metrics of the rows before a failure
     describe a shorter run; a failure at the first step gave an RMS error of 0.0)."""
-    files, instances = _worker_fmus(blobs)
+    files, instances = _worker_fmus(key)
     if not instances:
         instances.update({name: files[name].instantiate(name) for name in COMPONENTS})
     row: dict = {"sample": index, "error": ""}
@@ -363,9 +383,9 @@ def run_sweep(base: Scenario, controllers: list[str], ranges: list[Range], n: in
                                            f"{CONNECT_TIMEOUT:g} s ({exc})") from None
             except ValueError as exc:  # distributed's parse of the address
                 raise SchedulerUnreachable(f"--scheduler {scheduler!r}: not a scheduler address ({exc})") from None
-        client.register_plugin(ReleaseWorkerFmus())
-        shared = client.scatter([blobs], broadcast=True, hash=False)[0]  # one future for the whole dict
-        _collect(client, shared, jobs, timeout, done, progress)
+        plugin = WorkerFmus(blobs)
+        client.register_plugin(plugin)
+        _collect(client, plugin.key, jobs, timeout, done, progress)
     except KeyboardInterrupt:
         finished = [_complete(done[key], names) for key in _order(controllers, factors) if key in done]
         raise SweepInterrupted(finished, len(jobs)) from None
@@ -381,10 +401,17 @@ def _order(controllers: list[str], factors: np.ndarray) -> list[tuple[str, int]]
     return [(c, i) for c in controllers for i in range(len(factors))]
 
 
-def _collect(client, shared, jobs: list, timeout: float, done: dict, progress) -> None:
-    """Run ``jobs`` with as many samples in flight as the usable workers have threads (so that a
-    sample's clock starts when it can run), each with its deadline; fill ``done`` by (controller,
-    sample). A sample past its deadline is recorded as failed and its worker is no longer used.
+#: [s] How long the client waits for the row of a finished sample from its worker (a few bytes: a
+#: wait without bound hung the sweep on a worker stopped after it finished a sample, before it sent it).
+RESULT_TIMEOUT = 5.0
+
+
+def _collect(client, key: str, jobs: list, timeout: float, done: dict, progress) -> None:
+    """Run ``jobs`` on the FMUs ``key`` (:class:`WorkerFmus`) with as many samples in flight as the
+    usable workers have threads (so that a sample's clock starts when it can run), each with its
+    deadline; fill ``done`` by (controller, sample). A sample past its deadline, or finished on a
+    worker that does not send its row within :data:`RESULT_TIMEOUT`, is recorded as failed and its
+    worker is no longer used.
 
     On Ctrl-C the samples in flight are waited for (until their deadline; a second Ctrl-C stops the
     wait) before ``KeyboardInterrupt`` goes on: workers closed in the middle of a sample left their
@@ -403,7 +430,11 @@ def _collect(client, shared, jobs: list, timeout: float, done: dict, progress) -
                                              f"(worker stuck or too slow); its worker gets no more samples"}
             else:
                 try:
-                    row = future.result()
+                    row = future.result(timeout=RESULT_TIMEOUT)
+                except TimeoutError:  # finished on a worker that stopped answering before it sent the row
+                    stuck.update(*client.who_has([future]).values())
+                    row = {"sample": i, "error": f"no result: the sample finished, but its worker did not send the row "
+                                                 f"within {RESULT_TIMEOUT:g} s (worker stuck); it gets no more samples"}
                 except Exception as exc:  # a worker died: record it, keep the sweep
                     row = {"sample": i, "error": f"worker failure: {exc!r}"}
             done[(controller, i)] = {"controller": controller, **row, **scale}
@@ -423,7 +454,7 @@ def _collect(client, shared, jobs: list, timeout: float, done: dict, progress) -
             while queue and len(running) < sum(usable.values()):
                 controller, i, scale, scenario = queue.pop(0)
                 where = {"workers": list(usable), "allow_other_workers": False} if stuck else {}
-                future = client.submit(run_sample, shared, scenario, i, pure=False, **where)
+                future = client.submit(run_sample, key, scenario, i, pure=False, **where)
                 running[future] = (controller, i, scale, time.monotonic() + timeout)
             _wait(client, running, "FIRST_COMPLETED")
             now = time.monotonic()
