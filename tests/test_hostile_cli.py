@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from ballscrew_cosim.cosim.files import csv_text, paths
+from ballscrew_cosim.cosim.fmi import memory
 from ballscrew_cosim.cosim.loop import scenario
 from ballscrew_cosim.cosim.loop.scenario import check_memory, read_csv, write_csv
 from ballscrew_cosim.cosim.studies.sweep import read_rows
@@ -255,11 +256,13 @@ def test_run_too_long_for_the_memory_is_refused_up_front(fmu_dir, tmp_path):
 
 
 def test_check_memory_limit(monkeypatch):
-    """The rows may take half the memory left once the CSV writer's working memory is set aside."""
-    monkeypatch.setattr(scenario, "available_memory", lambda: 1e9 + csv_text.WRITE_BYTES)
-    check_memory(int(0.5e9 / scenario.BYTES_PER_ROW), "small")
-    with pytest.raises(ValueError, match=r"big: 2000000 recorded rows need 0.64 GB .* limit of 0.5 GB"):
-        check_memory(2_000_000, "big")
+    """The rows may take half the memory left once the CSV writer's working memory is set aside (as the
+    command line does)."""
+    monkeypatch.setattr(memory, "free_memory", lambda: int(1e9) + csv_text.WRITE_BYTES)
+    with memory.set_aside(csv_text.WRITE_BYTES):
+        check_memory(int(0.5e9 / scenario.BYTES_PER_ROW), "small")
+        with pytest.raises(ValueError, match=r"big: 2000000 recorded rows need 0.64 GB .* limit of 0.5 GB"):
+            check_memory(2_000_000, "big")
     monkeypatch.undo()
     assert 0 < scenario.available_memory() < 2**50
 

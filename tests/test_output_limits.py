@@ -13,8 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ballscrew_cosim.cosim.cli.main import main
 from ballscrew_cosim.cosim.files import csv_text
 from ballscrew_cosim.cosim.files.table import read_table, write_table
+from ballscrew_cosim.cosim.fmi import memory
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -78,6 +80,22 @@ def test_a_write_out_of_memory_is_retried_in_small_blocks(tmp_path, monkeypatch)
     write_table(data, tmp_path / "retried.csv", "note")
     assert calls == [(), (csv_text.LOW_MEMORY_CELLS,)]
     assert (tmp_path / "retried.csv").read_bytes() == (tmp_path / "normal.csv").read_bytes()
+
+
+def test_the_command_line_sets_the_writers_memory_aside(native_plant_fmu, tmp_path, monkeypatch, capsys):
+    """``ballscrew simulate`` checks the rows of a run against the memory left once the writer's
+    working memory is set aside (the master's rule alone admitted runs whose CSV then died in the
+    writer, every row lost): with 2 MB free beyond :data:`~.csv_text.WRITE_BYTES` the limit is 1 MB
+    (without the set-aside it would be 85 MB), and a run of 1e5 rows is refused before it starts."""
+    monkeypatch.setattr(memory, "free_memory", lambda: csv_text.WRITE_BYTES + 2_000_000)
+    out = tmp_path / "rows.csv"
+    status = main(["simulate", "--fmu", f"plant={native_plant_fmu}", "--stop-time", "10", "--step", "1e-4",
+                   "--out", str(out)])
+    err = capsys.readouterr().err
+    assert status == 2 and err.count("\n") == 1, err
+    assert "100001 recorded rows need" in err and "more than the limit of 0.001 GB" in err, err
+    assert not out.exists()
+    assert memory.available_memory() == memory.free_memory()  # nothing stays set aside after the command
 
 
 # A file-size limit set only while a file of a given extension is written (the FMUs extract above it):

@@ -10,7 +10,9 @@ import argparse
 import sys
 
 from ..files.atomic import WriteError
+from ..files.csv_text import WRITE_BYTES
 from ..fmi.errors import ConfigError, CosimError, FmuError
+from ..fmi.memory import set_aside
 from . import bench, build, interop, paper, plant, run, simulate, ssp, sweep
 from .argtypes import UsageError
 
@@ -51,10 +53,13 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line ``argv`` (default ``sys.argv[1:]``); the exit status."""
+    """Run the command line ``argv`` (default ``sys.argv[1:]``); the exit status. Every command writes
+    its results with the table writer: its working memory is set aside from the start, so that the
+    memory rules refuse a run whose rows would then not be written."""
     args = parser().parse_args(argv)
     try:
-        return args.func(args)
+        with set_aside(WRITE_BYTES):
+            return args.func(args)
     except (UsageError, FmuError, CosimError) as exc:  # the user's input was refused; anything else is a bug
         print(f"ballscrew: error: {refusal(exc)}", file=sys.stderr)
         return 2

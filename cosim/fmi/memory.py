@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import os
 import resource
+from collections.abc import Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 
 #: Share of the machine's available memory that one process's recorded rows may take.
 MEMORY_SHARE = 0.5
@@ -15,11 +18,33 @@ MEMORY_SHARE = 0.5
 REMEDY = "shorten the stop time or lengthen the step"
 
 
+#: [B] Memory set aside by :func:`set_aside` in this context.
+_SET_ASIDE: ContextVar[int] = ContextVar("set_aside", default=0)
+
+
 def available_memory() -> int:
-    """Available memory [B]: the smaller of the machine's (``MemAvailable`` of ``/proc/meminfo``, else
-    the free physical pages) and what the process's address-space limit (``RLIMIT_AS``) leaves above
-    its address space now (``VmSize`` of ``/proc/self/status``): a process under ``ulimit -v`` has
-    less than the machine."""
+    """Available memory [B]: :func:`free_memory` less what :func:`set_aside` holds back."""
+    return max(0, free_memory() - _SET_ASIDE.get())
+
+
+@contextmanager
+def set_aside(nbytes: int) -> Iterator[None]:
+    """Within the block (this thread or task), :func:`available_memory` is ``nbytes`` [B] lower: the
+    memory the caller needs after the run, so that every rule here leaves it free (the command line
+    sets aside the table writer's working memory: a run the rule admitted then died in the CSV writer,
+    every row lost)."""
+    token = _SET_ASIDE.set(_SET_ASIDE.get() + nbytes)
+    try:
+        yield
+    finally:
+        _SET_ASIDE.reset(token)
+
+
+def free_memory() -> int:
+    """Free memory [B]: the smaller of the machine's (``MemAvailable`` of ``/proc/meminfo``, else the
+    free physical pages) and what the process's address-space limit (``RLIMIT_AS``) leaves above its
+    address space now (``VmSize`` of ``/proc/self/status``): a process under ``ulimit -v`` has less
+    than the machine."""
     machine = _proc_kib("/proc/meminfo", "MemAvailable:")
     if machine is None:
         machine = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")

@@ -17,7 +17,6 @@ import numpy as np
 
 from ...model.params import PARAMETER_NAMES, PlantParams
 from ...model.system import COLUMNS, COMPONENTS, CONNECTIONS, CONTROLLER, PLANT, RECORD, SIGNALS, LoopSetup
-from ..files.csv_text import WRITE_BYTES
 from ..files.table import read_table, write_table
 from ..fmi.fmu import FmuFile
 from ..fmi.grid import Grid
@@ -145,10 +144,10 @@ BYTES_PER_ROW = 2 * 8 * (len(RECORD) + 1) + 8 * len(SIGNALS)
 
 def check_memory(rows: int, what: str, processes: int = 1) -> None:
     """Refuse (``ValueError``, one line) recording ``rows`` rows in each of ``processes`` processes when
-    that needs more than :data:`~.memory.MEMORY_SHARE` of the memory available once the table writer's
-    working memory (:data:`~..files.csv_text.WRITE_BYTES`) is set aside (:mod:`.memory`), before the
-    FMUs are loaded."""
-    problem = refusal(rows, BYTES_PER_ROW, what, max(0, available_memory() - WRITE_BYTES), processes)
+    that needs more than :data:`~.memory.MEMORY_SHARE` of the available memory (:mod:`.memory`, less
+    what the caller set aside: the command line, the table writer's working memory), before the FMUs
+    are loaded."""
+    problem = refusal(rows, BYTES_PER_ROW, what, available_memory(), processes)
     if problem:
         raise ValueError(problem)
 
