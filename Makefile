@@ -6,10 +6,16 @@ STAMP  := $(VENV)/.installed
 
 .PHONY: venv fmu run test lint explore paper interop bench clean mutate
 
+# setuptools prints "Editable installation. Please be careful with folders in your working directory ..."
+# on every editable install whatever the project (an information note, setuptools/command/editable_wheel.py):
+# filtered by its text, every other warning of the build still shows (tests/test_architecture.py keeps the
+# package list complete, the cause of the "Package would be ignored" warnings).
+PIP_INSTALL := PYTHONWARNINGS="ignore:Editable installation" $(BIN)/python -m pip install -q
+
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[test]'
+	$(PIP_INSTALL) -e '.[test]'
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -61,7 +67,7 @@ explore: $(STAMP)
 # resume where they stopped; MODULES="model/plant.py ..." runs some, MUTATE_OPTIONS=--fresh starts over.
 MUTATE_STAMP := $(VENV)/.installed-mutate
 $(MUTATE_STAMP): $(STAMP)
-	$(BIN)/python -m pip install -q -e '.[test,mutate]'
+	$(PIP_INSTALL) -e '.[test,mutate]'
 	touch $(MUTATE_STAMP)
 
 mutate: $(MUTATE_STAMP)

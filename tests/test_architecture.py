@@ -218,3 +218,23 @@ def test_no_generic_top_level_package_installed(generic, tmp_path):
     """Outside the repository, ``import model`` (etc.) finds nothing of this project."""
     run = subprocess.run([sys.executable, "-c", f"import {generic}"], cwd=tmp_path, capture_output=True, text=True)
     assert run.returncode != 0 and "ModuleNotFoundError" in run.stderr, run.stdout + run.stderr
+
+
+def test_every_folder_with_files_is_a_listed_package():
+    """Each folder of ``model/``, ``cosim/`` and ``fmu_build/`` that holds files is in
+    ``[tool.setuptools] packages``: setuptools warns "Package would be ignored" (a wall of text on every
+    ``pip install -e .``) for a data folder with an importable name that is not listed (it did for
+    ``cosim/schemas/ssp`` and again for the native FMUs' C folders), and such a folder's files would be
+    missing from a wheel."""
+    import tomllib
+
+    setuptools = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    top = {folder: package for package, folder in setuptools["package-dir"].items()}
+    folders = {}
+    for folder, package in top.items():
+        for path in [ROOT / folder, *(ROOT / folder).rglob("*")]:
+            if path.is_dir() and path.name != "__pycache__" and any(f.is_file() for f in path.iterdir()):
+                folders[path] = ".".join([package, *path.relative_to(ROOT / folder).parts])
+    assert len(folders) >= 15, folders
+    unlisted = sorted(set(folders.values()) - set(setuptools["packages"]))
+    assert not unlisted, unlisted
