@@ -8,7 +8,10 @@ a swapped arithmetic operator, a removed minus or ``not``, a negated condition, 
 
 cosmic-ray mutates the file in place, runs the tests (``-x``: the first failure kills) and puts the
 file back; a run therefore needs the modules committed (refused otherwise), and whatever happens the
-driver restores each module's text afterwards. Per module: the covering tests are run once unmutated
+driver restores each module's text afterwards. ``--sample N`` runs a seeded random sample of N mutants
+of each module (the rest marked skipped, "sampled out"): the report then gives the score with its 95 %
+Wilson interval, since a sample's score is an estimate (the master's modules have too many mutants
+for every one to run in the time of a session). Per module: the covering tests are run once unmutated
 (they must pass; the per-mutant timeout is 4x their time, at least 60 s; a mutant that runs past it
 counts as killed, as cosmic-ray counts it), then every mutant. Sessions live in ``build/mutation/``
 and are resumed when the module is unchanged (``--fresh`` starts over; ``--retest-survivors`` runs
@@ -16,13 +19,15 @@ only the survivors again, after tests were added, and no pending mutant). The re
 ``build/mutation/report.md``, gives per module the mutants, killed, survived and the score
 ``killed/(killed + survived)``, and lists every survivor with its file, line, operator and mutated line.
 
-Usage: ``python -m tests.mutate [--fresh | --retest-survivors] [module ...]`` (default: every configured
-module).
+Usage: ``python -m tests.mutate [--fresh | --retest-survivors] [--sample N [--seed S]] [module ...]``
+(default: every configured module).
 """
 from __future__ import annotations
 
 import argparse
 import hashlib
+import math
+import random
 import subprocess
 import sys
 import time
@@ -33,6 +38,8 @@ ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "build" / "mutation"
 MIN_TIMEOUT = 60.0  # [s] per mutant
 TIMEOUT_FACTOR = 4.0  # x the unmutated run of the covering tests
+SAMPLED_OUT = "sampled out"  # the output of a mutant that --sample did not draw
+Z95 = 1.959964  # the two-sided 95 % quantile of the normal distribution
 
 
 @dataclass
@@ -44,12 +51,24 @@ class Outcome:
     survived: int
     incompetent: int
     pending: int
+    sampled_out: int
     survivors: list[tuple[str, str, str]]
 
     @property
     def score(self) -> float:
         tried = self.killed + self.survived
         return self.killed / tried if tried else float("nan")
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        """The 95 % Wilson interval of the score (of every mutant, when a sample ran)."""
+        n = self.killed + self.survived
+        if not n:
+            return float("nan"), float("nan")
+        p, z2 = self.score, Z95**2
+        centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+        half = Z95 * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+        return centre - half, centre + half
 
 
 def settings() -> dict:
@@ -93,12 +112,13 @@ def _committed(module: str) -> bool:
     return subprocess.run(["git", "diff", "--quiet", "HEAD", "--", module], cwd=ROOT).returncode == 0
 
 
-def run_module(module: str, tests: list[str], operators: list[str], fresh: bool, retest: bool) -> None:
-    """Baseline, then the session of ``module`` (resumed if its text is unchanged), or with ``retest``
-    its survivors again."""
+def run_module(module: str, tests: list[str], operators: list[str], fresh: bool, retest: bool,
+               sample: tuple[int, int] | None = None) -> None:
+    """Baseline, then the session of ``module`` (resumed if its text and ``sample`` are unchanged), or
+    with ``retest`` its survivors again; ``sample`` (count, seed) draws the mutants that run."""
     config, db, digest_file = _session_files(module)
     text = (ROOT / module).read_bytes()
-    digest = hashlib.sha256(text).hexdigest()
+    digest = hashlib.sha256(text + f"\nsample={sample}".encode()).hexdigest()
     start = time.monotonic()
     baseline = subprocess.run(_pytest(tests).split(), cwd=ROOT, capture_output=True, text=True)
     if baseline.returncode != 0:
@@ -113,6 +133,8 @@ def run_module(module: str, tests: list[str], operators: list[str], fresh: bool,
             db.unlink(missing_ok=True)
             subprocess.run([_tool("cosmic-ray"), "init", str(config), str(db)], cwd=ROOT, check=True)
             subprocess.run([_tool("cr-filter-operators"), str(db), str(config)], cwd=ROOT, check=True)
+            if sample is not None:
+                _sample(db, *sample)
             digest_file.write_text(digest)
         if resumed and retest:
             _retest_survivors(db, _pytest(tests), timeout)
@@ -122,6 +144,20 @@ def run_module(module: str, tests: list[str], operators: list[str], fresh: bool,
         if (ROOT / module).read_bytes() != text:  # an interrupted mutant: put the module back
             (ROOT / module).write_bytes(text)
             print(f"{module}: restored after an interrupted mutant", flush=True)
+
+
+def _sample(db: Path, count: int, seed: int) -> None:
+    """Keep ``count`` of the pending mutants in ``db``, drawn with ``seed``; the others are skipped."""
+    from cosmic_ray.work_db import WorkDB, use_db
+    from cosmic_ray.work_item import WorkerOutcome, WorkResult
+
+    with use_db(str(db), WorkDB.Mode.open) as work_db:
+        pending = sorted(item.job_id for item in work_db.pending_work_items)
+        drawn = set(random.Random(seed).sample(pending, min(count, len(pending))))
+        out = [job for job in pending if job not in drawn]
+        if out:
+            work_db.set_multiple_results(out, WorkResult(worker_outcome=WorkerOutcome.SKIPPED, output=SAMPLED_OUT))
+        print(f"{len(drawn)} of {len(pending)} mutants drawn (seed {seed})", flush=True)
 
 
 def _retest_survivors(db: Path, test_command: str, timeout: float) -> None:
@@ -145,13 +181,14 @@ def outcome(module: str) -> Outcome:
     from cosmic_ray.work_item import TestOutcome, WorkerOutcome
 
     _, db, _ = _session_files(module)
-    killed = survived = incompetent = pending = 0
+    killed = survived = incompetent = pending = sampled_out = 0
     survivors = []
     with use_db(str(db), WorkDB.Mode.open) as work_db:
         done = {item.job_id for item, _ in work_db.completed_work_items}
         pending = sum(1 for item in work_db.work_items if item.job_id not in done)
         for item, result in work_db.completed_work_items:
-            if result.worker_outcome == WorkerOutcome.SKIPPED:
+            if result.worker_outcome == WorkerOutcome.SKIPPED:  # by the operator filter or not drawn
+                sampled_out += result.output == SAMPLED_OUT
                 continue
             if result.worker_outcome != WorkerOutcome.NORMAL or result.test_outcome == TestOutcome.INCOMPETENT:
                 incompetent += 1
@@ -166,16 +203,19 @@ def outcome(module: str) -> Outcome:
                 survivors.append((f"{module}:{line}", mutation.operator_name.removeprefix("core/"),
                                   changed[0] if changed else ""))
     survivors.sort(key=lambda s: (int(s[0].rsplit(":", 1)[1]), s[1]))
-    return Outcome(module, killed, survived, incompetent, pending, survivors)
+    return Outcome(module, killed, survived, incompetent, pending, sampled_out, survivors)
 
 
 def report(outcomes: list[Outcome]) -> str:
     lines = ["# Mutation testing (cosmic-ray, `make mutate`)", "",
-             "| module | mutants | killed | survived | incompetent | not run | score |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
+             "| module | mutants | sampled out | killed | survived | incompetent | not run | score (95 % interval of a sample) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for o in outcomes:
-        lines.append(f"| `{o.module}` | {o.killed + o.survived + o.incompetent + o.pending} | {o.killed} | "
-                     f"{o.survived} | {o.incompetent} | {o.pending} | {100 * o.score:.1f} % |")
+        low, high = o.interval
+        estimate = f" ({100 * low:.1f} to {100 * high:.1f} %)" if o.sampled_out else ""
+        lines.append(f"| `{o.module}` | {o.killed + o.survived + o.incompetent + o.pending + o.sampled_out} | "
+                     f"{o.sampled_out} | {o.killed} | {o.survived} | {o.incompetent} | {o.pending} | "
+                     f"{100 * o.score:.1f} %{estimate} |")
     lines += ["", "## Survivors", "", "| where | operator | mutated line |", "| --- | --- | --- |"]
     for o in outcomes:
         lines += [f"| `{where}` | {operator} | `{_cell(text)}` |" for where, operator, text in o.survivors]
@@ -192,7 +232,11 @@ def main(argv: list[str] | None = None) -> int:
     choice = parser.add_mutually_exclusive_group()
     choice.add_argument("--fresh", action="store_true", help="start every session over")
     choice.add_argument("--retest-survivors", action="store_true", help="run the survivors again (new tests)")
+    parser.add_argument("--sample", type=int, metavar="N", help="run N mutants of each module, drawn at random")
+    parser.add_argument("--seed", type=int, default=0, help="the draw of --sample (default 0)")
     args = parser.parse_args(argv)
+    if args.sample is not None and args.sample < 1:
+        parser.error(f"--sample {args.sample}: must be at least 1")
     config = settings()
     modules = args.modules or list(config["modules"])
     unknown = [m for m in modules if m not in config["modules"]]
@@ -203,7 +247,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"{dirty[0]} has uncommitted changes: the mutants are applied in place, commit it first")
     OUT.mkdir(parents=True, exist_ok=True)
     for module in modules:
-        run_module(module, config["modules"][module], config["operators"], args.fresh, args.retest_survivors)
+        run_module(module, config["modules"][module], config["operators"], args.fresh, args.retest_survivors,
+                   None if args.sample is None else (args.sample, args.seed))
     text = report([outcome(m) for m in modules if _session_files(m)[1].exists()])
     (OUT / "report.md").write_text(text)
     print(text)

@@ -141,7 +141,7 @@ def test_sweep_on_a_dask_cluster_it_starts(fmu_dir, tmp_path, child_env):
     with open(out / "sweep.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert [(r["controller"], r["sample"]) for r in rows] == [("pi", "0"), ("pi", "1"), ("aff", "0"), ("aff", "1")]
-    assert all(r["error"] == "" for r in rows)
+    assert all(r["error"] == "" for r in rows), [r["error"] for r in rows]
     assert all(0.7 <= float(r[name]) <= 1.3 for r in rows for name in ("Kr", "theta0"))
     assert is_png(out / "sweep.png")
     row = rows[2]

@@ -144,6 +144,23 @@ def test_a_real_scheduler_passes_the_probe_and_runs_the_sweep(fmu_dir):
         cluster.close()
 
 
+def test_a_cluster_without_workers_is_refused_in_one_line(fmu_dir, monkeypatch):
+    """A scheduler no worker joins: one line after :data:`~.sweep.WORKER_TIMEOUT` (shortened here), not a
+    wait for ever, nor every sample "not run" (the sweep started before the workers of
+    ``examples/sweep_on_dask.py`` had joined and failed every sample so)."""
+    from distributed import LocalCluster
+
+    from ballscrew_cosim.cosim.studies import sweep
+
+    monkeypatch.setattr(sweep, "WORKER_TIMEOUT", 1.0)
+    fmus = {"plant": fmu_dir / "BallScrewPlant.fmu", "controller": fmu_dir / "BallScrewController.fmu"}
+    with LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster:
+        with pytest.raises(SchedulerUnreachable) as refused:
+            run_sweep(Scenario(stop_time=0.01, step=1e-3), ["aff"], [Range("Kr", 0.9, 1.1)], 2, 0, fmus,
+                      scheduler=cluster.scheduler_address)
+    assert str(refused.value) == f"--scheduler {cluster.scheduler_address!r}: no worker joined the cluster within 1 s"
+
+
 def math_finite(x: float) -> bool:
     return bool(np.isfinite(x))
 

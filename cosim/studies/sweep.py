@@ -244,6 +244,9 @@ def local_cluster(workers: int | None = None):
 #: [s] How long a client waits for the scheduler of ``--scheduler`` (Dask's default is 30 s, then a
 #: traceback).
 CONNECT_TIMEOUT = 5.0
+#: [s] How long a sweep waits for the first worker of its cluster (an existing cluster's workers may
+#: still be starting; with none, the sweep waited for ever).
+WORKER_TIMEOUT = 60.0
 #: The default per-sample timeout: a fixed allowance (start-up, the first load of the FMUs on a
 #: worker) plus a bound per step about 60 x the measured cost of a step (15 us).
 TIMEOUT_BASE, TIMEOUT_PER_STEP = 60.0, 1e-3  # [s], [s]
@@ -260,7 +263,7 @@ MAX_HANDSHAKE = 2**16
 
 
 class SchedulerUnreachable(Exception):
-    """No Dask scheduler answered at the address given, or the address is malformed."""
+    """No Dask scheduler answered at the address given, the address is malformed, or no worker joined."""
 
 
 def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
@@ -385,6 +388,11 @@ def run_sweep(base: Scenario, controllers: list[str], ranges: list[Range], n: in
                 raise SchedulerUnreachable(f"--scheduler {scheduler!r}: not a scheduler address ({exc})") from None
         plugin = WorkerFmus(blobs)
         client.register_plugin(plugin)
+        try:
+            client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
+        except TimeoutError:
+            where = f"--scheduler {scheduler!r}: " if scheduler is not None else ""
+            raise SchedulerUnreachable(f"{where}no worker joined the cluster within {WORKER_TIMEOUT:g} s") from None
         _collect(client, plugin.key, jobs, timeout, done, progress)
     except KeyboardInterrupt:
         finished = [_complete(done[key], names) for key in _order(controllers, factors) if key in done]
