@@ -208,7 +208,8 @@ def outcome(module: str) -> Outcome:
 
 def report(outcomes: list[Outcome]) -> str:
     lines = ["# Mutation testing (cosmic-ray, `make mutate`)", "",
-             "| module | mutants | sampled out | killed | survived | incompetent | not run | score (95 % interval of a sample) |",
+             "| module | mutants | sampled out | killed | survived | incompetent | not run | "
+             "score (95 % interval of a sample) |",
              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for o in outcomes:
         low, high = o.interval
