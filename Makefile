@@ -32,8 +32,10 @@ run: fmu
 		--check-convergence --summary results/aff_400nm_dual-mode.json \
 		--out results/aff_400nm_dual-mode.csv --plot results/aff_400nm_dual-mode.png
 
+# Two test processes (pytest-xdist), the tests handed out as the processes free up (worksteal): the
+# suite waits on child processes and timeouts more than it computes.
 test: lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist worksteal
 
 # ruff over the tree; mypy over a link tree of the ballscrew_cosim namespace (mypy cannot follow the
 # editable install's import hook, and the package's folders are not named as its modules).

@@ -144,7 +144,7 @@ def test_a_real_scheduler_passes_the_probe_and_runs_the_sweep(fmu_dir):
         cluster.close()
 
 
-def test_a_cluster_without_workers_is_refused_in_one_line(fmu_dir, monkeypatch):
+def test_a_cluster_without_workers_is_refused_in_one_line(fmu_dir, tmp_path, monkeypatch):
     """A scheduler no worker joins: one line after :data:`~.sweep.WORKER_TIMEOUT` (shortened here), not a
     wait for ever, nor every sample "not run" (the sweep started before the workers of
     ``examples/sweep_on_dask.py`` had joined and failed every sample so)."""
@@ -154,7 +154,8 @@ def test_a_cluster_without_workers_is_refused_in_one_line(fmu_dir, monkeypatch):
 
     monkeypatch.setattr(sweep, "WORKER_TIMEOUT", 1.0)
     fmus = {"plant": fmu_dir / "BallScrewPlant.fmu", "controller": fmu_dir / "BallScrewController.fmu"}
-    with LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=0, processes=False, dashboard_address=None, local_directory=tmp_path,
+                      scheduler_kwargs={"local_directory": tmp_path}) as cluster:  # its scratch folder
         with pytest.raises(SchedulerUnreachable) as refused:
             run_sweep(Scenario(stop_time=0.01, step=1e-3), ["aff"], [Range("Kr", 0.9, 1.1)], 2, 0, fmus,
                       scheduler=cluster.scheduler_address)
