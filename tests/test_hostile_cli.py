@@ -173,6 +173,23 @@ def test_sigint_during_the_write_keeps_the_whole_file(fmu_dir, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.csv"]
 
 
+def test_a_second_signal_during_the_write_leaves_no_temporary_file(fmu_dir, tmp_path, child_env):
+    """Two SIGINTs while the CSV is written: the second ends the process at once (exit 130), and the
+    temporary file beside the output goes with it (it was left behind: no ``finally`` runs at a forced
+    exit); no partial ``r.csv`` either (there was no previous file)."""
+    out = tmp_path / "r.csv"
+    child = start("run", "--stop-time", "30", "--out", str(out), *_fmus(fmu_dir), env=child_env)
+    _wait_for(lambda: any(tmp_path.glob(".r.csv.*")) or child.poll() is not None, 120, "the CSV write to start")
+    child.send_signal(signal.SIGINT)
+    time.sleep(0.01)
+    child.send_signal(signal.SIGINT)
+    _, stderr = child.communicate(timeout=60)
+    assert child.returncode == 130, stderr
+    assert "SIGINT again: stopped at once" in stderr, stderr  # the write of 300,001 rows takes about 1 s
+    assert list(tmp_path.iterdir()) == [tmp_path / "child_tmp"]
+    assert not any(Path(child_env["TMPDIR"]).iterdir())
+
+
 def test_ctrl_c_on_a_sweep_writes_the_finished_samples(fmu_dir, tmp_path, child_env):
     """Ctrl-C on a terminal signals the whole process group (client and workers); nothing is left in
     the temporary folder."""

@@ -13,6 +13,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from . import leftovers
+
 
 class WriteError(OSError):
     """An output file could not be written (``path``, the reason; :func:`replacing` kept the old one)."""
@@ -36,12 +38,14 @@ def replacing(target: Path) -> Iterator[Path]:
     with _refused_write(target):
         target.parent.mkdir(parents=True, exist_ok=True)
         temporary = _new_file(target)
+    leftovers.register(temporary)  # removed also if a second signal ends the process during the write
     try:
         with _refused_write(target):
             yield temporary
             os.replace(temporary, target)
     finally:
         temporary.unlink(missing_ok=True)
+        leftovers.unregister(temporary)
 
 
 def _new_file(target: Path) -> Path:

@@ -11,8 +11,9 @@ A run can block where nothing looks at the request: an ``--input`` FIFO without 
 whose ``fmi2DoStep`` does not return (Python's signal handlers run only when the main thread is back
 in the interpreter). So the signals are also counted by a watcher thread, woken by the C-level
 handler (``signal.set_wakeup_fd``): at the second SIGINT or SIGTERM it removes the temporary folders
-registered with :func:`temporary_folder` (the FMU and SSP extractions) and ends the process with
-``os._exit(128 + signal)`` (130 or 143), without writing anything.
+registered with :mod:`..files.leftovers` (the FMU and SSP extractions of :func:`temporary_folder`,
+the temporary file of an output being written) and ends the process with ``os._exit(128 + signal)``
+(130 or 143), without writing anything (an output being written keeps its previous file).
 """
 from __future__ import annotations
 
@@ -26,26 +27,23 @@ from contextlib import contextmanager
 from pathlib import Path
 from types import FrameType
 
+from ..files import leftovers
+
 INTERRUPTED = 128 + signal.SIGINT  # 130, the exit status a shell reports after Ctrl-C
 _STOPPING = (signal.SIGINT, signal.SIGTERM)
 
-_FOLDERS: set[Path] = set()
-_FOLDERS_LOCK = threading.Lock()
-
-
 def temporary_folder(prefix: str) -> Path:
     """A new folder in the temporary folder (``tempfile.mkdtemp``), removed by :func:`remove_folder`
-    or, if the process is ended by a second signal, by the watcher before it exits."""
+    or, if the process is ended by a second signal, by the watcher before it exits
+    (:mod:`..files.leftovers`)."""
     folder = Path(tempfile.mkdtemp(prefix=prefix))
-    with _FOLDERS_LOCK:
-        _FOLDERS.add(folder)
+    leftovers.register(folder)
     return folder
 
 
 def remove_folder(folder: Path) -> None:
     """Remove ``folder`` (of :func:`temporary_folder`) and its contents; nothing if it is gone."""
-    with _FOLDERS_LOCK:
-        _FOLDERS.discard(folder)
+    leftovers.unregister(folder)
     shutil.rmtree(folder, ignore_errors=True)
 
 
@@ -108,11 +106,8 @@ def _watch(read_end: int) -> None:
 
 
 def _forced_exit(signum: int) -> None:
-    """Remove the registered temporary folders and end the process with ``128 + signum``."""
-    with _FOLDERS_LOCK:
-        folders = list(_FOLDERS)
-    for folder in folders:
-        shutil.rmtree(folder, ignore_errors=True)
+    """Remove the registered temporary folders and files and end the process with ``128 + signum``."""
+    leftovers.remove_all()
     try:  # not sys.stderr: the main thread may hold its lock
         os.write(2, f"ballscrew: {signal.Signals(signum).name} again: stopped at once\n".encode())
     finally:
