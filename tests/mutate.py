@@ -12,7 +12,7 @@ driver restores each module's text afterwards. ``--sample N`` runs a seeded rand
 of each module (the rest marked skipped, "sampled out"): the report then gives the score with its 95 %
 Wilson interval, since a sample's score is an estimate (the master's modules have too many mutants
 for every one to run in the time of a session). Per module: the covering tests are run once unmutated
-(they must pass; the per-mutant timeout is 4x their time, at least 60 s; a mutant that runs past it
+(they must pass; the per-mutant timeout is 4x their time, at least 20 s; a mutant that runs past it
 counts as killed, as cosmic-ray counts it), then every mutant. Sessions live in ``build/mutation/``
 and are resumed when the module is unchanged (``--fresh`` starts over; ``--retest-survivors`` runs
 only the survivors again, after tests were added, and no pending mutant). The report,
@@ -36,7 +36,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "build" / "mutation"
-MIN_TIMEOUT = 60.0  # [s] per mutant
+MIN_TIMEOUT = 20.0  # [s] per mutant (a mutant that loops counts as killed at the timeout: each one costs it)
 TIMEOUT_FACTOR = 4.0  # x the unmutated run of the covering tests
 SAMPLED_OUT = "sampled out"  # the output of a mutant that --sample did not draw
 Z95 = 1.959964  # the two-sided 95 % quantile of the normal distribution
