@@ -119,3 +119,18 @@ def test_gauss_seidel_and_jacobi_differ_by_the_feedthrough_lag(plant_file, contr
     jac, _ = run_scenario(Scenario(**sc, algorithm="jacobi"), plant_file, controller_file)
     assert not np.array_equal(gs["torque"], jac["torque"])
     assert np.max(np.abs(gs["x"] - jac["x"])) < 1e-3 * 25e-9
+
+
+def test_a_run_and_a_session_start_at_time_zero_by_default(components):
+    """``Master.run`` and ``Master.start`` without a start time begin at t = 0 (a default nudged to 1 s or
+    -1 s survived the covering tests: every caller gave the start time)."""
+    master = Master(components, CONNECTIONS, 1e-3)
+    run = master.run(0.005)
+    session = master.start(0.005)
+    try:
+        assert session.advance(session.total_steps)
+    finally:
+        session.close()
+    for result in (run, session.result()):
+        assert result.failure is None and list(result.data["time"]) == pytest.approx([0.0, 1e-3, 2e-3, 3e-3, 4e-3, 5e-3],
+                                                                                     abs=1e-15)
