@@ -132,5 +132,5 @@ def test_a_run_and_a_session_start_at_time_zero_by_default(components):
     finally:
         session.close()
     for result in (run, session.result()):
-        assert result.failure is None and list(result.data["time"]) == pytest.approx([0.0, 1e-3, 2e-3, 3e-3, 4e-3, 5e-3],
-                                                                                     abs=1e-15)
+        assert result.failure is None
+        assert list(result.data["time"]) == pytest.approx([0.0, 1e-3, 2e-3, 3e-3, 4e-3, 5e-3], abs=1e-15)
