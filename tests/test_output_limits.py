@@ -180,3 +180,21 @@ def test_a_refused_new_file_says_nothing_was_written(tmp_path, child_env):
     assert code == 1 and stderr == (f"ballscrew: error: cannot write {tmp_path}/s.png: File too large (errno 27); "
                                     "nothing was written\n"), stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["child_tmp", "s.csv"]
+
+
+def test_an_output_that_is_a_symbolic_link_is_written_through(tmp_path):
+    """``--out`` naming a symbolic link writes the file it points to and keeps the link (the atomic
+    replacement used to replace the link by a plain file, the linked file unchanged); a dangling link
+    creates its target."""
+    data = np.zeros(3, dtype=[("time", "f8"), ("a.x", "f8")])
+    real, link = tmp_path / "real.csv", tmp_path / "link.csv"
+    real.write_text("old\n")
+    link.symlink_to(real)
+    write_table(data, link)
+    assert link.is_symlink() and link.readlink() == real
+    assert read_table(real)["time"].tolist() == [0.0, 0.0, 0.0]
+    dangling, missing = tmp_path / "dangling.csv", tmp_path / "sub" / "new.csv"
+    dangling.symlink_to(missing)
+    write_table(data, dangling)
+    assert dangling.is_symlink() and read_table(missing).dtype.names == ("time", "a.x")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dangling.csv", "link.csv", "real.csv", "sub"]

@@ -33,8 +33,12 @@ def replacing(target: Path) -> Iterator[Path]:
     ``os.replace`` (atomic on one file system) if the block succeeds and removed if it raises
     (``KeyboardInterrupt`` included). The temporary name keeps the target's extension, so that writers
     choosing the format by extension (matplotlib) still do. An ``OSError`` or ``MemoryError`` of the
-    block or of the move is a :class:`WriteError` naming ``target``."""
+    block or of the move is a :class:`WriteError` naming ``target``. A ``target`` that is a symbolic link
+    is written through: the file it points to is replaced and the link kept (replacing the link
+    itself turned it into a plain file, the linked file left as it was)."""
     target = Path(target)
+    if target.is_symlink():
+        target = Path(os.path.realpath(target))
     with _refused_write(target):
         target.parent.mkdir(parents=True, exist_ok=True)
         temporary = _new_file(target)
