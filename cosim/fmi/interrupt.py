@@ -32,6 +32,7 @@ from ..files import leftovers
 INTERRUPTED = 128 + signal.SIGINT  # 130, the exit status a shell reports after Ctrl-C
 _STOPPING = (signal.SIGINT, signal.SIGTERM)
 
+
 def temporary_folder(prefix: str) -> Path:
     """A new folder in the temporary folder (``tempfile.mkdtemp``), removed by :func:`remove_folder`
     or, if the process is ended by a second signal, by the watcher before it exits

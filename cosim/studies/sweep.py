@@ -188,9 +188,9 @@ class WorkerFmus(WorkerPlugin):
 
 def run_sample(key: str, scenario: Scenario, index: int) -> dict:
     """One sample on the FMUs ``key`` (:class:`WorkerFmus`): a full co-simulation on this worker's
-    reused instances; never raises. A failed
-    run's row has its error and no metrics (NaN in the file: the metrics of the rows before a failure
-    describe a shorter run; a failure at the first step gave an RMS error of 0.0)."""
+    reused instances; never raises. A failed run's row has its error and no metrics (NaN in the file:
+    the metrics of the rows before a failure describe a shorter run; a failure at the first step gave
+    an RMS error of 0.0)."""
     files, instances = _worker_fmus(key)
     if not instances:
         instances.update({name: files[name].instantiate(name) for name in COMPONENTS})
