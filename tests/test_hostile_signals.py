@@ -112,3 +112,34 @@ def test_second_signal_ends_a_run_waiting_for_its_input_fifo(conformance_fmus, c
     assert code == 130, stderr
     assert not out.exists()
     assert list(Path(child_env["TMPDIR"]).iterdir()) == []
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_stops_the_plant_command_with_its_summary(fmu_dir, child_env, signum):
+    """``ballscrew plant`` on a long run: one signal stops it at its next look with the summary of the
+    steps so far and 128 + the signal, its extraction removed (a SIGTERM ended it at once, silent, the
+    extraction left in the temporary folder)."""
+    folder = Path(child_env["TMPDIR"])
+    child = subprocess.Popen([sys.executable, "-m", "ballscrew_cosim.cosim", "plant", "--fmu",
+                              str(fmu_dir / "BallScrewPlant.fmu"), "--stop-time", "100", "--step", "1e-5"],
+                             cwd=ROOT, env=child_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             preexec_fn=limit_memory)
+    try:
+        deadline = time.monotonic() + 120
+        while not any(p.name.startswith("bscosim_fmu_") for p in folder.iterdir()):
+            assert child.poll() is None and time.monotonic() < deadline, child.communicate()
+            time.sleep(0.05)
+        time.sleep(SETTLE)  # stepping: 1e7 steps, minutes
+        child.send_signal(signum)
+        stdout, stderr = child.communicate(timeout=PROMPT)
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.communicate()
+    assert child.returncode == 128 + signum, stderr
+    assert "plant run interrupted at t = " in stderr and "Traceback" not in stderr, stderr
+    steps = int(stdout.split(" steps of 1e-05 s")[0].rsplit(", ", 1)[1])
+    assert 0 < steps < 10_000_000 and steps % 2000 == 0, stdout
+    assert f"interrupted at t = {steps * 1e-5:.9g} s" in stderr, stderr
+    assert "stick/slip switches:" in stdout
+    assert list(folder.iterdir()) == []

@@ -2,10 +2,12 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from ...model.params import PRESETS, preset
 from ..fmi.grid import Grid
+from ..fmi.interrupt import interrupt_flag
 from .argtypes import positive, refused
 from .common import FMU_FOLDERS, PLANT_FMU
 
@@ -31,12 +33,16 @@ def command(args: argparse.Namespace) -> int:
     params = preset(args.preset)
     amplitude = args.torque_factor * params.breakaway_torque
     with refused():
-        Grid.of(0.0, args.stop_time, args.step)
-    summary = run_plant(fmu, params, amplitude, args.frequency, args.stop_time, args.step)
+        grid = Grid.of(0.0, args.stop_time, args.step)
+    with interrupt_flag() as interrupted:  # a SIGTERM used to end it at once, its extraction left behind
+        summary = run_plant(fmu, params, amplitude, args.frequency, args.stop_time, args.step, interrupted.is_set)
     print(f"plant FMU alone, preset {args.preset}: torque {amplitude:.4g} N.m "
           f"({args.torque_factor:g} x breakaway) at {args.frequency:g} Hz, {summary.steps} steps of {args.step:g} s")
+    if interrupted.is_set():
+        print(f"ballscrew: plant run interrupted at t = {grid.time(summary.steps):.9g} s: the summary is of the "
+              f"steps so far", file=sys.stderr)
     print(f"  breakaway torque Kr*(1+A)*theta0 = {params.breakaway_torque:.4g} N.m, "
           f"breakaway travel lead*theta0 = {params.breakaway_travel * 1e9:.4g} nm")
     print(f"  stick/slip switches: {summary.switches}, time in stick: {100 * summary.stick_fraction:.1f} %")
     print(f"  max |x| = {summary.max_abs_x * 1e9:.4g} nm, final x = {summary.final_x * 1e9:.4g} nm")
-    return 0
+    return interrupted.status if interrupted.is_set() else 0

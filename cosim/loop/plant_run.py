@@ -2,12 +2,14 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from ...model.params import PlantParams
 from ..fmi.fmu import FmuFile
 from ..fmi.grid import Grid
+from ..fmi.master import CHUNK
 
 OUTPUTS = ("theta", "omega", "x", "friction_torque", "p")
 
@@ -22,8 +24,10 @@ class PlantRunSummary:
 
 
 def run_plant(fmu_path: Path, params: PlantParams, torque_amplitude: float, frequency: float,
-              stop_time: float, step: float) -> PlantRunSummary:
-    """Drive the plant FMU with ``torque_amplitude*sin(2*pi*frequency*t)`` [N.m] through fmpy."""
+              stop_time: float, step: float, stop: Callable[[], bool] | None = None) -> PlantRunSummary:
+    """Drive the plant FMU with ``torque_amplitude*sin(2*pi*frequency*t)`` [N.m] through fmpy. ``stop()``
+    is asked every :data:`~..fmi.master.CHUNK` steps; when it says true the run ends there, the summary
+    of the steps so far (``steps`` short of the run's): Ctrl-C or SIGTERM on ``ballscrew plant``."""
     with FmuFile(fmu_path) as fmu:
         inst = fmu.instantiate("plant")
         s = inst.slave
@@ -37,6 +41,9 @@ def run_plant(fmu_path: Path, params: PlantParams, torque_amplitude: float, freq
         steps = grid.n
         switches, stick_steps, max_abs_x, was_sticking, x = 0, 0, 0.0, True, 0.0
         for k in range(steps):
+            if k % CHUNK == 0 and k and stop is not None and stop():
+                steps = k
+                break
             t = grid.time(k)
             s.setReal([vr_u], [torque_amplitude * math.sin(2.0 * math.pi * frequency * t)])
             s.doStep(t, grid.size(k))
