@@ -332,6 +332,19 @@ def test_a_stop_in_a_system_ends_every_fmu_at_that_time(fmus):
     assert result.data["i.y"][-2:].tolist() == [8.75, 8.75]
 
 
+def test_the_stop_row_holds_the_connected_outputs_at_the_stop(fmus):
+    """Stair's counter feeds a Gain: the stop row at 9 s has the counter at the stop (10), read from
+    every FMU after the stop, not the value fed at 8.75 s (9: a stop row that skipped that read passed
+    every test of a single FMU, whose recorded outputs are read with the row); the Gain, not stepped
+    into the stop, keeps its output of 8.75 s."""
+    result = run_system({"s": fmus["Stair"], "g": fmus["Gain"]}, [("s.counter", "g.u")], integer_to_real=True,
+                        step=0.25, stop_time=10.0)
+    assert (result.error, result.stopped_by) == (None, "s")
+    assert result.data["time"][-2:].tolist() == [8.75, 9.0]
+    assert result.data["s.counter"][-2:].tolist() == [9, 10]
+    assert result.data["g.y"][-2:].tolist() == [2 * 9 + 0.5, 2 * 9 + 0.5]
+
+
 def test_a_discard_without_terminated_is_a_failure(fmus):
     """With ``terminates = false`` Stair discards the step into 9 s without asking to end the run: an
     error naming the FMU, the call and the time, the rows before it kept (they end at 8.8 s)."""
@@ -628,3 +641,18 @@ def test_the_controlled_mode_applies_the_same_stop_rule(fmus):
     assert (result.error, result.stopped_by) == (None, "s")
     assert result.data["time"][-1] == 9.0 and result.data["s.counter"][-1] == 10
     assert result.summary is not None and result.summary.steps == result.steps > 0
+
+
+def test_the_memory_rule_counts_32_bytes_a_row_of_one_real(fmus, monkeypatch):
+    """The fixed mode checks its rows before it starts (``Session._check_memory``): one recorded Real
+    output is 32 B a row (its raw buffer and its result column, 8 B each, the time in both). 101 rows
+    fit in half of twice 3,232 B and are refused with one byte less."""
+    from ballscrew_cosim.cosim.fmi import memory
+
+    monkeypatch.setattr(memory, "available_memory", lambda: 2 * 101 * 32)
+    result = run_system({"i": fmus["Integrator"]}, stop_time=1.0, step=0.01)
+    assert result.failure is None and len(result.data) == 101 and result.data.dtype.names == ("time", "i.y")
+    monkeypatch.setattr(memory, "available_memory", lambda: 2 * 101 * 32 - 1)
+    with pytest.raises(ConfigError, match=r"^stop time 1 s with step 0.01 s: 101 recorded rows need 3.23e-06 GB of "
+                                          r"memory, more than the limit"):
+        run_system({"i": fmus["Integrator"]}, stop_time=1.0, step=0.01)

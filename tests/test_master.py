@@ -1,11 +1,15 @@
 """The master: checks before a run, orderings, recording, start values and failures mid-run."""
 from __future__ import annotations
 
+import math
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
 from ballscrew_cosim.cosim.fmi.errors import ConfigError, CosimError
 from ballscrew_cosim.cosim.fmi.master import Component, Master
+from ballscrew_cosim.cosim.fmi.session import Session
 from ballscrew_cosim.cosim.loop.scenario import (
     COLUMNS,
     CONNECTIONS,
@@ -134,3 +138,29 @@ def test_a_run_and_a_session_start_at_time_zero_by_default(components):
     for result in (run, session.result()):
         assert result.failure is None
         assert list(result.data["time"]) == pytest.approx([0.0, 1e-3, 2e-3, 3e-3, 4e-3, 5e-3], abs=1e-15)
+
+
+@pytest.mark.parametrize(("before", "after", "worst"), [
+    ([0.5], [0.5 + 1e-10], None),  # within loop_tolerance 1e-9 of max(1, |value|)
+    ([0.5], [1.5], 1.0 / 1.5),  # relative to |value| above 1
+    ([0.25], [0.75], 0.5),  # relative to 1 below 1 (the floor)
+    ([2.0, 0.0], [2.2, 0.3], 0.3),  # the largest change of several, whichever comes first
+    ([0.0, 2.0], [0.3, 2.2], 0.3),
+    ([1.0], [math.nan], math.nan),  # NaN never agrees
+    ([3, True], [3, True], None),  # Integer and Boolean values: equal or not
+    ([3, True], [4, True], math.inf),
+    ([3, True], [3, False], math.inf),
+])
+def test_the_loop_disagreement_rule(before, after, worst):
+    """``Session.disagreement``, the convergence test of an algebraic loop's iteration: ``None`` when
+    every fed-back value agrees with the previous pass, else the largest relative change (inf for a
+    changed Integer or Boolean)."""
+    feedback = [(after, i) for i in range(len(after))]  # (the buffer, the index) of each fed-back value
+    rule = SimpleNamespace(master=SimpleNamespace(loop_tolerance=1e-9), feedback=feedback)
+    found = Session.disagreement(rule, before)  # type: ignore[arg-type]
+    if worst is None:
+        assert found is None, found
+    elif math.isnan(worst):
+        assert found is not None and math.isnan(found), found
+    else:
+        assert found == pytest.approx(worst, rel=1e-12), found
