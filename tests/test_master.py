@@ -1,14 +1,18 @@
 """The master: checks before a run, orderings, recording, start values and failures mid-run."""
 from __future__ import annotations
 
+import ctypes
 import math
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+from ballscrew_cosim.cosim.fmi import memory
 from ballscrew_cosim.cosim.fmi.errors import ConfigError, CosimError
 from ballscrew_cosim.cosim.fmi.master import Component, Master
+from ballscrew_cosim.cosim.fmi.ports import INTEGER, REAL, STRING
+from ballscrew_cosim.cosim.fmi.recording import Recorder, RowsFull
 from ballscrew_cosim.cosim.fmi.session import Session
 from ballscrew_cosim.cosim.loop.scenario import (
     COLUMNS,
@@ -164,3 +168,41 @@ def test_the_loop_disagreement_rule(before, after, worst):
         assert found is not None and math.isnan(found), found
     else:
         assert found == pytest.approx(worst, rel=1e-12), found
+
+
+def _recorder_buffers():
+    """Two Reals, an Integer and a String, as the recorder sees a port's buffers."""
+    return (SimpleNamespace(kind=REAL, n=2, values=(ctypes.c_double * 2)()),
+            SimpleNamespace(kind=INTEGER, n=1, values=(ctypes.c_int * 1)()),
+            SimpleNamespace(kind=STRING, n=1, values=(ctypes.c_char_p * 1)()))
+
+
+RECORDED = [("a.x", "f8", 0, 0), ("a.y", "f8", 0, 1), ("a.k", "i4", 1, 0), ("a.s", "O", 2, 0)]
+
+
+@pytest.mark.parametrize("spare", [0, -1])
+def test_the_recorder_doubles_its_rows_within_the_memory_rule(monkeypatch, spare):
+    """The controlled mode's rows grow by doubling; each growth to ``2 n`` rows first asks the memory
+    rule for ``2 n`` rows of 3/2 x (8 B of time + 8 B a Real + 4 B an Integer): 42 B a row here, the old
+    arrays counted while they are copied. From 2 rows: 4 x 42 = 168 B fit in half of 336 B, not of 335 B;
+    8 x 42 B never. Strings are kept as text (``None`` as "")."""
+    real, integer, text = _recorder_buffers()
+    recorder = Recorder([real, integer, text], 2, RECORDED, "the test run")
+    monkeypatch.setattr(memory, "available_memory", lambda: 2 * 168 + spare)
+    for k in range(2):
+        real.values[:], integer.values[0], text.values[0] = [k, -k], 10 + k, f"r{k}".encode() if k else None
+        recorder.record(0.1 * k)
+    if spare < 0:
+        with pytest.raises(RowsFull, match=r"^the test run at t = 0.2 s: 4 recorded rows need 1.68e-07 GB"):
+            recorder.record(0.2)
+        return
+    for k in range(2, 4):
+        real.values[:], integer.values[0], text.values[0] = [k, -k], 10 + k, f"r{k}".encode()
+        recorder.record(0.1 * k)
+    assert recorder.capacity == 4
+    with pytest.raises(RowsFull, match=r"^the test run at t = 0.4 s: 8 recorded rows need 3.36e-07 GB"):
+        recorder.record(0.4)
+    table = recorder.table()
+    assert table["time"].tolist() == [0.0, 0.1, 0.2, 0.1 * 3]
+    assert table["a.x"].tolist() == [0, 1, 2, 3] and table["a.y"].tolist() == [0, -1, -2, -3]
+    assert table["a.k"].tolist() == [10, 11, 12, 13] and table["a.s"].tolist() == ["", "r1", "r2", "r3"]
