@@ -5,8 +5,8 @@ and reads that answer fmi2Warning, a requested stop or a pythonfmu-style refusal
 ``Stair`` and ``Gain``; everything through the public API (``run_system``), so that these tests
 survive a restructuring of the master.
 
-* fmi2Warning is a success (FMI 2.0, section 2.1.3): a run whose FMU warns from every ``fmi2DoStep``
-  and every get call runs to the end with the same rows as without the warnings (exact equality: the
+* fmi2Warning is a success (FMI 2.0, section 2.1.3): a run whose FMU warns from every ``fmi2DoStep``,
+  every get call or every set call runs to the end with the same rows as without the warnings (exact equality: the
   same arithmetic), the warnings kept in its log; Warn alone (its output read for the record) and
   feeding a Gain (read for the exchange), Gauss-Seidel and Jacobi, fixed and controlled.
 * After a discarded step with ``fmi2Terminated`` true, the last logged message decides (``Result.logs``):
@@ -55,6 +55,22 @@ def test_warnings_from_steps_and_reads_are_successes(fmus, shape, algorithm, mod
     assert ("warning", "fmi2DoStep") in messages and ("warning", "fmi2GetReal") in messages
     assert {status for status, _ in messages} == {"warning"}
     assert all(r.status == "ok" for r in quiet.logs["w"])
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_warnings_from_sets_are_successes(fmus, algorithm, mode):
+    """Warn fed by a Gain: the master sets ``w.u`` before every step; with every set call answering
+    fmi2Warning the run ends with the rows of the quiet run, the warnings in its log (a set's status
+    checked as ``> fmi2OK`` survived every other test: no FMU warned from a set)."""
+    system, connections = {"g": fmus["Gain"], "w": fmus["Warn"]}, [("g.y", "w.u")]
+    options = {"stop_time": STOP, "step": STEP, "algorithm": algorithm, **MODES[mode]}
+    quiet = run_system(system, connections, **options)
+    warned = run_system(system, connections, start_values={"w.warn_write": True}, **options)
+    assert (warned.error, warned.stopped_by) == (None, None)
+    assert warned.data["time"][-1] == STOP and warned.data.tolist() == quiet.data.tolist()
+    messages = [(r.status, r.message.split(":")[0]) for r in warned.logs["w"]]
+    assert ("warning", "fmi2SetReal") in messages and {status for status, _ in messages} == {"warning"}
 
 
 @pytest.mark.parametrize("mode", MODES)

@@ -278,7 +278,9 @@ static fmi2Status set_values(Instance *inst, const fmi2ValueReference vr[], size
     }
     for (size_t i = 0; i < nvr; ++i) store(&inst->d.values[vr[i]], type, values, i);
     refresh(inst);
-    return fmi2OK;
+    if (!inst->d.write_warning) return fmi2OK;
+    log_message(inst, fmi2Warning, "logStatusWarning", "%s: a warning from every write (write_warning)", function);
+    return fmi2Warning;
 }
 
 static fmi2Status get_values(Instance *inst, const fmi2ValueReference vr[], size_t nvr, void *values,

@@ -49,6 +49,7 @@ typedef struct {
     fmi2Boolean terminated;      /* the model asked to end the simulation (fmi2Terminated) */
     fmi2Real internal[INTERNAL_SLOTS];
     fmi2Boolean read_warning;    /* set by a model: every get call answers fmi2Warning (and logs it) */
+    fmi2Boolean write_warning;   /* set by a model: every set call answers fmi2Warning (and logs it) */
     Value values[NUMBER_OF_VARIABLES];
 } ModelData;
 

@@ -18,6 +18,7 @@
     <ScalarVariable name="warn_read" valueReference="3" description="every get call answers fmi2Warning (and logs it)" causality="parameter" variability="fixed" initial="exact"><Boolean start="false"/></ScalarVariable>
     <ScalarVariable name="stop_at" valueReference="4" description="the step reaching this time stops there and asks to terminate" causality="parameter" variability="fixed" initial="exact"><Real start="1e300"/></ScalarVariable>
     <ScalarVariable name="refuse" valueReference="5" description="at stop_at: log an error and refuse the step (fmi2Discard, fmi2Terminated true) instead of asking to terminate" causality="parameter" variability="fixed" initial="exact"><Boolean start="false"/></ScalarVariable>
+    <ScalarVariable name="warn_write" valueReference="6" description="every set call answers fmi2Warning (and logs it)" causality="parameter" variability="fixed" initial="exact"><Boolean start="false"/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
