@@ -10,6 +10,7 @@ exclude_docs: |
   /_hooks/
 hooks:
   - docs/_hooks/api_sources.py
+  - docs/_hooks/sphinx_roles.py
 nav:
   - Home: index.md
   - The model: model.md

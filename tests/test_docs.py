@@ -149,6 +149,8 @@ def test_the_guide_builds_strictly(tmp_path, child_env):
     api = (site / "api" / "index.html").read_text()
     for name in ("simulate_system", "run_system", "read_ssp", "CosimError", "FmuError", "preset"):
         assert re.search(rf'id="ballscrew_cosim\.[\w.]*\.{name}"', api), name
+    roles = re.findall(r":[a-z]+:<code>", api)  # a docstring's Sphinx role shown verbatim (docs/_hooks)
+    assert not roles and "<code>run_system</code>" in api, roles[:5]
     assert not any(Path(child_env["TMPDIR"]).iterdir())  # the hook's link tree is gone
     shutil.rmtree(site)
 
