@@ -656,3 +656,29 @@ def test_the_memory_rule_counts_32_bytes_a_row_of_one_real(fmus, monkeypatch):
     with pytest.raises(ConfigError, match=r"^stop time 1 s with step 0.01 s: 101 recorded rows need 3.23e-06 GB of "
                                           r"memory, more than the limit"):
         run_system({"i": fmus["Integrator"]}, stop_time=1.0, step=0.01)
+
+
+def test_the_fmus_are_told_whether_an_earlier_state_may_come_back(fmus, conformance_fmus):
+    """fmi2DoStep's ``noSetFMUStatePriorToCurrentPoint`` (FMI 2.0, 4.2.2): true while no state from
+    before the step can be set again, also when a loop repeats a step or the controlled mode retries
+    one (both set the state at the step's start only); false at every step after a ``save`` (or a
+    ``deserialize``), whose snapshot may be restored (it said true at every step, a promise a restore
+    then broke). The Warn FMU reports the last flag it was given."""
+    from ballscrew_cosim.cosim.fmi.master import Component, Master
+
+    fixed = run_system({"w": fmus["Warn"]}, step=0.25, stop_time=1.0)
+    controlled = run_system({"w": fmus["Warn"]}, step=0.25, stop_time=1.0, tolerance=1e-3, error_scales={"w.y": 1.0})
+    for result in (fixed, controlled):
+        assert result.failure is None and result.data["w.no_set_prior"][1:].tolist() == [1] * (len(result.data) - 1)
+    with FmuFile(conformance_fmus["Warn"]) as fmu:
+        session = Master([Component("w", fmu)], [], 0.25, record=["w.no_set_prior"]).start(2.0)
+        try:
+            assert session.advance(2)
+            snapshot = session.save()
+            assert session.advance(2)
+            session.restore(snapshot)
+            assert session.advance(6)
+            flags = session.result().data["w.no_set_prior"].tolist()
+        finally:
+            session.close()
+    assert flags == [0, 1, 1, 0, 0, 0, 0, 0, 0]  # row 0 before any step; rows 3, 4 were rolled back

@@ -72,7 +72,8 @@ class FixedStepping:
         rows = -(-self.total_steps // master.record_every) + 1
         self.session = Session(master, start_time, stop_time, rows,
                                f"stop time {self.grid.stop:g} s with step {self.h:g} s", table=table, reuse=reuse)
-        self._step = self.session.stepper().step
+        self._stepper = self.session.stepper()
+        self._step = self._stepper.step
 
     # -- the session's state -------------------------------------------------------------------------
     @property
@@ -174,9 +175,12 @@ class FixedStepping:
 
     # -- rollback ------------------------------------------------------------------------------------
     def save(self) -> Snapshot:
-        """The FMU state of every instance (fmi2GetFMUstate) and the master's buffers."""
+        """The FMU state of every instance (fmi2GetFMUstate) and the master's buffers. From here on every
+        step tells the FMUs that an earlier state may be set again (``noSetFMUStatePriorToCurrentPoint``
+        false: it said true, and a restore of this snapshot then broke that promise)."""
         s = self.session
         s.live("Session.save")
+        self._stepper.no_set_prior = 0
         return Snapshot(self.k, self.rows, s.take_states(self.time), {p.name: _reals(p) for p in s.order},
                         {p.name: {k.name: list(b.values) for k, b in p.outputs.items() if k is not REAL}
                          for p in s.order})
@@ -276,6 +280,7 @@ class FixedStepping:
                 refused = s.call_error(exc, self.time)
                 raise FmiCallError(f"serialized master state refused: {refused}{s.free_states(states, self.time)}",
                                    refused.instance, refused.call, refused.status, refused.time) from None
+        self._stepper.no_set_prior = 0  # a state that may be set again, as after save
         return Snapshot(saved.step, self.rows, states, saved.outputs)
 
     def _real_only(self, what: str) -> None:

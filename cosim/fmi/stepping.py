@@ -122,6 +122,10 @@ class Stepper:
     def __init__(self, ports: Sequence[Port], gauss_seidel: bool, reads: Sequence[Read] = (),
                  hold: Hold | None = None) -> None:
         self.hold, self.reads, self.gauss_seidel = hold, list(reads), gauss_seidel
+        #: fmi2DoStep's ``noSetFMUStatePriorToCurrentPoint``: fmi2True (the FMU may drop its history)
+        #: while no state from before the step can be set again; the caller clears it once one can
+        #: (a repeated step or the controlled mode's trials set the state at the step's start only).
+        self.no_set_prior = 1
         feeds = hold.feeds if hold is not None else {}
         self.plan = [(p, p.copies, p.sets, p.do_step, p.gets, feeds.get(p.name)) for p in ports]
 
@@ -130,7 +134,7 @@ class Stepper:
         feed_ = feed
         fetch_ = fetch
         extrapolated = False
-        hold = self.hold
+        hold, no_set_prior = self.hold, self.no_set_prior
         if hold is not None and (previous := hold.previous) is not None and previous[0] != t:
             extrapolated, ratio, u_prev = True, 0.5 * h / (t - previous[0]), previous[1]
         if self.gauss_seidel:
@@ -139,7 +143,7 @@ class Stepper:
                     _feed_extrapolated(port, feeds, ratio, u_prev)
                 else:
                     feed_(port, copies, sets)
-                if (status := step(t, h, 1)) > 1:
+                if (status := step(t, h, no_set_prior)) > 1:
                     raise CallFailed(port.inst, "fmi2DoStep", status)
                 fetch_(port, gets)
         else:
@@ -149,7 +153,7 @@ class Stepper:
                 else:
                     feed_(port, copies, sets)
             for port, _, _, step, _, _ in self.plan:
-                if (status := step(t, h, 1)) > 1:
+                if (status := step(t, h, no_set_prior)) > 1:
                     raise CallFailed(port.inst, "fmi2DoStep", status)
             for port, _, _, _, gets, _ in self.plan:
                 fetch_(port, gets)

@@ -453,8 +453,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     Instance *inst = c;
     fmi2Real t = currentCommunicationPoint, h = communicationStepSize, t_end = t + h;
-    (void)noSetFMUStatePriorToCurrentPoint;
     if (!allowed(inst, PHASE_STEP_COMPLETE, "fmi2DoStep")) return fmi2Error;
+    inst->d.no_set_prior = noSetFMUStatePriorToCurrentPoint;
     const char *problem = NULL;
     if (!(h > 0.0) || !isfinite(t_end)) problem = "communicationStepSize must be > 0 and the step end finite";
     else if (fabs(t - inst->d.time) > 1e-9 * fmax(1.0, fabs(inst->d.time)))

@@ -50,6 +50,7 @@ typedef struct {
     fmi2Real internal[INTERNAL_SLOTS];
     fmi2Boolean read_warning;    /* set by a model: every get call answers fmi2Warning (and logs it) */
     fmi2Boolean write_warning;   /* set by a model: every set call answers fmi2Warning (and logs it) */
+    fmi2Boolean no_set_prior;    /* the last fmi2DoStep's noSetFMUStatePriorToCurrentPoint */
     Value values[NUMBER_OF_VARIABLES];
 } ModelData;
 

@@ -19,10 +19,12 @@
     <ScalarVariable name="stop_at" valueReference="4" description="the step reaching this time stops there and asks to terminate" causality="parameter" variability="fixed" initial="exact"><Real start="1e300"/></ScalarVariable>
     <ScalarVariable name="refuse" valueReference="5" description="at stop_at: log an error and refuse the step (fmi2Discard, fmi2Terminated true) instead of asking to terminate" causality="parameter" variability="fixed" initial="exact"><Boolean start="false"/></ScalarVariable>
     <ScalarVariable name="warn_write" valueReference="6" description="every set call answers fmi2Warning (and logs it)" causality="parameter" variability="fixed" initial="exact"><Boolean start="false"/></ScalarVariable>
+    <ScalarVariable name="no_set_prior" valueReference="7" description="the last fmi2DoStep's noSetFMUStatePriorToCurrentPoint" causality="output" variability="discrete" initial="exact"><Boolean start="false"/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
       <Unknown index="2" dependencies=""/>
+      <Unknown index="8" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
       <Unknown index="2" dependencies=""/>
