@@ -55,11 +55,39 @@ def test_bad_connections_refused_before_any_simulation(components, connections, 
     ({"step": 1e-3, "start_values": {"plant.J": "x"}}, "plant.J = 'x' is not a number"),
     ({"step": 1e-3, "start_values": {"controller.mode": 1.5}}, "controller.mode = 1.5 is not an integer"),
     ({"step": 1e-3, "start_values": {"controller.w_from_model": 2}}, "controller.w_from_model = 2 is not a Boolean"),
+    # the boundaries of the checks (survivors of a mutation run: each needle names what a mutant got wrong)
+    ({"step": 1e-3, "record": ["plant."]}, "'plant.' is not of the form instance.variable"),
+    ({"step": 1e-3, "record": [".x"]}, "'.x' is not of the form instance.variable"),
+    ({"step": 1e-3, "record": ["plant.x", "plant.theta", "plant.theta"]}, "plant.theta is recorded twice"),
+    ({"step": 1e-3, "loop_iterations": 1001}, "loop_iterations = 1001 is out of range (must be an integer from 0 "
+                                              "to 1000)"),
+    ({"step": 1e-3, "loop_iterations": 1000}, "loop_iterations = 1000: the system has no algebraic loop"),
+    ({"step": 1e-3, "loop_tolerance": 1.0}, "loop_tolerance = 1.0 is out of range (must be a number in (0, 1))"),
+    ({"step": 1e-3, "loop_tolerance": 2.0}, "loop_tolerance = 2.0 is out of range"),
 ])
 def test_bad_options_refused(components, kwargs, needle):
     with pytest.raises(ConfigError) as info:
         Master(components, CONNECTIONS, **kwargs)
     assert needle in str(info.value)
+
+
+def test_the_input_connected_twice_is_named(components):
+    """Of two inputs fed, the one fed twice is named (not the first input)."""
+    connections = [("plant.theta", "controller.theta"), ("controller.torque", "plant.torque"),
+                   ("controller.torque", "plant.torque")]
+    with pytest.raises(ConfigError, match=r"^the input plant.torque is connected more than once$"):
+        Master(components, connections, 1e-3)
+
+
+def test_an_integer_feeds_a_real_only_when_asked(conformance_fmus):
+    """``Master``'s default: an Integer output does not feed a Real input (``integer_to_real`` false)."""
+    from ballscrew_cosim.cosim.fmi.fmu import FmuFile
+
+    with FmuFile(conformance_fmus["Stair"]) as stair, FmuFile(conformance_fmus["Gain"]) as gain:
+        components = [Component("s", stair), Component("g", gain)]
+        with pytest.raises(ConfigError, match=r"s.counter -> g.u: Integer -> Real needs an explicit conversion"):
+            Master(components, [("s.counter", "g.u")], 0.5)
+        Master(components, [("s.counter", "g.u")], 0.5, integer_to_real=True)
 
 
 def test_refused_start_value_names_fmu_and_value(components):
