@@ -27,7 +27,9 @@ from __future__ import annotations
 import argparse
 import hashlib
 import math
+import os
 import random
+import signal
 import subprocess
 import sys
 import time
@@ -139,11 +141,26 @@ def run_module(module: str, tests: list[str], operators: list[str], fresh: bool,
         if resumed and retest:
             _retest_survivors(db, _pytest(tests), timeout)
         else:
-            subprocess.run([_tool("cosmic-ray"), "exec", str(config), str(db)], cwd=ROOT, check=True)
+            _run_group([_tool("cosmic-ray"), "exec", str(config), str(db)])
     finally:
         if (ROOT / module).read_bytes() != text:  # an interrupted mutant: put the module back
             (ROOT / module).write_bytes(text)
             print(f"{module}: restored after an interrupted mutant", flush=True)
+
+
+def _run_group(command: list[str]) -> None:
+    """Run ``command`` in a process group of its own; if the driver is interrupted (Ctrl-C, SIGTERM),
+    the whole group is killed before the module is restored (a cosmic-ray left running went on
+    mutating the module after it was put back)."""
+    child = subprocess.Popen(command, cwd=ROOT, start_new_session=True)
+    try:
+        if child.wait() != 0:
+            raise subprocess.CalledProcessError(child.returncode, command)
+    except BaseException:
+        if child.poll() is None:
+            os.killpg(child.pid, signal.SIGKILL)
+            child.wait()
+        raise
 
 
 def _sample(db: Path, count: int, seed: int) -> None:
@@ -236,6 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sample", type=int, metavar="N", help="run N mutants of each module, drawn at random")
     parser.add_argument("--seed", type=int, default=0, help="the draw of --sample (default 0)")
     args = parser.parse_args(argv)
+    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))  # unwind: restore the module
     if args.sample is not None and args.sample < 1:
         parser.error(f"--sample {args.sample}: must be at least 1")
     config = settings()
