@@ -92,3 +92,19 @@ def test_child_leaves_its_temporary_folder_empty(part, fmu_dir, tmp_path, child_
         assert run.returncode == status, (run.returncode, run.stderr[-2000:])
     left = sorted(p.name for p in folder.iterdir())
     assert left == [], f"{part} left {len(left)} entries in its TMPDIR: {left[:10]}"
+
+
+def test_a_closed_pythonfmu_extraction_leaves_nothing_on_sys_path(plant_fmu):
+    """pythonfmu's wrapper puts the FMU's ``resources`` folder first on ``sys.path`` at instantiation
+    and never takes it out: after the extraction was removed, every import searched the deleted folder
+    first (and while it existed, ``import pythonfmu`` found the FMU's bundled copy). Closing the file
+    takes its entries out."""
+    from ballscrew_cosim.cosim.fmi.fmu import FmuFile
+    from tests.fmi_helpers import initialized
+
+    with FmuFile(plant_fmu) as fmu:
+        initialized(fmu, "plant").free()
+        inside = [p for p in sys.path if p.startswith(str(fmu.unzip_dir))]
+        assert inside == [str(fmu.unzip_dir / "resources")], inside
+    assert not any(p.startswith(str(fmu.unzip_dir)) for p in sys.path)
+    assert not fmu.unzip_dir.exists()

@@ -37,6 +37,7 @@ import ast
 import itertools
 import os
 import re
+import sys
 import threading
 import weakref
 import zipfile
@@ -126,7 +127,7 @@ class FmuFile:
         self.guid = self.model_description.guid
         self.variables: dict[str, ScalarVariable] = {v.name: v for v in self.model_description.modelVariables}
         self.unzip_dir = temporary_folder("bscosim_fmu_")
-        self._remove_extraction = weakref.finalize(self, remove_folder, self.unzip_dir)
+        self._remove_extraction = weakref.finalize(self, _remove_extraction, self.unzip_dir)
         try:
             extract(str(self.path), unzipdir=str(self.unzip_dir))
         except Exception as exc:  # fmpy raises plain Exceptions for illegal paths, zipfile its own
@@ -155,6 +156,16 @@ class FmuFile:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _remove_extraction(folder: Path) -> None:
+    """Remove the extraction ``folder`` and the entries under it on ``sys.path``: a pythonfmu FMU's C
+    wrapper puts its ``resources`` folder first on ``sys.path`` and never takes it out, so every later
+    import of the process searched a deleted folder first (and, while it existed, found the FMU's own
+    copy of ``pythonfmu`` before the installed one)."""
+    prefix = str(folder)
+    sys.path[:] = [p for p in sys.path if not (p == prefix or p.startswith(prefix + os.sep))]
+    remove_folder(folder)
 
 
 def open_files(fmus: Mapping[str, str | Path | FmuFile], stack: ExitStack) -> dict[str, FmuFile]:
