@@ -682,3 +682,42 @@ def test_the_fmus_are_told_whether_an_earlier_state_may_come_back(fmus, conforma
         finally:
             session.close()
     assert flags == [0, 1, 1, 0, 0, 0, 0, 0, 0]  # row 0 before any step; rows 3, 4 were rolled back
+    with FmuFile(conformance_fmus["Warn"]) as fmu:
+        session = Master([Component("w", fmu)], [], 0.25, record=["w.no_set_prior"]).start(2.0)
+        try:
+            assert session.advance(2)
+            data = session.serialize(session.save())
+            fresh = Master([Component("w", fmu)], [], 0.25, record=["w.no_set_prior"]).start(2.0)
+            try:
+                assert fresh.advance(1)
+                fresh.restore(fresh.deserialize(data))
+                assert fresh.advance(2)
+                assert fresh.result().data["w.no_set_prior"].tolist() == [0, 1, 0, 0]
+            finally:
+                fresh.close()
+        finally:
+            session.close()
+
+
+def test_a_rollback_restores_the_exchanged_integer_outputs(fmus, conformance_fmus):
+    """Stair's Integer counter feeds a Gain (``integer_to_real``, Jacobi: the Gain's input comes from
+    the exchanged output of the step before): a run rolled back from 5 s to 2 s and run on gives the
+    rows of a straight run (a restore that kept the counter of 5 s fed it to the Gain's first step
+    after 2 s)."""
+    from ballscrew_cosim.cosim.fmi.master import Component, Master
+
+    with FmuFile(conformance_fmus["Stair"]) as stair, FmuFile(conformance_fmus["Gain"]) as gain:
+        master = Master([Component("s", stair), Component("g", gain)], [("s.counter", "g.u")], 0.5, "jacobi",
+                        record=["s.counter", "g.u", "g.y"], integer_to_real=True)  # jacobi: g fed from the buffer
+        straight = master.run(7.0).data
+        session = master.start(7.0)
+        try:
+            assert session.advance(4)
+            snapshot = session.save()
+            assert session.advance(6)
+            session.restore(snapshot)
+            assert session.advance(10)
+            rolled = session.result().data
+        finally:
+            session.close()
+    assert rolled.tolist() == straight.tolist() and rolled["g.u"][-1] == 7.0  # the counter of 6.5 s

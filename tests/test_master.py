@@ -141,9 +141,13 @@ def test_record_every_subsamples_the_same_run(components):
 
 
 def test_progress_is_reported(components):
+    """Every 1 % of the steps, and every step of a run of fewer than 200."""
     seen = []
     Master(components, CONNECTIONS, 1e-3).run(1.0, progress=seen.append)
-    assert sum(seen) == 1000
+    assert seen == [10] * 100
+    seen.clear()
+    Master(components, CONNECTIONS, 1e-3).run(0.05, progress=seen.append)
+    assert seen == [1] * 50
 
 
 def test_gauss_seidel_and_jacobi_differ_by_the_feedthrough_lag(plant_file, controller_file):
