@@ -163,6 +163,12 @@ def test_refused_before_the_run(plant_file, controller_file, monkeypatch):
         StepControl(2, {"plant.x": 1.0}, 1e-4, 1e-9, 1e-2)
     with pytest.raises(ConfigError, match="initial step = 1 s is out of range"):
         StepControl(1e-3, {"plant.x": 1.0}, 1, 1e-9, 1e-2)
+    # the limits themselves (survivors of a mutation run): 0 is not positive, the bounds are inclusive
+    with pytest.raises(ConfigError, match=r"error scale of plant.x = 0.0 is out of range \(must be a finite"):
+        StepControl(1e-3, {"plant.x": 0.0}, 1e-4, 1e-9, 1e-2)
+    with pytest.raises(ConfigError, match=r"min_step = 0.0 s is out of range"):
+        StepControl(1e-3, {"plant.x": 1.0}, 1e-4, 0.0, 1e-2)
+    StepControl(1e-3, {"plant.x": 1.0}, 1e-4, 1e-4, 1e-4)  # initial = min_step = max_step
     for flag, words in (("canGetAndSetFMUstate", "cannot get and set its state"),
                         ("canHandleVariableCommunicationStepSize", "cannot take variable steps")):
         with monkeypatch.context() as patch:
@@ -216,6 +222,10 @@ def test_progress_and_stop(plant_file, controller_file, monkeypatch):
                                      progress=told.append, stop=lambda: asked.append(1) or len(asked) > 50)
     assert result.completed and result.data["time"][-1] < 0.3
     assert summary.steps == 50 and sum(told) == 50 and len(result.data) == 101
+    asked.clear()  # stop() alone, without progress, is asked too (Ctrl-C on a controlled run)
+    result, summary = _run(_master(plant_file, controller_file, LARGE, 0.3), control, 0.3,
+                           stop=lambda: asked.append(1) or len(asked) > 50)
+    assert result.completed and summary.steps == 50 and result.data["time"][-1] < 0.3
 
 
 def test_a_scaled_variable_read_only_for_the_record_is_read_after_the_trial(plant_file):
