@@ -169,6 +169,8 @@ def test_refused_before_the_run(plant_file, controller_file, monkeypatch):
     with pytest.raises(ConfigError, match=r"min_step = 0.0 s is out of range"):
         StepControl(1e-3, {"plant.x": 1.0}, 1e-4, 0.0, 1e-2)
     StepControl(1e-3, {"plant.x": 1.0}, 1e-4, 1e-4, 1e-4)  # initial = min_step = max_step
+    with pytest.raises(ConfigError, match=r"^stop time 0.3 s must be after the start time 0.3 s$"):  # an empty run
+        ControlledStepping(master, _control(1e-2, LARGE), 0.3, 0.3)
     for flag, words in (("canGetAndSetFMUstate", "cannot get and set its state"),
                         ("canHandleVariableCommunicationStepSize", "cannot take variable steps")):
         with monkeypatch.context() as patch:
