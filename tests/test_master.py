@@ -64,6 +64,10 @@ def test_bad_connections_refused_before_any_simulation(components, connections, 
     ({"step": 1e-3, "loop_iterations": 1000}, "loop_iterations = 1000: the system has no algebraic loop"),
     ({"step": 1e-3, "loop_tolerance": 1.0}, "loop_tolerance = 1.0 is out of range (must be a number in (0, 1))"),
     ({"step": 1e-3, "loop_tolerance": 2.0}, "loop_tolerance = 2.0 is out of range"),
+    ({"step": 1e-3, "loop_tolerance": 0.0}, "loop_tolerance = 0.0 is out of range"),
+    ({"step": 1e-3, "loop_tolerance": -0.5}, "loop_tolerance = -0.5 is out of range"),
+    ({"step": 1e-3, "loop_iterations": 1.5}, "loop_iterations = 1.5 is out of range"),
+    ({"step": 1e-3, "loop_iterations": True}, "loop_iterations = True is out of range"),
 ])
 def test_bad_options_refused(components, kwargs, needle):
     with pytest.raises(ConfigError) as info:
