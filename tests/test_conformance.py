@@ -721,3 +721,20 @@ def test_a_rollback_restores_the_exchanged_integer_outputs(fmus, conformance_fmu
         finally:
             session.close()
     assert rolled.tolist() == straight.tolist() and rolled["g.u"][-1] == 7.0  # the counter of 6.5 s
+
+
+def test_advance_says_when_the_run_ended(conformance_fmus):
+    """``FixedStepping.advance`` is False once the run ended, by a failure (Stair's discard without
+    ``fmi2Terminated``) or by a stop the FMU asked for, and True while it goes on."""
+    from ballscrew_cosim.cosim.fmi.master import Component, Master
+
+    with FmuFile(conformance_fmus["Stair"]) as stair:
+        for terminates, ended in ((False, "failure"), (True, "stopped_by")):
+            session = Master([Component("s", stair)], [], 0.2, start_values={"s.terminates": terminates}).start(20.0)
+            try:
+                assert session.advance(10) is True and session.failure is None and session.stopped_by is None
+                assert session.advance(100) is False
+                assert (session.failure is not None, session.stopped_by == "s") == (ended == "failure",
+                                                                                    ended == "stopped_by")
+            finally:
+                session.close()
