@@ -671,32 +671,35 @@ def test_the_fmus_are_told_whether_an_earlier_state_may_come_back(fmus, conforma
     for result in (fixed, controlled):
         assert result.failure is None and result.data["w.no_set_prior"][1:].tolist() == [1] * (len(result.data) - 1)
     with FmuFile(conformance_fmus["Warn"]) as fmu:
-        session = Master([Component("w", fmu)], [], 0.25, record=["w.no_set_prior"]).start(2.0)
-        try:
-            assert session.advance(2)
-            snapshot = session.save()
-            assert session.advance(2)
-            session.restore(snapshot)
-            assert session.advance(6)
-            flags = session.result().data["w.no_set_prior"].tolist()
-        finally:
-            session.close()
-    assert flags == [0, 1, 1, 0, 0, 0, 0, 0, 0]  # row 0 before any step; rows 3, 4 were rolled back
-    with FmuFile(conformance_fmus["Warn"]) as fmu:
-        session = Master([Component("w", fmu)], [], 0.25, record=["w.no_set_prior"]).start(2.0)
+        master = Master([Component("w", fmu)], [], 0.25, record=["w.no_set_prior"])
+        flags = _rolled_back(master, 2.0, 2, 2, 6)["w.no_set_prior"].tolist()
+        assert flags == [0, 1, 1, 0, 0, 0, 0, 0, 0]  # row 0 before any step; rows 3, 4 were rolled back
+        session, fresh = master.start(2.0), master.start(2.0)
         try:
             assert session.advance(2)
             data = session.serialize(session.save())
-            fresh = Master([Component("w", fmu)], [], 0.25, record=["w.no_set_prior"]).start(2.0)
-            try:
-                assert fresh.advance(1)
-                fresh.restore(fresh.deserialize(data))
-                assert fresh.advance(2)
-                assert fresh.result().data["w.no_set_prior"].tolist() == [0, 1, 0, 0]
-            finally:
-                fresh.close()
+            assert fresh.advance(1)
+            fresh.restore(fresh.deserialize(data))
+            assert fresh.advance(2)
+            assert fresh.result().data["w.no_set_prior"].tolist() == [0, 1, 0, 0]
         finally:
+            fresh.close()
             session.close()
+
+
+def _rolled_back(master, stop_time: float, before: int, during: int, after: int) -> np.ndarray:
+    """The rows of a session of ``master``: ``before`` steps, a save, ``during`` steps, a restore of the
+    snapshot, ``after`` steps."""
+    session = master.start(stop_time)
+    try:
+        assert session.advance(before)
+        snapshot = session.save()
+        assert session.advance(during)
+        session.restore(snapshot)
+        assert session.advance(after)
+        return session.result().data
+    finally:
+        session.close()
 
 
 def test_a_rollback_restores_the_exchanged_integer_outputs(fmus, conformance_fmus):
@@ -710,16 +713,7 @@ def test_a_rollback_restores_the_exchanged_integer_outputs(fmus, conformance_fmu
         master = Master([Component("s", stair), Component("g", gain)], [("s.counter", "g.u")], 0.5, "jacobi",
                         record=["s.counter", "g.u", "g.y"], integer_to_real=True)  # jacobi: g fed from the buffer
         straight = master.run(7.0).data
-        session = master.start(7.0)
-        try:
-            assert session.advance(4)
-            snapshot = session.save()
-            assert session.advance(6)
-            session.restore(snapshot)
-            assert session.advance(10)
-            rolled = session.result().data
-        finally:
-            session.close()
+        rolled = _rolled_back(master, 7.0, 4, 6, 10)
     assert rolled.tolist() == straight.tolist() and rolled["g.u"][-1] == 7.0  # the counter of 6.5 s
 
 
