@@ -29,10 +29,14 @@ import hashlib
 import math
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -118,6 +122,30 @@ def run_module(module: str, tests: list[str], operators: list[str], fresh: bool,
                sample: tuple[int, int] | None = None) -> None:
     """Baseline, then the session of ``module`` (resumed if its text and ``sample`` are unchanged), or
     with ``retest`` its survivors again; ``sample`` (count, seed) draws the mutants that run."""
+    with _own_temporary_folder():
+        _run_session(module, tests, operators, fresh, retest, sample)
+
+
+@contextmanager
+def _own_temporary_folder() -> Iterator[None]:
+    """``TMPDIR`` of the covering tests and the mutants: a folder in ``build/mutation/``, removed after
+    the module (a mutant's tests killed at its timeout cannot clean up: their FMU extractions and
+    pytest folders were left in the machine's temporary folder)."""
+    folder = tempfile.mkdtemp(prefix="tmp_", dir=OUT)
+    previous = os.environ.get("TMPDIR")
+    os.environ["TMPDIR"] = folder
+    try:
+        yield
+    finally:
+        if previous is None:
+            del os.environ["TMPDIR"]
+        else:
+            os.environ["TMPDIR"] = previous
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _run_session(module: str, tests: list[str], operators: list[str], fresh: bool, retest: bool,
+                 sample: tuple[int, int] | None) -> None:
     config, db, digest_file = _session_files(module)
     text = (ROOT / module).read_bytes()
     digest = hashlib.sha256(text + f"\nsample={sample}".encode()).hexdigest()
