@@ -19,6 +19,8 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -63,8 +65,10 @@ def hang_fmu(tmp_path_factory, conformance_fmus) -> Path:
         build.FOLDER = original
 
 
-def _blocked_twice(argv: list[str], env: dict, signals: tuple[int, int]) -> tuple[int, str]:
-    """``ballscrew *argv`` started, signalled twice once blocked; its exit status and stderr."""
+@contextmanager
+def _extracted(argv: list[str], env: dict) -> Iterator[subprocess.Popen]:
+    """``ballscrew *argv`` started, yielded once it has extracted its FMU and had :data:`SETTLE` seconds
+    more (killed at the end if it is still running)."""
     folder = Path(env["TMPDIR"])
     child = subprocess.Popen([sys.executable, "-m", "ballscrew_cosim.cosim", *argv], cwd=ROOT, env=env,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=limit_memory)
@@ -76,6 +80,16 @@ def _blocked_twice(argv: list[str], env: dict, signals: tuple[int, int]) -> tupl
             time.sleep(0.05)
         time.sleep(SETTLE)
         assert child.poll() is None, child.communicate()
+        yield child
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.communicate()
+
+
+def _blocked_twice(argv: list[str], env: dict, signals: tuple[int, int]) -> tuple[int, str]:
+    """``ballscrew *argv`` started, signalled twice once blocked; its exit status and stderr."""
+    with _extracted(argv, env) as child:
         child.send_signal(signals[0])
         time.sleep(0.5)
         assert child.poll() is None, "the first signal must only ask the run to stop"
@@ -84,10 +98,6 @@ def _blocked_twice(argv: list[str], env: dict, signals: tuple[int, int]) -> tupl
         _, stderr = child.communicate(timeout=PROMPT)
         assert time.monotonic() - sent < PROMPT
         return child.returncode, stderr
-    finally:
-        if child.poll() is None:
-            child.kill()
-            child.communicate()
 
 
 @pytest.mark.parametrize("signals,status", [((signal.SIGINT, signal.SIGINT), 130),
@@ -120,22 +130,10 @@ def test_a_signal_stops_the_plant_command_with_its_summary(fmu_dir, child_env, s
     steps so far and 128 + the signal, its extraction removed (a SIGTERM ended it at once, silent, the
     extraction left in the temporary folder)."""
     folder = Path(child_env["TMPDIR"])
-    child = subprocess.Popen([sys.executable, "-m", "ballscrew_cosim.cosim", "plant", "--fmu",
-                              str(fmu_dir / "BallScrewPlant.fmu"), "--stop-time", "100", "--step", "1e-5"],
-                             cwd=ROOT, env=child_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                             preexec_fn=limit_memory)
-    try:
-        deadline = time.monotonic() + 120
-        while not any(p.name.startswith("bscosim_fmu_") for p in folder.iterdir()):
-            assert child.poll() is None and time.monotonic() < deadline, child.communicate()
-            time.sleep(0.05)
-        time.sleep(SETTLE)  # stepping: 1e7 steps, minutes
+    argv = ["plant", "--fmu", str(fmu_dir / "BallScrewPlant.fmu"), "--stop-time", "100", "--step", "1e-5"]
+    with _extracted(argv, child_env) as child:  # stepping: 1e7 steps, minutes
         child.send_signal(signum)
         stdout, stderr = child.communicate(timeout=PROMPT)
-    finally:
-        if child.poll() is None:
-            child.kill()
-            child.communicate()
     assert child.returncode == 128 + signum, stderr
     assert "plant run interrupted at t = " in stderr and "Traceback" not in stderr, stderr
     steps = int(stdout.split(" steps of 1e-05 s")[0].rsplit(", ", 1)[1])
