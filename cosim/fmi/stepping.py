@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ctypes
 from collections.abc import Callable, Sequence
+from functools import partial
 
 from fmpy.fmi1 import FMICallException
 
@@ -96,66 +97,118 @@ class Hold:
                 if entry not in self.feeds.setdefault(di, []):  # one source feeding two inputs of di: once
                     self.feeds[di].append(entry)
         self.previous: tuple[float, list[float]] | None = None
+        self.ratio: float = 0.0  # of the step being taken, and its previous values (set by Stepper.step)
+        self.u_prev: list[float] = []
 
     def values(self) -> list[float]:
         return [values[i] for values, i in self.sources]
 
 
-def _feed_extrapolated(port: Port, feeds: list[Feed], ratio: float, u_prev: list[float]) -> None:
-    """:func:`feed` with the fed-back inputs ``feeds`` extrapolated by ``ratio`` (:class:`Hold`): the
-    source buffers are written for the call and restored after it."""
-    held = [values[i] for values, i, _ in feeds]
-    for values, i, k in feeds:
-        values[i] += ratio * (values[i] - u_prev[k])
-    try:
-        feed(port, port.copies, port.sets)
-    finally:
-        for (values, i, _), u in zip(feeds, held, strict=False):
-            values[i] = u
+class _Extrapolation:
+    """The fed-back inputs ``feeds`` of one destination extrapolated in their source buffers by the
+    ratio of ``hold`` for the destination's set calls (:meth:`apply`), and put back (:meth:`restore`)
+    before any FMU steps: both are calls of a :data:`Plan` (they answer fmi2OK)."""
+
+    def __init__(self, hold: Hold, feeds: list[Feed]) -> None:
+        self.hold, self.feeds = hold, feeds
+        self.held: list[float] | None = None
+
+    def apply(self) -> int:
+        ratio, u_prev = self.hold.ratio, self.hold.u_prev
+        self.held = [values[i] for values, i, _ in self.feeds]
+        for values, i, k in self.feeds:
+            values[i] += ratio * (values[i] - u_prev[k])
+        return 0
+
+    def restore(self) -> int:
+        if self.held is not None:
+            for (values, i, _), u in zip(self.feeds, self.held, strict=True):
+                values[i] = u
+            self.held = None
+        return 0
+
+
+#: ``(instance, call name, bound call)``: one call of a step, all of its arguments bound
+Call = tuple[Instance, str, Callable[[], int]]
+#: A step as a sequence of ``(copies, calls)``: the copies into input buffers, then the calls in turn
+Plan = tuple[tuple[list[tuple[ctypes.Array, int, ctypes.Array, int]], tuple[Call, ...]], ...]  # type: ignore[type-arg]
 
 
 class Stepper:
     """One communication step ``stepper.step(t, h)`` of ``ports`` (Gauss-Seidel: each port fed, stepped
     and read in turn; Jacobi: all fed, all stepped, all read), the fed-back inputs as ``hold`` says
-    (``None``: held), then the recorded-only variables ``reads`` read. The calls are bound once here."""
+    (``None``: held), then the recorded-only variables ``reads`` read.
+
+    The step is planned once here as a flat :data:`Plan` of bound calls (fmi2DoStep's time, step size
+    and flag bound as ctypes values written once per step), one plan with the extrapolation of the
+    fed-back inputs and one without: a step is two plain loops, with no function call of the master's
+    own between two FMI calls (the master per step costs about 1 us over a hand-written ctypes loop)."""
 
     def __init__(self, ports: Sequence[Port], gauss_seidel: bool, reads: Sequence[Read] = (),
                  hold: Hold | None = None) -> None:
-        self.hold, self.reads, self.gauss_seidel = hold, list(reads), gauss_seidel
-        #: fmi2DoStep's ``noSetFMUStatePriorToCurrentPoint``: fmi2True (the FMU may drop its history)
-        #: while no state from before the step can be set again; the caller clears it once one can
-        #: (a repeated step or the controlled mode's trials set the state at the step's start only).
-        self.no_set_prior = 1
+        self.hold, self.reads = hold, list(reads)
+        self._t, self._h, self._no_set_prior = ctypes.c_double(), ctypes.c_double(), ctypes.c_int(1)
         feeds = hold.feeds if hold is not None else {}
-        self.plan = [(p, p.copies, p.sets, p.do_step, p.gets, feeds.get(p.name)) for p in ports]
+        self._extrapolations = {p.name: _Extrapolation(hold, feeds[p.name]) for p in ports  # type: ignore[arg-type]
+                                if feeds.get(p.name)}
+        self.plan = self._planned(ports, gauss_seidel, {})
+        self.extrapolating_plan = (self._planned(ports, gauss_seidel, self._extrapolations) if self._extrapolations
+                                   else self.plan)
+
+    @property
+    def no_set_prior(self) -> int:
+        """fmi2DoStep's ``noSetFMUStatePriorToCurrentPoint``: fmi2True (the FMU may drop its history)
+        while no state from before the step can be set again; the caller clears it once one can (a
+        repeated step or the controlled mode's trials set the state at the step's start only)."""
+        return self._no_set_prior.value
+
+    @no_set_prior.setter
+    def no_set_prior(self, flag: int) -> None:
+        self._no_set_prior.value = flag
+
+    def _planned(self, ports: Sequence[Port], gauss_seidel: bool,
+                 extrapolations: dict[str, _Extrapolation]) -> Plan:
+        """The step's plan; ``extrapolations`` by port name: those ports' fed-back inputs extrapolated
+        for their set calls (then put back: a port may feed itself)."""
+        def fed(p: Port) -> list[tuple[list, tuple[Call, ...]]]:  # type: ignore[type-arg]
+            sets = tuple((p.inst, name, run) for name, run in p.sets)
+            e = extrapolations.get(p.name)
+            if e is None:
+                return [(p.copies, sets)]
+            return [([], ((p.inst, "extrapolation", e.apply),)),
+                    (p.copies, (*sets, (p.inst, "extrapolation", e.restore)))]
+
+        def stepped(p: Port) -> tuple[Call, ...]:
+            return ((p.inst, "fmi2DoStep", partial(p.do_step, self._t, self._h, self._no_set_prior)),
+                    *((p.inst, name, run) for name, run in p.gets))
+
+        plan: list[tuple[list, tuple[Call, ...]]] = []  # type: ignore[type-arg]
+        if gauss_seidel:
+            for p in ports:
+                *feeding, (copies, sets) = fed(p)
+                plan += [*feeding, (copies, sets + stepped(p))]
+        else:
+            for p in ports:
+                plan += fed(p)
+            plan.append(([], tuple(c for p in ports for c in stepped(p))))
+        return tuple(plan)
 
     def step(self, t: float, h: float) -> None:
         """The communication step from ``t`` [s] of ``h`` [s]."""
-        feed_ = feed
-        fetch_ = fetch
-        extrapolated = False
-        hold, no_set_prior = self.hold, self.no_set_prior
+        self._t.value, self._h.value = t, h
+        plan, hold = self.plan, self.hold
         if hold is not None and (previous := hold.previous) is not None and previous[0] != t:
-            extrapolated, ratio, u_prev = True, 0.5 * h / (t - previous[0]), previous[1]
-        if self.gauss_seidel:
-            for port, copies, sets, step, gets, feeds in self.plan:
-                if feeds and extrapolated:
-                    _feed_extrapolated(port, feeds, ratio, u_prev)
-                else:
-                    feed_(port, copies, sets)
-                if (status := step(t, h, no_set_prior)) > 1:
-                    raise CallFailed(port.inst, "fmi2DoStep", status)
-                fetch_(port, gets)
-        else:
-            for port, copies, sets, _, _, feeds in self.plan:
-                if feeds and extrapolated:
-                    _feed_extrapolated(port, feeds, ratio, u_prev)
-                else:
-                    feed_(port, copies, sets)
-            for port, _, _, step, _, _ in self.plan:
-                if (status := step(t, h, no_set_prior)) > 1:
-                    raise CallFailed(port.inst, "fmi2DoStep", status)
-            for port, _, _, _, gets, _ in self.plan:
-                fetch_(port, gets)
+            plan, hold.ratio, hold.u_prev = self.extrapolating_plan, 0.5 * h / (t - previous[0]), previous[1]
+        try:
+            for copies, calls in plan:
+                for dst, j, src, i in copies:
+                    dst[j] = src[i]
+                for inst, name, run in calls:
+                    if (status := run()) > 1:
+                        raise CallFailed(inst, name, status)
+        except CallFailed:
+            for e in self._extrapolations.values():  # a set refused between apply and restore
+                e.restore()
+            raise
         if self.reads:
             read(self.reads)
