@@ -23,3 +23,21 @@ def test_c_physics_alone_is_the_native_fmus_stepper_bit_for_bit(native_plant_fmu
     assert "bit-identical to the native FMU's run" in timing.note, timing.note
     assert 0.0 < timing.median_us < 50.0 and timing.steps == 20000
 
+
+
+@pytest.mark.parametrize("kind", ["python", "native"])
+def test_bench_takes_the_pair_of_its_sweep_and_accuracy_sections(kind, monkeypatch, tmp_path, capsys):
+    """``ballscrew bench --fmus`` reaches :func:`bench.run_bench` (the whole bench takes minutes: its
+    sections are not run here)."""
+    from ballscrew_cosim.cosim.cli.main import main
+
+    seen = {}
+
+    def run_bench(out_dir, repeats, steps, fmus):
+        seen.update(out_dir=out_dir, fmus=fmus)
+        (out_dir / "bench.md").write_text("# measured\n")
+        return {"pair": bench.PAIRS[fmus]}
+
+    monkeypatch.setattr(bench, "run_bench", run_bench)
+    assert main(["bench", "--out", str(tmp_path), "--fmus", kind]) == 0
+    assert seen == {"out_dir": tmp_path, "fmus": kind} and "# measured" in capsys.readouterr().out

@@ -49,7 +49,7 @@ class Recorder:
         """Each numeric buffer's rows and the buffer, both as flat bytes, and the bytes of a row: a row
         is one slice assignment between two memoryviews (0.1 us with timeit, against 0.4 us for numpy's
         row assignment from a view of the buffer and 0.6 us for ``ctypes.memmove``)."""
-        self._copies = [(memoryview(c).cast("B"), memoryview(self.buffers[j].values).cast("B"),
+        self._copies = [(c.data.cast("B"), memoryview(self.buffers[j].values).cast("B"),
                          c.shape[1] * c.itemsize) for c, j in zip(self._columns, self._numbers, strict=True)]
 
     def record(self, t: float) -> None:

@@ -18,7 +18,7 @@ FMUs share one interpreter per process):
   native pair through the master (connections only, 13 outputs, ``ballscrew run`` end to end), in
   libcosim, the ``paper --readings`` runs through the FMUs with either pair, and the C physics step
   alone (``physics_step.c`` beside this module on the ``sources/`` of the native plant FMU, checked
-  bit for bit against the FMU's run of the same torques); the targets of issue 20 item 8 are ratios of
+  bit for bit against the FMU's run of the same torques); the native FMUs' targets are ratios of
   these, each printed ``ok`` or ``missed`` with where the time goes (per FMI call, per master step, per
   recorded row);
 * accuracy against cost (:mod:`.accuracy_cost`): fixed and controlled stepping of the PI+AFF 400 nm
@@ -63,6 +63,8 @@ if TYPE_CHECKING:
 
 DEFAULT = Scenario(stop_time=2.0)  # PI+AFF, 400 nm, dual-mode, step 1e-4
 SWITCHING = Scenario(controller="ff", stop_time=2.0)  # PI+FF at 400 nm: a stick/slip switch every ~25 ms
+#: How bench.md names the pair of ``run_bench``'s ``fmus``
+PAIRS = {"python": "pythonfmu pair", "native": "native pair (the C FMUs)"}
 END_TO_END = "ballscrew run end to end: 13 outputs recorded and the CSV written"
 NATIVE = "native"  # the native FMUs' folder of the build (fmu_build.native_build.FOLDER)
 PHYSICS_STEP = Path(__file__).resolve().parent / "physics_step.c"
@@ -287,9 +289,10 @@ def _worst_step() -> Timing:
                   f"{name}, h = {worst['h']:g} s; peak extra memory {peak / 1024:.1f} kB; target < 10 ms, < 50 MB")
 
 
-def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
+def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000, fmus: str = "python") -> dict:
     """Measure every timing, write ``bench.md``, ``bench.json`` and ``accuracy_cost.png`` into ``out_dir``,
-    return the data.
+    return the data. The step rows measure both pairs (the targets compare them); ``fmus`` (``"python"``
+    or ``"native"``) is the pair of the sweep and accuracy-against-cost sections.
 
     The in-process cases are measured in rounds (each case once per round), so that a slow spell of
     the machine affects the floor and the project alike rather than one of them."""
@@ -344,12 +347,15 @@ def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000) -> dict:
                 timings.append(_timing(label, cosim, n))
         timings.append(_c_physics(native_plant_path, native_plant, native_controller, repeats, tmp))
         timings.append(_worst_step())
-        accuracy = accuracy_cost.measure(plant, controller)
+        native = fmus == "native"
+        accuracy = accuracy_cost.measure(*((native_plant, native_controller) if native else (plant, controller)))
         for f in (plant, controller, passthrough, native_plant, native_controller, native_passthrough):
             f.close()
-        fmus = {"plant": plant_path, "controller": controller_path}
-        throughput = {w: _sweep_throughput(fmus, w, samples=24) for w in (1, 2)}
-    data = {"machine": _machine(), "timings": [asdict(f) for f in timings], "ratios": _ratios(timings),
+        swept = (native_plant_path, native_controller_path) if native else (plant_path, controller_path)
+        throughput = {w: _sweep_throughput(dict(zip((PLANT, CONTROLLER), swept, strict=True)), w, samples=24)
+                      for w in (1, 2)}
+    data = {"machine": _machine(), "pair": PAIRS[fmus], "timings": [asdict(f) for f in timings],
+            "ratios": _ratios(timings),
             "native_breakdown": _where_the_time_goes(timings),
             "sweep": {"runs per second, 1 worker": {"value": throughput[1], "target": ""},
                       "runs per second, 2 workers": {"value": throughput[2], "target": ""},
@@ -450,7 +456,8 @@ def _markdown(data: dict) -> str:
     for name, r in data["ratios"].items():
         lines.append(f"| {name} | {r['value']:.3f} | {r['target']} | {r.get('result', '')} |")
     lines += ["", "Where a native step's time goes (medians above):", "", *data.get("native_breakdown", [])]
-    lines += ["", "Sweep throughput (1 s runs of PI+AFF at 400 nm, 24 samples on a warm local cluster):", "",
+    lines += ["", f"The sweep and accuracy-against-cost sections below run the {data['pair']}.", "",
+              "Sweep throughput (1 s runs of PI+AFF at 400 nm, 24 samples on a warm local cluster):", "",
               "| sweep | value | target |", "| --- | ---: | --- |"]
     for name, r in data["sweep"].items():
         lines.append(f"| {name} | {r['value']:.3f} | {r['target']} |")
