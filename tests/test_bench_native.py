@@ -41,3 +41,20 @@ def test_bench_takes_the_pair_of_its_sweep_and_accuracy_sections(kind, monkeypat
     monkeypatch.setattr(bench, "run_bench", run_bench)
     assert main(["bench", "--out", str(tmp_path), "--fmus", kind]) == 0
     assert seen == {"out_dir": tmp_path, "fmus": kind} and "# measured" in capsys.readouterr().out
+
+
+def test_the_ratios_and_the_breakdown_read_the_rows_they_name():
+    """Each row of :data:`bench.ROWS` a different median (us): the targets' ratios and the native
+    breakdown are the quotients and differences of the rows their names say."""
+    medians = {key: 2.0 + i for i, key in enumerate(bench.ROWS)}
+    timings = [bench.Timing(f"{prefix} (a row)", medians[key], 0.0, 0.0, 1, "") for key, prefix in bench.ROWS.items()]
+    m = bench._medians(timings)
+    assert m == medians
+    ratios = bench._ratios(m)
+    assert ratios["master over the native floor / native direct floor"]["value"] == m["native_master"] / m["native_floor"]
+    assert ratios["libcosim / project, native pair"]["value"] == m["native_libcosim"] / m["native"]
+    assert ratios["ballscrew run end to end, pythonfmu pair / native pair"]["value"] == (m["end_to_end"]
+                                                                                       / m["native_end_to_end"])
+    lines = bench._where_the_time_goes(m)
+    assert f"{m['native_master'] - m['native_floor']:.3f} us" in lines[1]
+    assert f"{m['native_end_to_end'] - m['native_recorded']:.3f} us" in lines[4]

@@ -355,8 +355,8 @@ def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000, fmus: str = "
         throughput = {w: _sweep_throughput(dict(zip((PLANT, CONTROLLER), swept, strict=True)), w, samples=24)
                       for w in (1, 2)}
     data = {"machine": _machine(), "pair": PAIRS[fmus], "timings": [asdict(f) for f in timings],
-            "ratios": _ratios(timings),
-            "native_breakdown": _where_the_time_goes(timings),
+            "ratios": _ratios(medians := _medians(timings)),
+            "native_breakdown": _where_the_time_goes(medians),
             "sweep": {"runs per second, 1 worker": {"value": throughput[1], "target": ""},
                       "runs per second, 2 workers": {"value": throughput[2], "target": ""},
                       "2 workers / 1 worker": {"value": throughput[2] / throughput[1], "target": ">= 1.7"}},
@@ -368,41 +368,52 @@ def run_bench(out_dir: Path, repeats: int = 5, steps: int = 20000, fmus: str = "
     return data
 
 
-def _by_name(timings: list[Timing], prefix: str) -> float:
-    return next(f.median_us for f in timings if f.name.startswith(prefix))
+#: The rows the ratios and the breakdown read, by a short name: the start of each row's name
+ROWS = {
+    "floor": "floor: trivial pair, direct",
+    "master": "floor: trivial pair, project master (gauss-seidel)",
+    "project": "project: plant + controller, default scenario, connections only (gauss-seidel)",
+    "recorded": "project: plant + controller, default scenario, 13 outputs recorded (gauss-seidel)",
+    "physics": "physics alone (model/ classes, no FMI), default",
+    "end_to_end": END_TO_END,
+    "libcosim": "libcosim: plant",
+    "native_floor": "native floor: trivial C pair, direct",
+    "native_master": "native floor: trivial C pair, project master",
+    "native": "native: plant + controller, default scenario, connections only",
+    "native_recorded": "native: plant + controller, default scenario, 13 outputs recorded",
+    "native_end_to_end": f"native: {END_TO_END}",
+    "native_libcosim": "libcosim: native",
+    "native_physics": "C physics alone",
+    "readings": "paper --readings through the FMUs, pythonfmu",
+    "native_readings": "paper --readings through the FMUs, native",
+}
 
 
-def _ratios(timings: list[Timing]) -> dict[str, dict]:
-    floor = _by_name(timings, "floor: trivial pair, direct")
-    master = _by_name(timings, "floor: trivial pair, project master (gauss-seidel)")
-    project = _by_name(timings, "project: plant + controller, default scenario, connections only (gauss-seidel)")
-    recorded = _by_name(timings, "project: plant + controller, default scenario, 13 outputs recorded (gauss-seidel)")
-    physics = _by_name(timings, "physics alone (model/ classes, no FMI), default")
-    end_to_end = _by_name(timings, END_TO_END)
-    libcosim = _by_name(timings, "libcosim")
-    native_floor = _by_name(timings, "native floor: trivial C pair, direct")
-    native_master = _by_name(timings, "native floor: trivial C pair, project master")
-    native = _by_name(timings, "native: plant + controller, default scenario, connections only")
-    native_end_to_end = _by_name(timings, f"native: {END_TO_END}")
-    native_libcosim = _by_name(timings, "libcosim: native")
-    readings = _by_name(timings, "paper --readings through the FMUs, pythonfmu")
-    native_readings = _by_name(timings, "paper --readings through the FMUs, native")
+def _medians(timings: list[Timing]) -> dict[str, float]:
+    """The median of each row of :data:`ROWS` [us per step], by its short name."""
+    return {key: next(f.median_us for f in timings if f.name.startswith(prefix)) for key, prefix in ROWS.items()}
+
+
+def _ratios(m: dict[str, float]) -> dict[str, dict]:
+    """The ratios of the medians ``m`` (:func:`_medians`), each with its target and result."""
     ratios: dict[str, dict[str, float | str]] = {
-        "master over trivial pair / direct floor": {"value": master / floor, "target": "<= 1.15"},
-        "plant + controller step / direct floor": {"value": project / floor, "target": "<= 1.6"},
-        "plant + controller step, 13 outputs recorded / direct floor": {"value": recorded / floor, "target": ""},
+        "master over trivial pair / direct floor": {"value": m["master"] / m["floor"], "target": "<= 1.15"},
+        "plant + controller step / direct floor": {"value": m["project"] / m["floor"], "target": "<= 1.6"},
+        "plant + controller step, 13 outputs recorded / direct floor":
+            {"value": m["recorded"] / m["floor"], "target": ""},
         "ballscrew run end to end (13 outputs recorded, CSV written) / direct floor":
-            {"value": end_to_end / floor, "target": "<= 1.8"},
-        "libcosim / project (same pair, same step)": {"value": libcosim / project, "target": ">= 2.5"},
-        "physics share of a project step": {"value": physics / project, "target": ""},
-        "plant + controller step, pythonfmu pair / native pair": {"value": project / native, "target": ">= 2.5"},
+            {"value": m["end_to_end"] / m["floor"], "target": "<= 1.8"},
+        "libcosim / project (same pair, same step)": {"value": m["libcosim"] / m["project"], "target": ">= 2.5"},
+        "physics share of a project step": {"value": m["physics"] / m["project"], "target": ""},
+        "plant + controller step, pythonfmu pair / native pair":
+            {"value": m["project"] / m["native"], "target": ">= 2.5"},
         "ballscrew run end to end, pythonfmu pair / native pair":
-            {"value": end_to_end / native_end_to_end, "target": ">= 2.5"},
-        "master over the native floor / native direct floor": {"value": native_master / native_floor,
-                                                                "target": "<= 1.3"},
-        "libcosim / project, native pair": {"value": native_libcosim / native, "target": ">= 3"},
+            {"value": m["end_to_end"] / m["native_end_to_end"], "target": ">= 2.5"},
+        "master over the native floor / native direct floor":
+            {"value": m["native_master"] / m["native_floor"], "target": "<= 1.3"},
+        "libcosim / project, native pair": {"value": m["native_libcosim"] / m["native"], "target": ">= 3"},
         "paper --readings through the FMUs, pythonfmu pair / native pair":
-            {"value": readings / native_readings, "target": ">= 2.5"},
+            {"value": m["readings"] / m["native_readings"], "target": ">= 2.5"},
     }
     return {name: {**r, "result": _result(float(r["value"]), str(r["target"]))} for name, r in ratios.items()}
 
@@ -415,24 +426,20 @@ def _result(value: float, target: str) -> str:
     return "ok" if (value <= bound if target.startswith("<=") else value >= bound) else "missed"
 
 
-def _where_the_time_goes(timings: list[Timing]) -> list[str]:
-    """The cost of one native step taken apart: per FMI call (the native floor's direct loop makes 6),
-    the master's own cost per step (over the native floor) and per recorded row (13 outputs against
-    the connected ones), the physics (C) and what remains of a plant + controller step."""
-    floor = _by_name(timings, "native floor: trivial C pair, direct")
-    master = _by_name(timings, "native floor: trivial C pair, project master")
-    pair = _by_name(timings, "native: plant + controller, default scenario, connections only")
-    recorded = _by_name(timings, "native: plant + controller, default scenario, 13 outputs recorded")
-    end_to_end = _by_name(timings, f"native: {END_TO_END}")
-    physics = _by_name(timings, "C physics alone")
+def _where_the_time_goes(m: dict[str, float]) -> list[str]:
+    """The cost of one native step taken apart from the medians ``m`` (:func:`_medians`): per FMI call
+    (the native floor's direct loop makes 6), the master's own cost per step (over the native floor)
+    and per recorded row (13 outputs against the connected ones), the physics (C) and what remains of
+    a plant + controller step."""
+    floor, master, pair, recorded = m["native_floor"], m["native_master"], m["native"], m["native_recorded"]
     return [f"* per FMI call through ctypes (native floor / {FMI_CALLS_PER_FLOOR_STEP}): "
             f"{floor / FMI_CALLS_PER_FLOOR_STEP:.3f} us",
             f"* the master per step, over the direct loop on the native floor: {master - floor:.3f} us",
             f"* the native pair through the master, over the master on the native floor: {pair - master:.3f} us "
-            f"(the C physics {physics:.3f} us of it; the rest the controller, the FMUs' checks and the extra "
-            "inputs and outputs)",
+            f"(the C physics {m['native_physics']:.3f} us of it; the rest the controller, the FMUs' checks and the "
+            "extra inputs and outputs)",
             f"* per recorded row (13 outputs against the connected ones): {recorded - pair:.3f} us",
-            f"* the CSV and the metrics of `ballscrew run`, per row: {end_to_end - recorded:.3f} us"]
+            f"* the CSV and the metrics of `ballscrew run`, per row: {m['native_end_to_end'] - recorded:.3f} us"]
 
 
 def _machine() -> dict:
