@@ -50,11 +50,10 @@ def test_the_ratios_and_the_breakdown_read_the_rows_they_name():
     timings = [bench.Timing(f"{prefix} (a row)", medians[key], 0.0, 0.0, 1, "") for key, prefix in bench.ROWS.items()]
     m = bench._medians(timings)
     assert m == medians
-    ratios = bench._ratios(m)
-    assert ratios["master over the native floor / native direct floor"]["value"] == m["native_master"] / m["native_floor"]
-    assert ratios["libcosim / project, native pair"]["value"] == m["native_libcosim"] / m["native"]
-    assert ratios["ballscrew run end to end, pythonfmu pair / native pair"]["value"] == (m["end_to_end"]
-                                                                                       / m["native_end_to_end"])
+    ratio = {name: r["value"] for name, r in bench._ratios(m).items()}
+    assert ratio["master over the native floor / native direct floor"] == m["native_master"] / m["native_floor"]
+    assert ratio["libcosim / project, native pair"] == m["native_libcosim"] / m["native"]
+    assert ratio["ballscrew run end to end, pythonfmu pair / native pair"] == m["end_to_end"] / m["native_end_to_end"]
     lines = bench._where_the_time_goes(m)
     assert f"{m['native_master'] - m['native_floor']:.3f} us" in lines[1]
     assert f"{m['native_end_to_end'] - m['native_recorded']:.3f} us" in lines[4]
