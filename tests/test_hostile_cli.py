@@ -305,9 +305,11 @@ STUCK_WORKER = """
 
     def progress(n):
         finished.append(n)
-        if len(finished) == 2:
+        if len(finished) == STOP_AFTER:
             os.kill(victim, signal.SIGSTOP)
 
+    if STOP_AFTER == 0:  # stopped before the sweep: its FMUs' registration waited on it, then a traceback
+        os.kill(victim, signal.SIGSTOP)
     t0 = time.monotonic()
     rows = run_sweep(Scenario(stop_time=0.3, step=2e-4), ["aff"], [Range("Kr", 0.7, 1.3)], 12, 0,
                      {"plant": PLANT, "controller": CONTROLLER}, client=client, progress=progress,
@@ -328,9 +330,10 @@ STUCK_WORKER = """
 """
 
 
-def test_a_stopped_worker_does_not_hang_the_sweep(fmu_dir, child_env):
+@pytest.mark.parametrize("stop_after", [0, 2], ids=["before the sweep", "after two samples"])
+def test_a_stopped_worker_does_not_hang_the_sweep(fmu_dir, child_env, stop_after):
     script = (f"PLANT = {str(fmu_dir / 'BallScrewPlant.fmu')!r}\n"
-              f"CONTROLLER = {str(fmu_dir / 'BallScrewController.fmu')!r}\n")
+              f"CONTROLLER = {str(fmu_dir / 'BallScrewController.fmu')!r}\nSTOP_AFTER = {stop_after}\n")
     run = subprocess.run([sys.executable, "-c", script + textwrap.dedent(STUCK_WORKER)], capture_output=True,
                          text=True, timeout=240, cwd=ROOT, env=child_env, preexec_fn=_limit_memory)
     assert run.returncode == 0 and run.stdout.startswith("ok"), run.stdout + run.stderr[-3000:]

@@ -387,7 +387,7 @@ def run_sweep(base: Scenario, controllers: list[str], ranges: list[Range], n: in
             except ValueError as exc:  # distributed's parse of the address
                 raise SchedulerUnreachable(f"--scheduler {scheduler!r}: not a scheduler address ({exc})") from None
         plugin = WorkerFmus(blobs)
-        client.register_plugin(plugin)
+        _register(client, plugin)
         try:
             client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
         except TimeoutError:
@@ -403,6 +403,19 @@ def run_sweep(base: Scenario, controllers: list[str], ranges: list[Range], n: in
         if cluster is not None:
             cluster.close()
     return [_complete(done[key], names) for key in _order(controllers, factors)]
+
+
+def _register(client, plugin: WorkerFmus) -> None:
+    """``client.register_plugin(plugin)``, where a worker that does not answer (stopped) does not end
+    the sweep. The scheduler keeps the plugin before it sends it to each worker (those that join later
+    get it too), and the workers that answer have it; the one that does not held the broadcast for
+    distributed's connect timeout (30 s by default), after which the registration raised
+    ``CommClosedError`` (an ``OSError``) and the sweep ended in its traceback. Now the sweep goes on: a
+    sample sent to the stopped worker times out, as any stuck sample does, and it gets no more."""
+    try:
+        client.register_plugin(plugin)
+    except OSError:
+        pass
 
 
 def _order(controllers: list[str], factors: np.ndarray) -> list[tuple[str, int]]:
