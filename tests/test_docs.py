@@ -17,7 +17,7 @@
   a page's blocks one after the other in one interpreter, ``stop_time=`` shortened to
   :data:`SHORT_STOP`); the other Python blocks are fragments of a script shown beside them.
 * The variable tables of ``docs/fmus.md`` are the built FMUs' modelDescriptions, and the README's
-  table of statuses is the guide's.
+  summary of the statuses links to the guide's table and holds in each of its rows.
 """
 from __future__ import annotations
 
@@ -291,9 +291,27 @@ def test_the_variable_tables_are_the_model_descriptions(fmu_dir, model):
 
 
 def test_the_readme_statuses_are_the_guides():
-    header = "| misuse | status |"
+    """The README's summary of the statuses links to the guide's table, and what it says holds in
+    every row of that table: both columns (pythonfmu and native) are there, each row's pythonfmu
+    fmi2Fatal is a native fmi2Error, and a pythonfmu fmi2Discard is a native fmi2Discard."""
     readme, guide = (ROOT / "README.md").read_text(), (ROOT / "docs" / "fmus.md").read_text()
-    assert _table(readme, header) == _table(guide, header) and len(_table(guide, header)) >= 15
+    summary = readme[readme.index("## Bad input and statuses"):]
+    summary = summary[:summary.index("](docs/fmus.md#bad-input-and-statuses)")]  # the link ends it
+    assert "\n## " not in summary
+    assert "bad-input-and-statuses" in _anchors(ROOT / "docs" / "fmus.md")
+    assert all(f"**{status}**" in summary for status in ("fmi2Fatal", "fmi2Error", "fmi2Discard"))
+    assert len(summary.splitlines()) <= 12 and "| misuse |" not in summary  # a summary, not the table again
+    header = "| misuse | status | native FMUs |"
+    assert header in guide
+    rows = _table(guide, header)
+    assert len(rows) >= 15
+    for row in rows:
+        python, native = row[1], row[2]
+        assert python.startswith(("fmi2Fatal", "fmi2Discard")), row
+        if python.startswith("fmi2Fatal"):
+            assert native.startswith("fmi2Error"), row
+        else:
+            assert native == python, row
 
 
 def test_the_source_paths_the_pages_name_exist():
