@@ -20,6 +20,7 @@ nav:
   - The command line: command-line.md
   - Using the FMUs in other tools: other-tools.md
   - Reproducing the paper: paper.md
+  - Reading notes on the paper: paper-notes.md
   - Sweeps on Dask: sweeps.md
   - Performance: performance.md
   - Examples: examples.md
