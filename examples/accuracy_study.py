@@ -3,13 +3,13 @@ fixed step and at two tolerances, each controlled run with the error estimate of
 
 The fixed mode is a digital controller sampled at 1/step; the controlled mode approximates the
 continuous-time loop, and its summary estimates the RMS deviation of ``plant.x`` from the converged
-solution, divided by the error scale (here the amplitude). By Minkowski's inequality that estimate,
-times the scale, also bounds the numerical error of the RMS tracking error (``x_ref`` depends on time
-only).
+solution, divided by the error scale (here the amplitude): an estimate, not a bound. By Minkowski's
+inequality the numerical error of the RMS tracking error is at most that deviation (``x_ref`` depends
+on time only), so the estimate times the scale also estimates it.
 
 Run from the project folder after ``make fmu``::
 
-    python examples/accuracy_study.py
+    .venv/bin/python examples/accuracy_study.py
 
 Environment (all optional): ``BALLSCREW_DIST`` (default ``dist``), ``EXAMPLE_STOP_TIME`` [s]
 (default 4), ``EXAMPLE_OUT`` (default ``results/examples``).

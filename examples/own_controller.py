@@ -3,8 +3,11 @@ plant FMU through ``simulate_system``, compared with the project's PI on the sam
 
 Run from the project folder after ``make fmu``::
 
-    python examples/own_controller.py            # PID gains of this file
-    python examples/own_controller.py --kd 0     # no derivative: the project's PI, step for step
+    .venv/bin/python examples/own_controller.py                            # PID gains of this file
+    .venv/bin/python examples/own_controller.py --kp 125 --ki 20 --kd 0    # the project's PI, step for step
+
+With ``--kd 0`` alone the PID keeps this file's ``--kp`` and ``--ki`` (a PI of other gains); the
+project's PI is ``Kc`` = 125 N.m/rad and ``1/tau`` = 20, hence ``--kp 125 --ki 20``.
 
 Environment (all optional): ``BALLSCREW_DIST`` (default ``dist``), ``EXAMPLE_STOP_TIME`` [s]
 (default 1), ``EXAMPLE_OUT`` (default ``results/examples``).

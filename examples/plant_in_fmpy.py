@@ -2,7 +2,7 @@
 
 Run from the project folder after ``make fmu``::
 
-    python examples/plant_in_fmpy.py
+    .venv/bin/python examples/plant_in_fmpy.py
 
 Environment (all optional): ``BALLSCREW_DIST`` the folder of the FMUs (default ``dist``),
 ``EXAMPLE_STOP_TIME`` [s] (default 2), ``EXAMPLE_OUT`` the folder of the CSV and the PNG (default

@@ -6,7 +6,7 @@ master calls the Jacobi ordering), so the master runs the archive with ``algorit
 
 Run from the project folder after ``make fmu``::
 
-    python examples/ssp_in_libcosim.py
+    .venv/bin/python examples/ssp_in_libcosim.py
 
 Environment (all optional): ``BALLSCREW_DIST`` (default ``dist``), ``EXAMPLE_STOP_TIME`` [s]
 (default 4), ``EXAMPLE_OUT`` (default ``results/examples``).

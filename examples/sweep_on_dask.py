@@ -7,7 +7,7 @@ each worker machine (the same Python and project version), and give ``--schedule
 
 Run from the project folder after ``make fmu``::
 
-    python examples/sweep_on_dask.py
+    .venv/bin/python examples/sweep_on_dask.py
 
 Environment (all optional): ``BALLSCREW_DIST`` (default ``dist``), ``EXAMPLE_STOP_TIME`` [s]
 (default 4), ``EXAMPLE_SAMPLES`` (default 16), ``EXAMPLE_OUT`` (default ``results/examples``).
