@@ -181,3 +181,19 @@ def test_accuracy_study_estimates_its_error(fmu_dir, tmp_path, child_env):
         print(f"\n  TOL {tolerance}: deviation {deviation:.3e}, estimate {estimate:.3e} ({estimate / deviation:.2f}x)")
         assert deviation / 3.0 <= estimate <= 3.0 * deviation
         assert f"controlled, TOL {float(tolerance):g}" in stdout
+
+
+def test_every_example_has_a_test():
+    """Each script of ``examples/`` is run by a test of this module (its file name in the test's
+    source), or is a module that such a script loads by name (``pid_controller.py``, which
+    ``own_controller.py`` builds into an FMU): a new example without a test fails here."""
+    import inspect
+
+    tests = {name: inspect.getsource(f) for name, f in globals().items()
+             if name.startswith("test_") and callable(f) and name != "test_every_example_has_a_test"}
+    scripts = sorted(p.name for p in EXAMPLES.glob("*.py"))
+    assert len(scripts) >= 6
+    run = {s for s in scripts if any(f'"{s}"' in source for source in tests.values())}
+    loaded = {s for s in scripts for r in run if f'"{s}"' in (EXAMPLES / r).read_text()}
+    untested = [s for s in scripts if s not in run | loaded]
+    assert not untested, f"examples without a test in tests/test_examples.py: {untested}"
