@@ -39,7 +39,9 @@ README_LINES = 250
 SHORT_STOP = "0.05"  # [s] of a documented run
 SHELL = ("sh", "bash", "shell", "console")
 LONG = {"paper", "bench"}  # minutes even when shortened: the option check only
-PLACEHOLDER = re.compile(r"\.\.\.|\bHOST\b|<[^>]*>|\[")
+# A placeholder of a command line: an ellipsis, HOST, an <angle-bracketed> name, or a usage synopsis's
+# optional part (`[--option ...]`, `[SYSTEM.ssp]`); other brackets (a file name, a glob) are literal.
+PLACEHOLDER = re.compile(r"\.\.\.|\bHOST\b|<[^>]*>|\[(?:--?\w|[A-Z][A-Za-z0-9_.]*\])")
 FENCE = re.compile(r"^(?P<indent>[ \t]*)(?P<fence>```+|~~~+)[ \t]*(?P<info>[\w-]*)[^\n]*\n"
                    r"(?P<body>.*?)^(?P=indent)(?P=fence)[ \t]*$", re.M | re.S)
 
@@ -187,6 +189,30 @@ def test_the_pages_show_commands():
     assert sum(1 for _, line, shell, argv in COMMANDS if runnable(line, shell, argv)) >= 8
     assert {argv[1] for *_, argv in COMMANDS if argv[0] == "ballscrew"} >= {"run", "simulate", "sweep", "paper",
                                                                            "bench", "build", "plant", "ssp"}
+
+
+def test_placeholders_are_what_they_look_like():
+    """The placeholder pattern takes a synopsis's optional parts and names, not every bracket."""
+    for line in ("ballscrew run [--preset NAME]", "ballscrew simulate [SYSTEM.ssp] --out FILE.csv",
+                 "ballscrew sweep --scheduler tcp://HOST:8786", "ballscrew run --out <file>",
+                 "ballscrew simulate --set NAME.VAR=... --out x.csv"):
+        assert PLACEHOLDER.search(line), line
+    for line in ("ballscrew run --out 'results/run[1].csv'", "ballscrew plant --out results/p.csv",
+                 "ballscrew run --set controller.Kc=1800 --plot 'a [x].png'"):
+        assert not PLACEHOLDER.search(line), line
+
+
+def test_every_command_is_on_the_command_line_page(tmp_path, child_env_module):
+    """Every subcommand ``ballscrew --help`` lists is shown on ``docs/command-line.md`` (as
+    ``ballscrew NAME`` in a fenced block): a new command without its documentation fails here."""
+    [(code, out, _)] = ballscrew_batch([["--help"]], tmp_path, child_env_module)
+    assert code == 0
+    commands = set(re.search(r"\{([\w,-]+)\}", out).group(1).split(","))
+    assert {"run", "simulate", "interop"} <= commands
+    shown = {argv[1] for *_, argv in (c for c in COMMANDS if c[0] == "docs/command-line.md")
+             if argv[0] == "ballscrew" and len(argv) > 1}
+    missing = sorted(commands - shown)
+    assert not missing, f"`ballscrew {missing}` not on docs/command-line.md"
 
 
 def test_every_documented_option_exists(help_texts):
