@@ -163,7 +163,7 @@ def test_sweep_on_a_dask_cluster_it_starts(fmu_dir, tmp_path, child_env):
 def test_accuracy_study_estimates_its_error(fmu_dir, tmp_path, child_env):
     """0.6 s of the default scenario (three slips): for each tolerance the summary's estimate of the
     RMS deviation of ``plant.x`` / amplitude is within 3x of the deviation from the monolithic
-    reference (the bound issue 13 set; measured 1.17x at 1e-2 and 1.04x at 1e-3)."""
+    reference (the accuracy-controlled mode's target; measured 1.17x at 1e-2 and 1.04x at 1e-3)."""
     stop, amplitude = 0.6, 400e-9
     stdout, out = run_example("accuracy_study.py", fmu_dir, tmp_path, child_env, stop)
     summaries = json.loads((out / "accuracy_study.json").read_text())
