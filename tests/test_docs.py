@@ -17,7 +17,7 @@
   a page's blocks one after the other in one interpreter, ``stop_time=`` shortened to
   :data:`SHORT_STOP`); the other Python blocks are fragments of a script shown beside them.
 * The variable tables of ``docs/fmus.md`` are the built FMUs' modelDescriptions, and the README's
-  table of statuses is the guide's.
+  summary of the statuses links to the guide's table and holds in each of its rows.
 """
 from __future__ import annotations
 
@@ -39,7 +39,9 @@ README_LINES = 250
 SHORT_STOP = "0.05"  # [s] of a documented run
 SHELL = ("sh", "bash", "shell", "console")
 LONG = {"paper", "bench"}  # minutes even when shortened: the option check only
-PLACEHOLDER = re.compile(r"\.\.\.|\bHOST\b|<[^>]*>|\[")
+# A placeholder of a command line: an ellipsis, HOST, an <angle-bracketed> name, or a usage synopsis's
+# optional part (`[--option ...]`, `[SYSTEM.ssp]`); other brackets (a file name, a glob) are literal.
+PLACEHOLDER = re.compile(r"\.\.\.|\bHOST\b|<[^>]*>|\[(?:--?\w|[A-Z][A-Za-z0-9_.]*\])")
 FENCE = re.compile(r"^(?P<indent>[ \t]*)(?P<fence>```+|~~~+)[ \t]*(?P<info>[\w-]*)[^\n]*\n"
                    r"(?P<body>.*?)^(?P=indent)(?P=fence)[ \t]*$", re.M | re.S)
 
@@ -189,6 +191,30 @@ def test_the_pages_show_commands():
                                                                            "bench", "build", "plant", "ssp"}
 
 
+def test_placeholders_are_what_they_look_like():
+    """The placeholder pattern takes a synopsis's optional parts and names, not every bracket."""
+    for line in ("ballscrew run [--preset NAME]", "ballscrew simulate [SYSTEM.ssp] --out FILE.csv",
+                 "ballscrew sweep --scheduler tcp://HOST:8786", "ballscrew run --out <file>",
+                 "ballscrew simulate --set NAME.VAR=... --out x.csv"):
+        assert PLACEHOLDER.search(line), line
+    for line in ("ballscrew run --out 'results/run[1].csv'", "ballscrew plant --out results/p.csv",
+                 "ballscrew run --set controller.Kc=1800 --plot 'a [x].png'"):
+        assert not PLACEHOLDER.search(line), line
+
+
+def test_every_command_is_on_the_command_line_page(tmp_path, child_env_module):
+    """Every subcommand ``ballscrew --help`` lists is shown on ``docs/command-line.md`` (as
+    ``ballscrew NAME`` in a fenced block): a new command without its documentation fails here."""
+    [(code, out, _)] = ballscrew_batch([["--help"]], tmp_path, child_env_module)
+    assert code == 0
+    commands = set(re.search(r"\{([\w,-]+)\}", out).group(1).split(","))
+    assert {"run", "simulate", "interop"} <= commands
+    shown = {argv[1] for *_, argv in (c for c in COMMANDS if c[0] == "docs/command-line.md")
+             if argv[0] == "ballscrew" and len(argv) > 1}
+    missing = sorted(commands - shown)
+    assert not missing, f"`ballscrew {missing}` not on docs/command-line.md"
+
+
 def test_every_documented_option_exists(help_texts):
     for page, line, _, argv in COMMANDS:
         if argv[0] == "ballscrew":
@@ -291,9 +317,27 @@ def test_the_variable_tables_are_the_model_descriptions(fmu_dir, model):
 
 
 def test_the_readme_statuses_are_the_guides():
-    header = "| misuse | status |"
+    """The README's summary of the statuses links to the guide's table, and what it says holds in
+    every row of that table: both columns (pythonfmu and native) are there, each row's pythonfmu
+    fmi2Fatal is a native fmi2Error, and a pythonfmu fmi2Discard is a native fmi2Discard."""
     readme, guide = (ROOT / "README.md").read_text(), (ROOT / "docs" / "fmus.md").read_text()
-    assert _table(readme, header) == _table(guide, header) and len(_table(guide, header)) >= 15
+    summary = readme[readme.index("## Bad input and statuses"):]
+    summary = summary[:summary.index("](docs/fmus.md#bad-input-and-statuses)")]  # the link ends it
+    assert "\n## " not in summary
+    assert "bad-input-and-statuses" in _anchors(ROOT / "docs" / "fmus.md")
+    assert all(f"**{status}**" in summary for status in ("fmi2Fatal", "fmi2Error", "fmi2Discard"))
+    assert len(summary.splitlines()) <= 12 and "| misuse |" not in summary  # a summary, not the table again
+    header = "| misuse | status | native FMUs |"
+    assert header in guide
+    rows = _table(guide, header)
+    assert len(rows) >= 15
+    for row in rows:
+        python, native = row[1], row[2]
+        assert python.startswith(("fmi2Fatal", "fmi2Discard")), row
+        if python.startswith("fmi2Fatal"):
+            assert native.startswith("fmi2Error"), row
+        else:
+            assert native == python, row
 
 
 def test_the_source_paths_the_pages_name_exist():
