@@ -22,13 +22,30 @@ def status_name(status: int) -> str:
 
 
 class CosimError(Exception):
-    """Any refusal or failure of the co-simulation (the base of the family)."""
+    """Any refusal or failure of the co-simulation (the base of the family): catch it for every one.
+
+    Raised as such for a run that ended early outside an FMI call (a loop that did not converge,
+    rows that outgrew the memory) by :func:`~.simulate.simulate_system`; the refusals before a run
+    are its subclasses."""
 
 
 class ConfigError(CosimError):
     """A bad argument or system description, refused before any FMU is instantiated (or, for a
-    session's method, before anything is changed). ``argument`` names the argument at fault
-    (e.g. ``"loop_iterations"``), ``None`` when the message names no single one."""
+    session's method, before anything is changed).
+
+    Parameters
+    ----------
+    message : str
+        One line naming the value and the limit, in the library's terms (argument names).
+    argument : str or None, optional
+        The argument at fault (e.g. ``"loop_iterations"``), ``None`` when the message names no single
+        one: a caller that translates it (the command line names its option instead) reads it here.
+
+    Attributes
+    ----------
+    argument : str or None
+        The ``argument`` given.
+    """
 
     def __init__(self, message: str, argument: str | None = None) -> None:
         super().__init__(message)
@@ -36,12 +53,35 @@ class ConfigError(CosimError):
 
 
 class FmuError(CosimError):
-    """A problem with an FMU file, its archive, its model description or one of its variables."""
+    """A problem with an FMU file, its archive, its model description or one of its variables (or with
+    an SSP archive): one line naming the file, or the archive's entry, and what is wrong."""
 
 
 class FmiCallError(CosimError):
-    """An FMI call that failed: ``instance``, ``call`` (e.g. ``"fmi2DoStep"``), ``status`` (its name),
-    ``time`` [s] (``None`` if not known); the message adds the FMU's last log message."""
+    """An FMI call that failed; the message adds the FMU's last log message.
+
+    Parameters
+    ----------
+    message : str
+        One line: the instance, the call, its status and the time, and the FMU's last log message.
+    instance : str
+        The name of the instance whose call failed.
+    call : str
+        The FMI function, e.g. ``"fmi2DoStep"``.
+    status : str
+        The name of its ``fmi2Status`` (``"error"``, ``"fatal"``, ``"discard"``, ...).
+    time : float or None
+        The simulation time of the call [s], ``None`` if not known.
+
+    Attributes
+    ----------
+    instance : str
+        As given (as are the three below): a caller reports or recovers from them, as
+        :class:`~.result.Failure` does.
+    call : str
+    status : str
+    time : float or None
+    """
 
     def __init__(self, message: str, instance: str, call: str, status: str, time: float | None) -> None:
         super().__init__(message)

@@ -42,9 +42,31 @@ def _reals(port: Port) -> list[float]:
 
 class FixedStepping:
     """``master``'s FMUs over ``[start_time, stop_time]`` in steps of ``master.step``: :meth:`advance`
-    steps, :meth:`save`/:meth:`restore` roll every FMU back together. ``ConfigError`` (one line) before
-    any FMU is instantiated for a grid it cannot run (too many steps, a step below the time resolution,
-    a last step shorter than ``h`` with an FMU that cannot take variable steps, rows beyond the memory)."""
+    steps, :meth:`save`/:meth:`restore` roll every FMU back together.
+
+    Made by :meth:`.master.Master.start`, which instantiates and initializes the FMUs (row 0 recorded);
+    the steps are those of :class:`.grid.Grid`, the last one landing on the stop time.
+
+    Parameters
+    ----------
+    master : System
+        The checked system (a :class:`.master.Master`).
+    start_time : float
+        The start of the run [s].
+    stop_time : float
+        The end of the run [s], after ``start_time``.
+    reuse : dict[str, Instance] or None, optional
+        Instances of an earlier session of this system by name, reset instead of instantiated again.
+
+    Raises
+    ------
+    ConfigError
+        Before any FMU is instantiated, for a grid it cannot run (too many steps, a step below the
+        time resolution, a last step shorter than ``h`` with an FMU that cannot take variable steps,
+        rows beyond the memory), one line.
+    FmiCallError
+        For a failed call of the set-up (what was instantiated is freed).
+    """
 
     def __init__(self, master: System, start_time: float, stop_time: float,
                  reuse: dict[str, Instance] | None = None) -> None:
@@ -78,14 +100,17 @@ class FixedStepping:
     # -- the session's state -------------------------------------------------------------------------
     @property
     def time(self) -> float:
+        """[s] The current communication point, ``t_k`` of :class:`.grid.Grid`."""
         return self.grid.time(self.k)
 
     @property
     def rows(self) -> int:
+        """The rows recorded so far (row 0 after the initialization among them)."""
         return self.session.recorder.rows
 
     @property
     def failure(self) -> Failure | None:
+        """What ended the run early, ``None`` while it runs (a restore clears it)."""
         return self.session.failure
 
     @property
@@ -94,6 +119,7 @@ class FixedStepping:
 
     @property
     def stopped_by(self) -> str | None:
+        """The instance that asked to end the run, else ``None``."""
         return self.session.stopped_by
 
     @property
@@ -106,8 +132,26 @@ class FixedStepping:
 
     # -- stepping ------------------------------------------------------------------------------------
     def advance(self, n: int, progress: Callable[[int], None] | None = None) -> bool:
-        """Take up to ``n`` steps (not past the stop time); False if the run ended: an FMU call failed
-        or a loop did not converge (``failure``), or an FMU asked to stop (``stopped_by``)."""
+        """Take up to ``n`` steps (not past the stop time), a row recorded every ``record_every`` steps.
+
+        Parameters
+        ----------
+        n : int
+            The most steps to take.
+        progress : Callable[[int], None] or None, optional
+            Told ``progress(m)`` every ~1 % of the run's steps, ``m`` the steps since the last call.
+
+        Returns
+        -------
+        bool
+            False if the run ended: an FMU call failed or a loop did not converge (``failure``), or an
+            FMU asked to stop (``stopped_by``); True otherwise (also at the stop time).
+
+        Raises
+        ------
+        ConfigError
+            If the session is closed.
+        """
         s = self.session
         s.live("Session.advance")
         if s.failure is not None or s.stopped_by is not None:
@@ -175,9 +219,24 @@ class FixedStepping:
 
     # -- rollback ------------------------------------------------------------------------------------
     def save(self) -> Snapshot:
-        """The FMU state of every instance (fmi2GetFMUstate) and the master's buffers. From here on every
-        step tells the FMUs that an earlier state may be set again (``noSetFMUStatePriorToCurrentPoint``
-        false: it said true, and a restore of this snapshot then broke that promise)."""
+        """The FMU state of every instance (fmi2GetFMUstate) and the master's buffers.
+
+        From here on every step tells the FMUs that an earlier state may be set again
+        (``noSetFMUStatePriorToCurrentPoint`` false: it said true, and a restore of this snapshot then
+        broke that promise).
+
+        Returns
+        -------
+        Snapshot
+            The states at the current step, for :meth:`restore`, :meth:`serialize` and :meth:`free`.
+
+        Raises
+        ------
+        FmiCallError
+            If an FMU refuses ``fmi2GetFMUstate`` (the states taken before it are freed).
+        ConfigError
+            If the session is closed.
+        """
         s = self.session
         s.live("Session.save")
         self._stepper.no_set_prior = 0
@@ -186,11 +245,29 @@ class FixedStepping:
                          for p in s.order})
 
     def restore(self, snapshot: Snapshot) -> None:
-        """Roll every FMU and the recorded rows back to ``snapshot`` (fmi2SetFMUstate), all or nothing:
-        an FMU may refuse its state only here (ours accept any bytes at fmi2DeSerializeFMUstate and
-        check them when set), so the FMUs set before a refusal are set back to their current state;
-        then ``CosimError`` (one line) and the session is unchanged. If setting one back fails too, the
-        FMUs are at different times: the session keeps that as its ``failure`` and takes no more steps."""
+        """Roll every FMU and the recorded rows back to ``snapshot`` (fmi2SetFMUstate), all or nothing.
+
+        An FMU may refuse its state only here (ours accept any bytes at fmi2DeSerializeFMUstate and
+        check them when set), so the FMUs set before a refusal are set back to their current state and
+        the session is unchanged. If setting one back fails too, the FMUs are at different times: the
+        session keeps that as its ``failure`` and takes no more steps. A restore clears the session's
+        ``failure`` and ``stopped_by``.
+
+        Parameters
+        ----------
+        snapshot : Snapshot
+            From :meth:`save` or :meth:`deserialize` of this session, not freed.
+
+        Raises
+        ------
+        ConfigError
+            If ``snapshot`` does not fit this run (its step, or its rows beyond the recording buffers),
+            or the session is closed.
+        FmiCallError
+            If an FMU refuses its state (one line).
+        CosimError
+            If the snapshot was restored but the states it replaced were not all freed.
+        """
         s = self.session
         s.live("Session.restore")
         try:
@@ -236,7 +313,19 @@ class FixedStepping:
         return failed
 
     def free(self, snapshot: Snapshot) -> None:
-        """fmi2FreeFMUstate of every state of ``snapshot`` (all are tried); ``CosimError`` if one fails."""
+        """fmi2FreeFMUstate of every state of ``snapshot`` (all are tried).
+
+        Parameters
+        ----------
+        snapshot : Snapshot
+            From :meth:`save` or :meth:`deserialize`; not to be restored afterwards.
+
+        Raises
+        ------
+        CosimError
+            If one fails (all the others are freed still); a :class:`~.errors.ConfigError` if the
+            session is closed.
+        """
         s = self.session
         s.live("Session.free")
         unfreed = s.free_states(snapshot.states, self.time)
@@ -244,7 +333,27 @@ class FixedStepping:
             raise CosimError(f"snapshot not wholly freed{unfreed}")
 
     def serialize(self, snapshot: Snapshot) -> bytes:
-        """``snapshot`` as bytes (fmi2SerializeFMUstate per FMU), to restore in another session."""
+        """``snapshot`` as bytes (fmi2SerializeFMUstate per FMU), to restore in another session.
+
+        Parameters
+        ----------
+        snapshot : Snapshot
+            From :meth:`save` of this session.
+
+        Returns
+        -------
+        bytes
+            The step, its time, the step size, the exchanged Real outputs and every FMU's serialized
+            state (:mod:`.saved_state`), for :meth:`deserialize`.
+
+        Raises
+        ------
+        ConfigError
+            If an FMU exchanges values other than Real (the serialized form holds Real ones), or the
+            session is closed.
+        FmiCallError
+            If an FMU refuses ``fmi2SerializeFMUstate``.
+        """
         s = self.session
         s.live("Session.serialize")
         self._real_only("serialize")
@@ -257,11 +366,29 @@ class FixedStepping:
                                                          snapshot.outputs, blobs))
 
     def deserialize(self, data: bytes) -> Snapshot:
-        """A snapshot of this session's FMUs from :meth:`serialize`'s bytes (any session of the same
-        system and step); restoring it continues the saved run. Recorded rows continue after the
-        current ones. ``data`` is untrusted: :func:`.saved_state.decode` bounds and checks it, then it
-        must fit this session (components, outputs, step and time on this run's grid, room for the
-        rows); else ``CosimError`` (one line) and the session and its FMUs are unchanged."""
+        """A snapshot of this session's FMUs from :meth:`serialize`'s bytes; restoring it continues the
+        saved run, the recorded rows after the current ones.
+
+        Parameters
+        ----------
+        data : bytes
+            From :meth:`serialize` of any session of the same system and step. Untrusted:
+            :func:`.saved_state.decode` bounds and checks it, then it must fit this session
+            (components, outputs, step and time on this run's grid, room for the rows).
+
+        Returns
+        -------
+        Snapshot
+            For :meth:`restore` (and :meth:`free`).
+
+        Raises
+        ------
+        ConfigError
+            If ``data`` is refused (one line), an FMU exchanges values other than Real, or the session
+            is closed; the session and its FMUs are unchanged.
+        FmiCallError
+            If an FMU refuses ``fmi2DeSerializeFMUstate`` (the states made before it are freed).
+        """
         s = self.session
         s.live("Session.deserialize")
         self._real_only("deserialize")
@@ -324,6 +451,13 @@ class FixedStepping:
 
     # -- the end -------------------------------------------------------------------------------------
     def result(self) -> Result:
+        """The run so far.
+
+        Returns
+        -------
+        Result
+            The rows recorded, the steps taken, the ``failure`` or ``stopped_by`` that ended the run, the logs.
+        """
         return self.session.result(self.k)
 
     def close(self) -> None:

@@ -100,7 +100,40 @@ class LogRecord:
 
 
 class FmuFile:
-    """``path`` read (modelDescription) and extracted once; ``instantiate`` makes instances."""
+    """An FMU file read (modelDescription) and extracted once; ``instantiate`` makes its instances.
+
+    The archive is checked before anything is read from it (module docstring: :data:`MAX_ENTRIES`,
+    :data:`MAX_UNCOMPRESSED`, the ModelStructure's indices). Close it (or use it as a context manager)
+    after every instance is freed; else the extraction goes when it is garbage-collected.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The ``.fmu`` file, an FMI 2.0 Co-Simulation FMU.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        The file.
+    label : str
+        What the messages call it (the file, or the archive entry of a copy).
+    model_description : fmpy.model_description.ModelDescription
+        The model description, read by fmpy.
+    model_identifier : str
+        The Co-Simulation model identifier (the binary's name).
+    guid : str
+        The GUID of the model description.
+    variables : dict[str, fmpy.model_description.ScalarVariable]
+        The model variables by name.
+    unzip_dir : pathlib.Path
+        The extraction folder (``bscosim_fmu_*`` in the temporary folder).
+
+    Raises
+    ------
+    FmuError
+        For a missing file or a folder, an archive beyond the bounds, an invalid model description, a
+        model without Co-Simulation, or an archive that cannot be extracted (one line naming it).
+    """
 
     def __init__(self, path: str | Path) -> None:
         with FMPY_LOCK:  # a relative path is then relative to the process's folder, not a binary's
@@ -138,6 +171,23 @@ class FmuFile:
             raise
 
     def variable(self, name: str) -> ScalarVariable:
+        """The model variable ``name``.
+
+        Parameters
+        ----------
+        name : str
+            The variable's name in the model description.
+
+        Returns
+        -------
+        fmpy.model_description.ScalarVariable
+            Its type, causality, variability, value reference, start value and unit.
+
+        Raises
+        ------
+        FmuError
+            If the FMU has no such variable (the message lists the known ones).
+        """
         try:
             return self.variables[name]
         except KeyError:

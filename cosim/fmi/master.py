@@ -47,19 +47,84 @@ CHUNK = 2000
 
 
 class Master(System):
-    """The checked :class:`.system.System` (its arguments, its ``ConfigError``), run in fixed steps:
-    :meth:`run` to the end, :meth:`start` a :class:`.fixed.FixedStepping` to step, save and restore."""
+    """The checked system, run in fixed steps: :meth:`run` to the end, :meth:`start` a
+    :class:`.fixed.FixedStepping` to step, save and restore.
+
+    Every argument is checked here (:class:`.system.System`), before any FMU is instantiated; what the
+    orderings, loops and inputs mean: the module docstring.
+
+    Parameters
+    ----------
+    components : Iterable[Component]
+        The FMU instances, in the Gauss-Seidel stepping order; their names must be unique.
+    connections : Iterable[tuple[str, str]]
+        ``("a.y", "b.u")`` pairs, an output to an input of the same type; an input is fed at most once.
+    step : float
+        The communication step [s], finite and > 0.
+    algorithm : Algorithm or str, optional
+        ``"gauss-seidel"`` (default) or ``"jacobi"``.
+    start_values : Mapping[str, object] or None, optional
+        Values of parameters and inputs by ``instance.variable``, of the variable's type
+        (:func:`.values.start_value`), set in initialization mode.
+    record : Iterable[str], optional
+        The ``instance.variable`` names recorded (any variable, each once); the connected outputs are
+        read after every step anyway.
+    record_every : int, optional
+        A row every ``record_every`` steps (an integer >= 1), and one at the stop time.
+    inputs : InputTable or None, optional
+        A time table feeding inputs (:mod:`.inputs`), none of them also connected.
+    interpolation : str, optional
+        ``"linear"`` (default) or ``"hold"``, of the table's Real columns; the others always hold.
+    loop_iterations : int, optional
+        Tries of the fixed-point iteration of an algebraic loop (Gauss-Seidel), 0 to 1000; 0 (default)
+        refuses a loop, and a system without one refuses iterations; needs FMUs that can get and set
+        their state.
+    loop_tolerance : float, optional
+        The iteration's convergence test, relative to ``max(1, |value|)``, in (0, 1).
+    integer_to_real : bool, optional
+        Whether an Integer output may feed a Real input.
+
+    Raises
+    ------
+    ConfigError
+        For any argument out of range or inconsistent with the FMUs (one line naming it).
+    """
 
     def run(self, stop_time: float, start_time: float = 0.0, progress: Callable[[int], None] | None = None,
             stop: Callable[[], bool] | None = None) -> Result:
-        """Simulate ``[start_time, stop_time]`` in fixed steps; ``progress(n)`` is told every ~1 % of the steps.
+        """Simulate ``[start_time, stop_time]`` in fixed steps.
 
         A failed FMI call during the steps ends the run with ``Result.failure`` set and the rows
-        recorded so far; a refused start value or initialization raises the error. ``stop()`` is asked
-        every :data:`CHUNK` steps; when it says true the run ends there with the rows so far
-        (``Result.steps`` short of the run's, no failure): how the command line stops on Ctrl-C (a
-        ``KeyboardInterrupt`` raised in the loop would lose the rows, and raised inside an FMU's Python
-        code it becomes an fmi2Fatal status)."""
+        recorded so far; a refused start value or initialization raises the error.
+
+        Parameters
+        ----------
+        stop_time : float
+            The end of the run [s], after ``start_time``.
+        start_time : float, optional
+            The start of the run [s].
+        progress : Callable[[int], None] or None, optional
+            Told ``progress(n)`` every ~1 % of the steps, ``n`` the steps since the last call.
+        stop : Callable[[], bool] or None, optional
+            Asked every :data:`CHUNK` steps; when it says true the run ends there with the rows so far
+            (``Result.steps`` short of the run's, no failure): how the command line stops on Ctrl-C (a
+            ``KeyboardInterrupt`` raised in the loop would lose the rows, and raised inside an FMU's
+            Python code it becomes an fmi2Fatal status).
+
+        Returns
+        -------
+        Result
+            The rows, the steps taken, the ``failure`` or ``stopped_by`` that ended the run early, the logs.
+
+        Raises
+        ------
+        ConfigError
+            For a grid the run cannot take (:class:`.fixed.FixedStepping`).
+        FmiCallError
+            For a failed call before the steps (instantiation, a start value, initialization).
+        FmuError
+            For an FMU whose binary does not load or whose ``fmi2Instantiate`` fails.
+        """
         session = self.start(stop_time, start_time)
         try:
             while session.k < session.total_steps and not (stop is not None and stop()):
@@ -71,5 +136,30 @@ class Master(System):
 
     def start(self, stop_time: float, start_time: float = 0.0,
               reuse: dict[str, Instance] | None = None) -> FixedStepping:
-        """Instantiate (or, with ``reuse``, reset) and initialize every FMU: a fixed-step session."""
+        """Instantiate (or, with ``reuse``, reset) and initialize every FMU: a fixed-step session.
+
+        Parameters
+        ----------
+        stop_time : float
+            The end of the run [s], after ``start_time``.
+        start_time : float, optional
+            The start of the run [s].
+        reuse : dict[str, Instance] or None, optional
+            Instances of an earlier session of this system by name, reset (``fmi2Reset``) instead of
+            instantiated again; the caller frees them.
+
+        Returns
+        -------
+        FixedStepping
+            At ``start_time`` with row 0 recorded; close it when done.
+
+        Raises
+        ------
+        ConfigError
+            For a grid the run cannot take (:class:`.fixed.FixedStepping`).
+        FmiCallError
+            For a failed call of the set-up (what was instantiated is freed).
+        FmuError
+            For an FMU whose binary does not load or whose ``fmi2Instantiate`` fails.
+        """
         return FixedStepping(self, start_time, stop_time, reuse)

@@ -11,9 +11,24 @@ from .errors import FmiCallError
 
 @dataclass(frozen=True)
 class Failure:
-    """Why a run ended early: ``message`` (one line), and for a failed FMI call its ``time`` [s],
-    ``instance``, ``call`` and ``status`` name (``None`` for a failure that is no call's, e.g. a loop
-    that did not converge or rows that outgrew the memory). ``str()`` is the message (the CSV note)."""
+    """Why a run ended early; ``str()`` is the message (the CSV note).
+
+    The four optional fields are ``None`` for a failure that is no call's (a loop that did not
+    converge, rows that outgrew the memory), else those of the :class:`~.errors.FmiCallError`.
+
+    Parameters
+    ----------
+    message : str
+        One line: what failed, where and when.
+    time : float or None, optional
+        The simulation time of the failed call [s].
+    instance : str or None, optional
+        The instance whose call failed.
+    call : str or None, optional
+        The FMI function, e.g. ``"fmi2DoStep"``.
+    status : str or None, optional
+        The name of its ``fmi2Status``, e.g. ``"error"``.
+    """
 
     message: str
     time: float | None = None
@@ -27,9 +42,18 @@ class Failure:
 
 @dataclass
 class Summary:
-    """The controlled mode's accepted and rejected steps (an accepted step of ``H`` gives two recorded
-    points), and per error-scaled output the estimated RMS deviation from the converged solution
-    divided by its scale [1]."""
+    """The controlled mode's steps and its estimate of the numerical error (:mod:`.controlled`).
+
+    Parameters
+    ----------
+    steps : int, optional
+        Accepted steps (an accepted step of ``H`` gives two recorded points, ``H/2`` apart).
+    rejected_steps : int, optional
+        Rejected steps (each retried from the saved FMU states with a smaller ``H``).
+    error_estimate : dict[str, float], optional
+        Per error-scaled output (``instance.variable``), the estimated time-weighted RMS deviation from
+        the converged solution divided by its scale [1].
+    """
 
     steps: int = 0
     rejected_steps: int = 0
@@ -41,10 +65,26 @@ class Summary:
 
 @dataclass
 class Result:
-    """The recorded values (a structured array: ``time`` and one field per ``instance.variable``), the
-    completed steps, the ``failure`` that ended the run early (``None``), the FMUs' logs, the FMU that
-    asked to end the run (``stopped_by``) and the controlled mode's ``summary`` (``None`` in the fixed
-    mode)."""
+    """What a run returns (:func:`~.simulate.run_system`, :meth:`~.master.Master.run`): a failed step
+    is reported here, not raised, so the rows up to it are kept.
+
+    Parameters
+    ----------
+    data : numpy.ndarray
+        The recorded rows, a structured array: ``time`` [s] and one field per ``instance.variable``
+        (Real ``f8``, Integer and Enumeration ``i4``, Boolean ``?``, String ``O``).
+    steps : int
+        The completed communication steps.
+    failure : Failure or None, optional
+        What ended the run early, ``None`` if nothing did.
+    logs : dict[str, list[object]], optional
+        The FMUs' log records by instance name (each with ``instance``, ``status``, ``category``,
+        ``message``), kept after the instances are freed.
+    stopped_by : str or None, optional
+        The instance that asked to end the run (``fmi2Discard`` with ``fmi2Terminated``), else ``None``.
+    summary : Summary or None, optional
+        The controlled mode's steps and error estimate, ``None`` in the fixed mode.
+    """
 
     data: np.ndarray
     steps: int

@@ -28,7 +28,15 @@ class Algorithm(str, Enum):
 
 @dataclass(frozen=True)
 class Component:
-    """An FMU instance of the system: its name and its (shared) loaded FMU file."""
+    """An FMU instance of the system: its name and its (shared) loaded FMU file.
+
+    Parameters
+    ----------
+    name : str
+        The instance name, the ``instance`` of every ``instance.variable`` of the system; unique in it.
+    fmu : FmuFile
+        The FMU file it instantiates; components of one FMU share the file (one extraction).
+    """
 
     name: str
     fmu: FmuFile
