@@ -48,6 +48,10 @@ plugins:
       handlers:
         python:
           options:
+            # dataclasses first: spec_signature reads the __init__ it makes (docs/_hooks/spec_signature.py)
+            extensions:
+              - dataclasses
+              - !relative $config_dir/docs/_hooks/spec_signature.py
             docstring_style: numpy
             show_source: false
             show_root_heading: true

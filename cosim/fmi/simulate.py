@@ -59,7 +59,17 @@ R = TypeVar("R")
 
 @dataclass(frozen=True)
 class Experiment:
-    """Start and stop time and communication step [s] of a run."""
+    """Start and stop time and communication step of a run (:func:`experiment`).
+
+    Parameters
+    ----------
+    start : float
+        The start time [s].
+    stop : float
+        The stop time [s], after ``start``.
+    step : float
+        The communication step [s] (with a tolerance, the initial one).
+    """
 
     start: float
     stop: float
@@ -68,10 +78,33 @@ class Experiment:
 
 def experiment(fmus: Iterable[FmuFile], start_time: float | None = None, stop_time: float | None = None,
                step: float | None = None) -> Experiment:
-    """The experiment: what is given, else from the FMUs' ``DefaultExperiment``: the start time they
-    agree on (0 if none gives one; ``ConfigError`` if they differ), the earliest stop time (else
-    ``start + 1``), the smallest step size (else fmpy's ``auto_interval``: 500 to 1000 steps), the
-    rules of ``fmpy.simulate_fmu`` for one Co-Simulation FMU."""
+    """The experiment: what is given, else from the FMUs' ``DefaultExperiment``.
+
+    The rules of ``fmpy.simulate_fmu`` for one Co-Simulation FMU, for several.
+
+    Parameters
+    ----------
+    fmus : Iterable[FmuFile]
+        The system's FMU files.
+    start_time : float or None, optional
+        The start [s]; ``None``: the start time the FMUs agree on (0 if none gives one).
+    stop_time : float or None, optional
+        The stop [s], after the start; ``None``: the earliest stop time (else ``start + 1``).
+    step : float or None, optional
+        The communication step [s]; ``None``: the smallest step size (else fmpy's ``auto_interval``:
+        500 to 1000 steps).
+
+    Returns
+    -------
+    Experiment
+        The three times, finite.
+
+    Raises
+    ------
+    ConfigError
+        If the FMUs' start times differ and none is given, a time is not a finite number, or the stop
+        is not after the start.
+    """
     defaults = [(f, f.model_description.defaultExperiment) for f in fmus]
     given = [(f, d) for f, d in defaults if d is not None]
     if start_time is None:
@@ -138,17 +171,61 @@ def _optional_number(name: str, value: object) -> None:
 class SystemSpec:
     """A system and how to run it, the arguments of :func:`run_system` and :func:`simulate_system`.
 
-    ``fmus`` instance name -> FMU file (a path or an open :class:`~.fmu.FmuFile`; the Gauss-Seidel
-    order); ``connections`` pairs ``("a.y", "b.u")``; ``start_values`` by ``instance.variable``;
-    ``input`` a time table (a structured array or a CSV file: ``time`` and ``instance.variable``
-    columns) with ``interpolation`` ``"linear"`` or ``"hold"``; ``start_time``, ``stop_time``,
-    ``step`` [s] (``None``: :func:`experiment`); ``algorithm`` ``"gauss-seidel"`` or ``"jacobi"``;
-    ``record`` the recorded ``instance.variable`` names (``None``: every output);
-    ``loop_iterations``/``loop_tolerance`` for algebraic loops; ``integer_to_real`` lets Integer
-    outputs feed Real inputs. Keyword only: ``stop()``, asked every few thousand steps, ends the run
-    early with the rows so far; ``tolerance``, ``error_scales``, ``min_step``, ``max_step``,
-    ``refine`` the controlled mode (module docstring). The types are checked here (``ConfigError``),
-    the values where they are used, before any FMU is instantiated."""
+    The types are checked here, the values where they are used, before any FMU is instantiated;
+    the controlled mode's fields (``tolerance`` and the four after it): the module docstring. Frozen:
+    :meth:`extended` makes a changed copy.
+
+    Parameters
+    ----------
+    fmus : Mapping[str, str | Path | FmuFile]
+        Instance name -> FMU file (a path or an open :class:`~.fmu.FmuFile`), at least one; the order is
+        the Gauss-Seidel stepping order.
+    connections : Iterable[tuple[str, str]], optional
+        ``("a.y", "b.u")`` pairs, an output to an input of the same type; an input is fed at most once.
+    start_values : Mapping[str, object] or None, optional
+        Values of parameters and inputs by ``instance.variable``, of the variable's type.
+    input : numpy.ndarray or str or Path or None, optional
+        A time table feeding inputs: a structured array or a CSV file, a ``time`` [s] column and
+        ``instance.variable`` columns of inputs that no connection feeds.
+    interpolation : str, optional
+        ``"linear"`` (default) or ``"hold"``, of the table's Real columns; the others always hold.
+    start_time, stop_time : float or None, optional
+        The run [s], the stop after the start (``None``: :func:`experiment`).
+    step : float or None, optional
+        The communication step [s], finite and > 0; with ``tolerance`` the initial step (``None``:
+        :func:`experiment`).
+    algorithm : str, optional
+        ``"gauss-seidel"`` (default) or ``"jacobi"`` (:mod:`.master`).
+    record : Iterable[str] or None, optional
+        The recorded ``instance.variable`` names, each once (``None``: every output of every FMU).
+    loop_iterations : int, optional
+        Tries of the fixed-point iteration of an algebraic loop (Gauss-Seidel), 0 to 1000; 0 (default)
+        refuses a loop.
+    loop_tolerance : float, optional
+        The iteration's convergence test, relative to ``max(1, |value|)``, in (0, 1).
+    integer_to_real : bool, optional
+        Whether Integer outputs may feed Real inputs.
+    stop : Callable[[], bool] or None, optional
+        Keyword only. Asked every few thousand steps; true ends the run early with the rows so far.
+    tolerance : float or None, optional
+        Keyword only. The controlled mode's tolerance [1], from 1e-12 to below 1 (``None``: the fixed
+        mode).
+    error_scales : Mapping[str, float] or None, optional
+        Keyword only. ``{"instance.variable": scale}`` of Real outputs, each scale finite and > 0 in
+        the output's unit; the controlled mode needs at least one.
+    min_step, max_step : float or None, optional
+        Keyword only. The controlled mode's bounds of the step [s] (``None``: ``step/4096`` and
+        ``step``, :class:`~.controlled.StepControl`).
+    refine : Mapping[str, float | None] or None, optional
+        Keyword only. ``{"instance.variable": cap}`` of recorded Boolean outputs: while one is false
+        the step is at most its cap [s], at least ``min_step`` (``None``: ``max_step/8``).
+
+    Raises
+    ------
+    ConfigError
+        For a field of a wrong type, no FMU, or a connection that is no pair of names (one line,
+        ``argument`` the field).
+    """
 
     fmus: Mapping[str, str | Path | FmuFile]
     connections: Iterable[tuple[str, str]] = ()
@@ -204,11 +281,30 @@ class SystemSpec:
     def extended(self, fmus: Mapping[str, str | Path | FmuFile] | None = None,
                  connections: Iterable[tuple[str, str]] = (), start_values: Mapping[str, object] | None = None,
                  **changes: Any) -> SystemSpec:
-        """This system with more (the one rule by which an SSP's system and a caller's additions meet):
-        ``fmus`` of an instance already here replace its FMU in place, new ones follow; a connection to
-        an input already connected replaces that connection, others follow; ``start_values`` override;
-        every other field given and not ``None`` replaces this one's. ``ConfigError`` (one line) for an
-        input that two of ``connections`` feed."""
+        """This system with more: the one rule by which an SSP's system and a caller's additions meet.
+
+        Parameters
+        ----------
+        fmus : Mapping[str, str | Path | FmuFile] or None, optional
+            FMUs of an instance already here replace its FMU in place, new ones follow.
+        connections : Iterable[tuple[str, str]], optional
+            A connection to an input already connected replaces that connection, others follow.
+        start_values : Mapping[str, object] or None, optional
+            They override this system's.
+        **changes : Any
+            Any other field of :class:`SystemSpec`: given and not ``None``, it replaces this one's.
+
+        Returns
+        -------
+        SystemSpec
+            The new system, checked as any.
+
+        Raises
+        ------
+        ConfigError
+            For an input that two of ``connections`` feed, or a field checked as in :class:`SystemSpec`
+            (one line).
+        """
         joined = {dst: (src, dst) for src, dst in self.connections}
         given: set[str] = set()
         for pair in connections:
@@ -222,8 +318,13 @@ class SystemSpec:
                        **{name: value for name, value in changes.items() if value is not None})
 
     def arguments(self) -> dict[str, object]:
-        """The keyword arguments of :func:`simulate_system` and :func:`run_system` for this system: the
-        fields that differ from their defaults (``connections`` as a list)."""
+        """The keyword arguments of :func:`simulate_system` and :func:`run_system` for this system.
+
+        Returns
+        -------
+        dict[str, object]
+            The fields that differ from their defaults, by name (``connections`` as a list).
+        """
         args = {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) != f.default}
         if "connections" in args:
             args["connections"] = list(self.connections)
@@ -288,9 +389,47 @@ def _takes_spec(spec: Callable[P, SystemSpec]) -> Callable[[Callable[[SystemSpec
 @_takes_spec(SystemSpec)
 def run_system(spec: SystemSpec) -> Result:
     """Co-simulate the system of the arguments and return the whole result, a failed step reported in
-    ``Result.failure`` instead of raised (:func:`run_spec`). The arguments are the fields of
-    :class:`SystemSpec` (its docstring says what each means), checked once there: a wrong type or value
-    is a :class:`~.errors.ConfigError` naming the argument.
+    ``Result.failure`` instead of raised (:func:`run_spec`).
+
+    The arguments are the fields of :class:`SystemSpec` (its docstring says each one's range), checked
+    once there.
+
+    Parameters
+    ----------
+    fmus : Mapping[str, str | Path | FmuFile]
+        Instance name -> FMU file (a path or an open ``FmuFile``), in the stepping order.
+    connections : Iterable[tuple[str, str]], optional
+        ``("a.y", "b.u")`` pairs, output to input.
+    start_values : Mapping[str, object] or None, optional
+        Parameter and input values by ``instance.variable``.
+    input : numpy.ndarray or str or Path or None, optional
+        A time table of inputs, a structured array or a CSV file (``time`` [s] and input columns).
+    interpolation : str, optional
+        ``"linear"`` or ``"hold"``, of the table's Real columns.
+    start_time, stop_time : float or None, optional
+        The run [s] (``None``: :func:`experiment`).
+    step : float or None, optional
+        The communication step [s], > 0; with ``tolerance`` the initial one (``None``: :func:`experiment`).
+    algorithm : str, optional
+        ``"gauss-seidel"`` or ``"jacobi"``.
+    record : Iterable[str] or None, optional
+        The recorded ``instance.variable`` names (``None``: every output).
+    loop_iterations : int, optional
+        Iterations of an algebraic loop, 0 to 1000 (0: a loop is refused).
+    loop_tolerance : float, optional
+        Their convergence test, relative, in (0, 1).
+    integer_to_real : bool, optional
+        Whether Integer outputs may feed Real inputs.
+    stop : Callable[[], bool] or None, optional
+        Keyword only: true ends the run early with the rows so far.
+    tolerance : float or None, optional
+        Keyword only: the controlled mode's tolerance [1] (``None``: fixed steps).
+    error_scales : Mapping[str, float] or None, optional
+        Keyword only: the error-scaled Real outputs and their scales (in their units).
+    min_step, max_step : float or None, optional
+        Keyword only: the controlled mode's bounds of the step [s].
+    refine : Mapping[str, float | None] or None, optional
+        Keyword only: Boolean outputs whose false value caps the step, and their caps [s].
 
     Returns
     -------
@@ -298,20 +437,68 @@ def run_system(spec: SystemSpec) -> Result:
         The rows (``data``), the steps taken, the ``failure`` that ended the run or ``None``, the FMU that
         asked to stop (``stopped_by``) or ``None``, the logs; with ``tolerance`` the controlled mode's
         ``summary``.
+
+    Raises
+    ------
+    ConfigError
+        For an argument of a wrong type or out of range, before any FMU is instantiated (one line,
+        ``argument`` naming it).
+    FmuError
+        For an FMU file that is refused, or whose binary does not load.
+    FmiCallError
+        For a failed FMI call before the steps (instantiation, start values, initialization).
     """
     return run_spec(spec)
 
 
 @_takes_spec(SystemSpec)
 def simulate_system(spec: SystemSpec) -> np.ndarray:
-    """Co-simulate the system of the arguments and return its rows. An FMU that asks to stop ends the
-    rows at its last successful time. The arguments are the fields of :class:`SystemSpec`, checked
-    once there (:func:`run_system`).
+    """Co-simulate the system of the arguments and return its rows; a failed step raises.
+
+    An FMU that asks to stop ends the rows at its last successful time. The arguments are the fields
+    of :class:`SystemSpec` (its docstring says each one's range), checked once there (:func:`run_system`).
+
+    Parameters
+    ----------
+    fmus : Mapping[str, str | Path | FmuFile]
+        Instance name -> FMU file (a path or an open ``FmuFile``), in the stepping order.
+    connections : Iterable[tuple[str, str]], optional
+        ``("a.y", "b.u")`` pairs, output to input.
+    start_values : Mapping[str, object] or None, optional
+        Parameter and input values by ``instance.variable``.
+    input : numpy.ndarray or str or Path or None, optional
+        A time table of inputs, a structured array or a CSV file (``time`` [s] and input columns).
+    interpolation : str, optional
+        ``"linear"`` or ``"hold"``, of the table's Real columns.
+    start_time, stop_time : float or None, optional
+        The run [s] (``None``: :func:`experiment`).
+    step : float or None, optional
+        The communication step [s], > 0; with ``tolerance`` the initial one (``None``: :func:`experiment`).
+    algorithm : str, optional
+        ``"gauss-seidel"`` or ``"jacobi"``.
+    record : Iterable[str] or None, optional
+        The recorded ``instance.variable`` names (``None``: every output).
+    loop_iterations : int, optional
+        Iterations of an algebraic loop, 0 to 1000 (0: a loop is refused).
+    loop_tolerance : float, optional
+        Their convergence test, relative, in (0, 1).
+    integer_to_real : bool, optional
+        Whether Integer outputs may feed Real inputs.
+    stop : Callable[[], bool] or None, optional
+        Keyword only: true ends the run early with the rows so far.
+    tolerance : float or None, optional
+        Keyword only: the controlled mode's tolerance [1] (``None``: fixed steps).
+    error_scales : Mapping[str, float] or None, optional
+        Keyword only: the error-scaled Real outputs and their scales (in their units).
+    min_step, max_step : float or None, optional
+        Keyword only: the controlled mode's bounds of the step [s].
+    refine : Mapping[str, float | None] or None, optional
+        Keyword only: Boolean outputs whose false value caps the step, and their caps [s].
 
     Returns
     -------
     numpy.ndarray
-        The structured array of ``time`` and the recorded variables (Real ``f8``, Integer and
+        The structured array of ``time`` [s] and the recorded variables (Real ``f8``, Integer and
         Enumeration ``i4``, Boolean ``?``, String ``O``).
 
     Raises
@@ -319,6 +506,13 @@ def simulate_system(spec: SystemSpec) -> np.ndarray:
     CosimError
         A failed FMI call during the steps (an :class:`~.errors.FmiCallError`) or an unconverged loop,
         with the failure's message.
+    ConfigError
+        For an argument of a wrong type or out of range, before any FMU is instantiated (one line,
+        ``argument`` naming it).
+    FmuError
+        For an FMU file that is refused, or whose binary does not load.
+    FmiCallError
+        For a failed FMI call before the steps (instantiation, start values, initialization).
     """
     result = run_spec(spec)
     failure = result.failure
