@@ -93,13 +93,38 @@ def _positive(value: object) -> bool:
 
 @dataclass(frozen=True)
 class StepControl:
-    """Options of the controlled mode: ``tolerance`` [1], ``scales`` ``{"inst.var": scale}`` of the
-    error-scaled Real outputs (in their units), the ``initial``, ``min_step`` and ``max_step`` [s]
-    (``None``: ``initial/MIN_RATIO`` and ``initial*MAX_RATIO``), ``horizon`` [s], the time over which
-    local errors accumulate, ``extrapolate``, the fed-back inputs extrapolated to the middle of each
-    step, and ``refine`` ``{"inst.var": cap}``, the largest step [s] while that recorded Boolean output
-    is false (a cap ``None``: ``max_step/SLIP_RATIO``) (module docstring). ``ConfigError`` (one line,
-    the argument named) for a value out of range."""
+    """Options of the controlled mode (module docstring: what each one does to the steps).
+
+    Parameters
+    ----------
+    tolerance : float
+        The allowed scaled error over ``horizon`` [1] (a step is accepted if its error per unit time
+        is at most ``tolerance/horizon``), from :data:`MIN_TOLERANCE` (1e-12) to below 1.
+    scales : Mapping[str, float]
+        ``{"inst.var": scale}`` of the error-scaled Real outputs, at least one, each scale finite and
+        > 0 in the output's unit.
+    initial : float
+        The first step [s], finite, > 0 and from ``min_step`` to ``max_step``.
+    min_step : float or None, optional
+        The smallest step [s] (``None``: ``initial/MIN_RATIO``, 1/4096 of it); a step there is
+        accepted whatever its error.
+    max_step : float or None, optional
+        The largest step [s] (``None``: ``initial*MAX_RATIO``, the initial step).
+    horizon : float, optional
+        The time [s] over which local errors are taken to accumulate, finite and > 0.
+    extrapolate : bool, optional
+        Whether the fed-back Real inputs are extrapolated to the middle of each step (second order
+        in stick) instead of held.
+    refine : Mapping[str, float | None], optional
+        ``{"inst.var": cap}``: while that recorded Boolean output is false the step is at most the cap
+        [s], at least ``min_step`` (``None``: ``max_step/SLIP_RATIO``).
+
+    Raises
+    ------
+    ConfigError
+        For a value out of range (one line, ``argument`` the argument named: ``step`` for ``initial``,
+        ``error_scales`` for ``scales``).
+    """
 
     tolerance: float
     scales: Mapping[str, float]
@@ -146,13 +171,32 @@ class StepControl:
                                   f">= min_step {self.min_step!r} s)", "refine")
 
     def refined(self) -> dict[str, float]:
-        """The Boolean outputs whose false value caps the step, and their caps [s]."""
+        """The Boolean outputs whose false value caps the step, and their caps.
+
+        Returns
+        -------
+        dict[str, float]
+            ``instance.variable`` -> cap [s], a cap of ``None`` made ``max_step/SLIP_RATIO``.
+        """
         top: float = self.max_step  # type: ignore[assignment]
         return {name: top / SLIP_RATIO if cap is None else float(cap) for name, cap in self.refine.items()}
 
     def check_run(self, start_time: float, stop_time: float) -> None:
-        """``ConfigError`` unless the run is after its start and ``min_step``'s half steps advance time
-        on it (module docstring)."""
+        """Check that these options can run from ``start_time`` to ``stop_time`` (module docstring).
+
+        Parameters
+        ----------
+        start_time : float
+            The start of the run [s].
+        stop_time : float
+            The end of the run [s].
+
+        Raises
+        ------
+        ConfigError
+            Unless the stop is after the start and ``min_step`` is more than twice the run's time
+            resolution (:func:`.grid.resolution`: its half steps must advance time exactly).
+        """
         if not stop_time > start_time:
             raise ConfigError(f"stop time {stop_time!r} s must be after the start time {start_time!r} s", "stop_time")
         least = 2.0 * resolution(start_time, stop_time)

@@ -70,17 +70,23 @@ def read_ssp(path: str | Path, parameter_set: str | None = None) -> SspSystem:
 
     Parameters
     ----------
-    path
+    path : str or pathlib.Path
         The ``.ssp`` archive.
-    parameter_set
+    parameter_set : str or None, optional
         The name of the parameter sets to apply; ``None``: the bindings of ``SystemStructure.ssd``.
 
     Returns
     -------
     SspSystem
         Its components (extracted FMUs), connections, start values and experiment times; close it (or
-        use it as a context manager) when the run is done. ``FmuError`` (one line) for an archive it
-        refuses, ``ValueError`` for an unknown parameter set.
+        use it as a context manager) when the run is done.
+
+    Raises
+    ------
+    FmuError
+        For an archive it refuses (one line naming the element; the module docstring lists what).
+    ValueError
+        For an unknown parameter set (the message lists the available ones).
     """
     return SspSystem(path, parameter_set)
 
@@ -96,9 +102,39 @@ class _Binding:
 
 
 class SspSystem:
-    """An SSP archive read: ``fmus`` (instance -> extracted FMU), ``connections``, ``start_values``,
-    ``start_time`` and ``stop_time`` [s] (``None`` without a ``DefaultExperiment``), ``parameter_sets``
-    (the names bound in the archive) and ``parameter_set`` (the one applied, ``None`` for the default)."""
+    """An SSP 1.0 archive read (:func:`read_ssp`): its system as data, its FMUs extracted until :meth:`close`.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The ``.ssp`` archive.
+    parameter_set : str or None, optional
+        The name of the parameter sets to apply; ``None``: the bindings of ``SystemStructure.ssd``.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        The archive.
+    fmus : dict[str, pathlib.Path]
+        Instance name -> its extracted FMU file, in the SSD's element order (the Gauss-Seidel order).
+    connections : list[tuple[str, str]]
+        ``("a.y", "b.u")`` pairs.
+    start_values : dict[str, object]
+        The bindings' values by ``instance.variable``, of the variables' types.
+    start_time, stop_time : float or None
+        The ``DefaultExperiment`` [s], ``None`` without one.
+    parameter_sets : tuple[str, ...]
+        The names of the parameter sets bound in the archive.
+    parameter_set : str or None
+        The one applied, ``None`` for the default.
+
+    Raises
+    ------
+    FmuError
+        For an archive it refuses (one line naming the element).
+    ValueError
+        For an unknown parameter set.
+    """
 
     def __init__(self, path: str | Path, parameter_set: str | None = None) -> None:
         self.path = Path(path)
@@ -335,14 +371,35 @@ class SspSystem:
 
     # -- use ----------------------------------------------------------------------------------------
     def system(self) -> SystemSpec:
-        """The archive's system: its components, connections, start values and experiment times."""
+        """The archive's system: its components, connections, start values and experiment times.
+
+        Returns
+        -------
+        SystemSpec
+            For :func:`.simulate.run_system` through :meth:`~.simulate.SystemSpec.arguments`, or to extend.
+        """
         return SystemSpec(dict(self.fmus), tuple(self.connections), dict(self.start_values),
                           start_time=self.start_time, stop_time=self.stop_time)
 
     def arguments(self, **overrides: Any) -> dict[str, object]:
-        """The keyword arguments of :func:`.simulate.simulate_system` for this system, with
-        ``overrides`` (e.g. ``step=1e-4``) added (:meth:`.simulate.SystemSpec.extended`); an override of
-        ``None`` keeps the SSP's value."""
+        """The keyword arguments of :func:`.simulate.simulate_system` for this system, with overrides.
+
+        Parameters
+        ----------
+        **overrides : Any
+            Fields of :class:`~.simulate.SystemSpec` (e.g. ``step=1e-4``), added as
+            :meth:`.simulate.SystemSpec.extended` adds them; one of ``None`` keeps the SSP's value.
+
+        Returns
+        -------
+        dict[str, object]
+            The fields that differ from their defaults, by name.
+
+        Raises
+        ------
+        ConfigError
+            For an override of a wrong type (one line naming it).
+        """
         return self.system().extended(**overrides).arguments()
 
     def close(self) -> None:

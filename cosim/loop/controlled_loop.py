@@ -39,7 +39,7 @@ def run_controlled_loop(scenario: Scenario, plant: FmuFile, controller: FmuFile,
                         stop: Callable[[], bool] | None = None) -> tuple[np.ndarray, Result]:
     """``scenario``'s loop with controlled steps (``scenario.tolerance``, its :meth:`~.Scenario.scales`,
     ``min_step``, ``max_step``; ``scenario.step`` the initial step): the table of the accepted points
-    and the result, whose ``summary`` is the controlled mode's. ``FmuError`` (one line) before any FMU
+    and the result, whose ``summary`` is the controlled mode's. ``ConfigError`` (one line) before any FMU
     is instantiated for a tolerance, a scale or steps it cannot run with."""
     from ..fmi.simulate import run_system
 

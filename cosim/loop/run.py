@@ -20,8 +20,21 @@ from .scenario import Metrics, Scenario, metrics, run_scenario
 
 @dataclass(frozen=True)
 class RunReport:
-    """One run of a scenario: the signal table ``rows`` (a structured array of :data:`~...model.system.COLUMNS`),
-    the master's ``result`` (steps, error, summary of the controlled mode) and the ``metrics`` of the rows."""
+    """One run of a scenario (:func:`run_loop`): its rows, the master's result and the rows' metrics.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario run.
+    rows : numpy.ndarray
+        The signal table, a structured array of float64 with the columns of
+        :data:`~...model.system.COLUMNS` (``time`` [s], ``x_ref``, ``x`` and ``error`` [m], ``torque``
+        [N.m], ...).
+    result : Result
+        The master's result: steps, ``failure``, logs and, in the controlled mode, the ``summary``.
+    metrics : Metrics
+        The tracking metrics of ``rows`` (time-weighted in the controlled mode).
+    """
 
     scenario: Scenario
     rows: np.ndarray
@@ -35,8 +48,10 @@ class RunReport:
 
     @property
     def rms_error_bound(self) -> float | None:
-        """[m] The estimated numerical error of the RMS tracking error (controlled mode with ``plant.x``
-        error-scaled, :func:`.controlled_loop.rms_error_bound`), else ``None``."""
+        """[m] The estimated numerical error of the RMS tracking error, else ``None``.
+
+        Known in the controlled mode with ``plant.x`` error-scaled (:func:`.controlled_loop.rms_error_bound`):
+        the Richardson estimate of the master's ``summary``, an estimate of the bound, not a bound."""
         if not self.controlled or self.result.summary is None:
             return None
         return rms_error_bound(self.result.summary, self.scenario.scales())
@@ -46,22 +61,36 @@ def run_loop(scenario: Scenario, plant: FmuFile, controller: FmuFile,
              progress: Callable[[int], None] | None = None, stop: Callable[[], bool] | None = None) -> RunReport:
     """Run the closed loop of ``scenario`` on the FMU files ``plant`` and ``controller``.
 
+    A failed FMI call during the steps ends the run early with ``result.failure`` set (the rows so
+    far), as :meth:`.master.Master.run` does.
+
     Parameters
     ----------
-    scenario
+    scenario : Scenario
         The loop and the experiment; with ``scenario.tolerance`` the controlled mode.
-    plant, controller
+    plant, controller : FmuFile
         The two FMU files (opened once; a run instantiates them).
-    progress
+    progress : Callable[[int], None] or None, optional
         Called with the number of steps taken (fixed mode only: the controlled mode's steps are not
         known in advance).
-    stop
+    stop : Callable[[], bool] or None, optional
         Asked between steps; ``True`` ends the run early with the rows so far.
 
     Returns
     -------
     RunReport
         The rows, the result and the metrics of the mode (time-weighted for variable steps).
+
+    Raises
+    ------
+    ValueError
+        For an unknown preset, controller or profile, plant parameters out of range, or (fixed mode)
+        an unknown algorithm (one line).
+    ConfigError
+        For a step, stop time, tolerance, algorithm (controlled mode) or override the master refuses
+        (one line naming it).
+    FmiCallError
+        For a failed FMI call before the steps (instantiation, start values, initialization).
     """
     if scenario.tolerance is None:
         rows, result = run_scenario(scenario, plant, controller, progress, stop=stop)

@@ -32,13 +32,47 @@ SCENARIO_VARIABLES = {f"{CONTROLLER}.mode": "controller", f"{CONTROLLER}.traject
 
 @dataclass(frozen=True)
 class Scenario(LoopSetup):
-    """One closed-loop run: the loop of :class:`LoopSetup` (amplitude in metres), ``stop_time`` and
-    ``step`` [s], the master's ``algorithm``, and ``overrides`` of start values by ``instance.variable``.
+    """One closed-loop run: the loop of :class:`LoopSetup` and the experiment (:func:`.run.run_loop`).
 
-    With ``tolerance`` the steps are accuracy-controlled (:mod:`.controlled_loop`): ``step`` is the
-    initial step, ``min_step``/``max_step`` [s] bound it (``None``: the master's defaults), and
-    ``error_scales`` (``instance.variable`` -> scale in its units; empty: ``plant.x`` at the amplitude)
-    are the outputs whose error is controlled and estimated."""
+    With ``tolerance`` the steps are accuracy-controlled (:mod:`.controlled_loop`). The values are
+    checked when the run is made (the master's ``ConfigError``, the model's ``ValueError``).
+
+    Parameters
+    ----------
+    preset : str, optional
+        The plant preset, a key of :data:`~...model.params.PRESETS` (``"table1"``, ``"dual-mode"``),
+        also the controller's design model (Eq. 14).
+    controller : str, optional
+        ``"pi"``, ``"ff"`` or ``"aff"`` (PI, PI+FF, PI+AFF: Eq. 6-10).
+    amplitude : float, optional
+        The nut's move [m].
+    profile : str, optional
+        The reference trajectory: ``"rise-return"``, ``"quintic"``, ``"sine"`` or ``"rise-hold-return"``.
+    time_scale : float, optional
+        The trajectory's rise time, move time or period [s].
+    plant_scale : dict[str, float], optional
+        Factors on the preset's plant parameters (e.g. ``{"Kr": 0.7}``); the design model stays the
+        preset, as in the paper's poor-model runs.
+    adaptation_rate : float or None, optional
+        The multiplier [1/s] of :func:`~...model.system.adaptation_gains` (diag(Gamma) of Eq. 10);
+        ``None``: the preset's :data:`~...model.system.ADAPTATION_RATES`.
+    stop_time : float, optional
+        The end of the run [s] (it starts at 0).
+    step : float, optional
+        The communication step [s], > 0; with ``tolerance`` the initial step.
+    algorithm : str, optional
+        ``"gauss-seidel"`` or ``"jacobi"``.
+    overrides : dict[str, float | bool], optional
+        Start values by ``instance.variable``, over those the loop sets; one of
+        :data:`SCENARIO_VARIABLES` would win over the field that sets it (the command line refuses it).
+    tolerance : float or None, optional
+        The controlled mode's tolerance [1] (``None``: fixed steps).
+    error_scales : dict[str, float], optional
+        ``instance.variable`` -> scale in its unit, the outputs whose error is controlled and
+        estimated (empty: ``plant.x`` at ``|amplitude|``).
+    min_step, max_step : float or None, optional
+        The controlled mode's bounds of the step [s] (``None``: the master's defaults).
+    """
 
     stop_time: float = 4.0
     step: float = 1e-4
@@ -55,12 +89,28 @@ class Scenario(LoopSetup):
         return values
 
     def scales(self) -> dict[str, float]:
-        """The error scales of the controlled mode: :attr:`error_scales`, or ``plant.x`` at ``|amplitude|``."""
+        """The error scales of the controlled mode.
+
+        Returns
+        -------
+        dict[str, float]
+            :attr:`error_scales`, or ``{"plant.x": |amplitude|}`` [m] if it is empty.
+        """
         return dict(self.error_scales) or {f"{PLANT}.x": abs(self.amplitude)}
 
     def run_params(self) -> PlantParams:
-        """The plant parameters the run uses: :meth:`plant_params` with the ``plant.*`` overrides of
-        plant parameters applied (a breakaway torque reported for the run follows them)."""
+        """The plant parameters the run uses (a breakaway torque reported for the run follows them).
+
+        Returns
+        -------
+        PlantParams
+            :meth:`plant_params` with the ``plant.*`` overrides of plant parameters applied.
+
+        Raises
+        ------
+        ValueError
+            For an unknown preset or a parameter out of range.
+        """
         plant = {name.split(".", 1)[1]: value for name, value in self.overrides.items()
                  if name.startswith(f"{PLANT}.") and name.split(".", 1)[1] in PARAMETER_NAMES}
         return replace(self.plant_params(), **plant)
@@ -94,9 +144,36 @@ def closed_loop(scenario: Scenario, plant_fmu: FmuFile, controller_fmu: FmuFile,
 def run_scenario(scenario: Scenario, plant_fmu: FmuFile, controller_fmu: FmuFile,
                  progress: Callable[[int], None] | None = None,
                  stop: Callable[[], bool] | None = None) -> tuple[np.ndarray, Result]:
-    """Run ``scenario`` with fixed steps; return the table of :data:`COLUMNS` (a structured array) and
-    the raw result. ``stop()``: :meth:`.master.Master.run` (the command line stops on Ctrl-C with it).
-    A scenario with a tolerance is a ``ValueError``: :func:`.run.run_loop` runs either mode."""
+    """Run ``scenario`` with fixed steps (:func:`.run.run_loop` runs either mode).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The loop and the experiment, without a tolerance.
+    plant_fmu, controller_fmu : FmuFile
+        The two FMU files.
+    progress : Callable[[int], None] or None, optional
+        Told the steps taken, every ~1 % of them.
+    stop : Callable[[], bool] or None, optional
+        As in :meth:`.master.Master.run` (the command line stops on Ctrl-C with it).
+
+    Returns
+    -------
+    rows : numpy.ndarray
+        The table of :data:`COLUMNS`, a structured array of float64.
+    result : Result
+        The master's result.
+
+    Raises
+    ------
+    ValueError
+        For a scenario with a tolerance, an unknown preset, controller, profile or algorithm, or plant
+        parameters out of range.
+    ConfigError
+        For a step, stop time or override the master refuses.
+    FmiCallError
+        For a failed FMI call before the steps.
+    """
     if scenario.tolerance is not None:
         raise ValueError(f"tolerance = {scenario.tolerance!r}: run_scenario steps by scenario.step; run_loop "
                          "runs the controlled mode")
@@ -121,6 +198,20 @@ def table(data: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Metrics:
+    """The tracking metrics of a run's rows (:func:`metrics`; time-weighted with variable steps).
+
+    Parameters
+    ----------
+    rms_error : float
+        The RMS of the nut tracking error ``x_ref - x`` [m].
+    max_error : float
+        Its largest magnitude [m].
+    stick_fraction : float
+        The fraction of the rows (of the time, with variable steps) in stick [1].
+    switches : int
+        The stick/slip switches between rows.
+    """
+
     rms_error: float  # [m]
     max_error: float  # [m]
     stick_fraction: float  # [1]
@@ -128,7 +219,19 @@ class Metrics:
 
 
 def metrics(rows: np.ndarray) -> Metrics:
-    """RMS and maximum of the nut tracking error, time in stick, number of stick/slip switches."""
+    """RMS and maximum of the nut tracking error, time in stick, number of stick/slip switches.
+
+    Parameters
+    ----------
+    rows : numpy.ndarray
+        A signal table with the columns ``error`` [m] and ``sticking``, on a uniform grid (each row
+        weighs the same).
+
+    Returns
+    -------
+    Metrics
+        Computed without overflow for any finite error.
+    """
     e = rows["error"]
     stick = rows["sticking"] > 0.5
     peak = float(np.max(np.abs(e)))
