@@ -37,6 +37,18 @@ from .params import PlantParams
 
 
 class ControllerMode(IntEnum):
+    """The control law (the controller FMU's ``mode``).
+
+    Attributes
+    ----------
+    PI : int
+        0: PI, Eq. 6 with ``u_f = 0``.
+    PI_FF : int
+        1: PI + feedforward, ``psi`` fixed from Eq. 14 (``Gamma = 0``).
+    PI_AFF : int
+        2: PI + adaptive feedforward, ``psi`` adapted by Eq. 8-10.
+    """
+
     PI = 0
     PI_FF = 1
     PI_AFF = 2
@@ -64,7 +76,27 @@ class Reference(NamedTuple):
 
 @dataclass(frozen=True)
 class ControllerParams:
-    """Gains of Eq. 6-10 (SI units; ``tau`` in rad.s/(N.m) as Eq. 6 is written)."""
+    """Gains of Eq. 6-10 (SI units; ``tau`` in rad.s/(N.m) as Eq. 6 is written); validated on construction.
+
+    Parameters
+    ----------
+    mode : ControllerMode or int, optional
+        The control law, 0 to 2 (PI, PI+FF, PI+AFF).
+    Kc : float, optional
+        Proportional gain [N.m/rad] of Eq. 6, >= 0.
+    tau : float, optional
+        Integral time [rad.s/(N.m)] of Eq. 6, the integral's gain being ``1/tau``, > 0.
+    gamma : tuple[float, float, float, float], optional
+        diag(Gamma) of Eq. 10, the adaptation gains of ``w0..w3``, each >= 0, in N.m/(rad3.s),
+        N.m.s/rad3, N.m.s3/rad3 and N.m/(rad.s) (``dw_i/dt = gamma_i*phi_i*e``); used in PI+AFF only.
+    v_c : float, optional
+        Constant of the disturbance compensator [1] (``phi_3`` of Eq. 9), >= 0.
+
+    Raises
+    ------
+    ValueError
+        For a gain that is not a finite number within its limit, or an unknown mode (one line).
+    """
 
     mode: ControllerMode = ControllerMode.PI_AFF
     Kc: float = 125.0  # [N.m/rad]

@@ -62,7 +62,37 @@ def check_model(P: PlantParams) -> None:
 
 @dataclass(frozen=True, slots=True)
 class PlantParams:
-    """Ball-screw plant parameters, SI units; validated on construction."""
+    """Ball-screw plant parameters (Table 1 of the paper), SI units; validated on construction.
+
+    The plant is ``J*theta'' + B*theta' + F_f = u`` with the reset-integrator friction ``F_f`` of
+    Eq. 1-3 (:mod:`model.plant`): ``Kr*(1+A)*p + Br*p'`` in stick (Eq. 2), ``Kr*theta0*sgn(p)`` in
+    slip (Eq. 3). The defaults are Table 1 as printed (the ``table1`` preset).
+
+    Parameters
+    ----------
+    J : float, optional
+        Rotational inertia of armature and screw [kg.m2], at least :data:`J_MIN` (its reciprocal finite).
+    B : float, optional
+        Viscous damping of motor and bearings [N.m.s/rad], >= 0.
+    Br : float, optional
+        Microdynamic damping [N.m.s/rad] (Eq. 2), >= 0.
+    Kr : float, optional
+        Microdynamic spring rate [N.m/rad] (Eq. 2-3), >= 0.
+    theta0 : float, optional
+        Maximum rotation while sticking [rad], the reset-integrator limit ``p0`` of Eq. 1, at least
+        :data:`THETA0_MIN` (the smallest normal float).
+    A : float, optional
+        Stiction gradient [1] (Eq. 2: the breakaway torque is ``1 + A`` times the Coulomb torque), >= 0.
+    lead : float, optional
+        Nut travel per screw radian [m/rad], > 0.
+
+    Raises
+    ------
+    ValueError
+        For a parameter that is not a finite number within its limit, or a combination beyond which
+        the model is meaningless in floats (:func:`check_model`: stick-mode rate, breakaway torque and
+        travel), one line naming the value and the limit.
+    """
 
     J: float = 2.5e-4
     B: float = 0.1
@@ -98,7 +128,23 @@ class PlantParams:
         return self.lead * self.theta0
 
     def scaled(self, **factors: float) -> PlantParams:
-        """Copy with some parameters multiplied by factors, e.g. ``scaled(Kr=0.7)`` (poor-model runs)."""
+        """Copy with some parameters multiplied by factors (the paper's poor-model runs).
+
+        Parameters
+        ----------
+        **factors : float
+            Factor [1] by parameter name, e.g. ``scaled(Kr=0.7)``.
+
+        Returns
+        -------
+        PlantParams
+            The copy, validated as any.
+
+        Raises
+        ------
+        ValueError
+            For a product out of its limit; an ``AttributeError`` for a name that is no parameter.
+        """
         return replace(self, **{name: getattr(self, name) * f for name, f in factors.items()})
 
     def as_dict(self) -> dict[str, float]:
@@ -107,7 +153,9 @@ class PlantParams:
 
 PARAMETER_NAMES: tuple[str, ...] = tuple(f.name for f in fields(PlantParams))
 
-#: Named presets; see NOTES.md and the README for the Table 1 reading.
+#: Named presets (:func:`preset`): ``table1``, Table 1 as printed (``Kr`` = 1.6 N.m/rad, ``theta0`` =
+#: 0.1 urad), and ``dual-mode`` (``Kr`` = 160 N.m/rad, ``theta0`` = 0.1 mrad: 25 nm stays in
+#: microdynamics, 400 nm breaks away); the reading of Table 1: the guide's model page (docs/model.md).
 PRESETS: dict[str, PlantParams] = {
     # Table 1 exactly as printed (Kr = 1.6 N.m/rad, theta0 = 0.1 urad).
     "table1": PlantParams(),
@@ -121,14 +169,19 @@ def preset(name: str) -> PlantParams:
 
     Parameters
     ----------
-    name
+    name : str
         A key of :data:`PRESETS` (``table1``, ``dual-mode``).
 
     Returns
     -------
     PlantParams
-        The preset; an unknown name is a ``ValueError`` naming the known ones (a refused value, never a
-        ``KeyError``, which stays an internal error).
+        The preset.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name, naming the known ones (a refused value, never a ``KeyError``, which stays
+        an internal error).
     """
     if name not in PRESETS:
         raise ValueError(f"preset {name!r} is unknown (known: {', '.join(PRESETS)})")

@@ -31,7 +31,7 @@ class CosimError(Exception):
 
 class ConfigError(CosimError):
     """A bad argument or system description, refused before any FMU is instantiated (or, for a
-    session's method, before anything is changed).
+    session's method, before anything is changed); ``argument`` is kept as the attribute of its name.
 
     Parameters
     ----------
@@ -40,11 +40,6 @@ class ConfigError(CosimError):
     argument : str or None, optional
         The argument at fault (e.g. ``"loop_iterations"``), ``None`` when the message names no single
         one: a caller that translates it (the command line names its option instead) reads it here.
-
-    Attributes
-    ----------
-    argument : str or None
-        The ``argument`` given.
     """
 
     def __init__(self, message: str, argument: str | None = None) -> None:
@@ -60,6 +55,9 @@ class FmuError(CosimError):
 class FmiCallError(CosimError):
     """An FMI call that failed; the message adds the FMU's last log message.
 
+    The arguments but ``message`` are kept as the attributes of their names, for a caller that
+    reports or recovers (as :class:`~.result.Failure` does).
+
     Parameters
     ----------
     message : str
@@ -72,15 +70,6 @@ class FmiCallError(CosimError):
         The name of its ``fmi2Status`` (``"error"``, ``"fatal"``, ``"discard"``, ...).
     time : float or None
         The simulation time of the call [s], ``None`` if not known.
-
-    Attributes
-    ----------
-    instance : str
-        As given (as are the three below): a caller reports or recovers from them, as
-        :class:`~.result.Failure` does.
-    call : str
-    status : str
-    time : float or None
     """
 
     def __init__(self, message: str, instance: str, call: str, status: str, time: float | None) -> None:
