@@ -18,9 +18,15 @@
   :data:`SHORT_STOP`); the other Python blocks are fragments of a script shown beside them.
 * The variable tables of ``docs/fmus.md`` are the built FMUs' modelDescriptions, and the README's
   table of statuses is the guide's.
+* Every function and class of ``ballscrew_cosim.cosim.__all__`` that takes parameters has a numpydoc
+  ``Parameters`` section (read by griffe's numpy parser, the one the API reference renders with)
+  naming exactly its parameters, in order (a dataclass: its fields); so do the public methods of those
+  classes that have a docstring.
 """
 from __future__ import annotations
 
+import dataclasses
+import inspect
 import json
 import re
 import shlex
@@ -30,8 +36,11 @@ import sys
 import textwrap
 from pathlib import Path
 
+import griffe
 import pytest
 from markdown.extensions.toc import slugify
+
+import ballscrew_cosim.cosim as api
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -304,3 +313,58 @@ def test_the_source_paths_the_pages_name_exist():
     assert len(named) > 20
     missing = sorted(p for p in named if not (ROOT / p).exists())
     assert not missing, missing
+
+
+def documented_parameters(obj: object) -> list[str] | None:
+    """The names of the numpydoc ``Parameters`` section of ``obj``'s docstring, in order (``x, y : float``
+    is two), ``None`` if it has none: griffe's numpy parser, as mkdocstrings reads it."""
+    docstring = griffe.Docstring(inspect.getdoc(obj) or "", parser="numpy")
+    sections = [s for s in docstring.parse(warnings=False) if s.kind is griffe.DocstringSectionKind.parameters]
+    return [p.name.lstrip("*") for section in sections for p in section.value] if sections else None
+
+
+def signature_parameters(obj: object) -> list[str]:
+    """The parameters of a function (``self`` left out) or of a class's constructor, a dataclass's
+    fields; none for a class whose constructor is a builtin's (``CosimError`` is ``Exception(*args)``)."""
+    if inspect.isclass(obj) and dataclasses.is_dataclass(obj):
+        return [f.name for f in dataclasses.fields(obj) if f.init]
+    try:
+        signature = inspect.signature(obj)
+    except ValueError:
+        return []
+    return [name for name in signature.parameters if name != "self"]
+
+
+PUBLIC = sorted(name for name in api.__all__ if inspect.isclass(getattr(api, name))
+                or inspect.isfunction(getattr(api, name)))
+
+
+@pytest.mark.parametrize("name", PUBLIC)
+def test_each_public_name_documents_its_parameters(name):
+    obj = getattr(api, name)
+    expected, documented = signature_parameters(obj), documented_parameters(obj)
+    if expected:
+        assert documented is not None, f"{name}: no numpydoc Parameters section for {expected}"
+    assert (documented or []) == expected, f"{name}: documented {documented}, signature {expected}"
+
+
+def test_the_parameter_check_sees_the_public_names():
+    """Not vacuous: most public names take parameters, and the parser reads a section."""
+    taking = [name for name in PUBLIC if signature_parameters(getattr(api, name))]
+    assert len(taking) >= 15 and {"simulate_system", "SystemSpec", "PlantParams", "Master"} <= set(taking), taking
+    assert documented_parameters(api.preset) == ["name"]
+    assert documented_parameters(api.run_system) == signature_parameters(api.SystemSpec)
+
+
+METHODS = [(name, method) for name in PUBLIC if inspect.isclass(getattr(api, name))
+           for method, member in vars(getattr(api, name)).items()
+           if inspect.isfunction(member) and not method.startswith("_") and member.__doc__]
+
+
+@pytest.mark.parametrize(("name", "method"), METHODS)
+def test_each_documented_public_method_documents_its_parameters(name, method):
+    function = vars(getattr(api, name))[method]
+    expected, documented = signature_parameters(function), documented_parameters(function)
+    if expected:
+        assert documented is not None, f"{name}.{method}: no numpydoc Parameters section for {expected}"
+    assert (documented or []) == expected, f"{name}.{method}: documented {documented}, signature {expected}"
