@@ -211,14 +211,15 @@ class SystemSpec:
         Keyword only. The controlled mode's tolerance [1], from 1e-12 to below 1 (``None``: the fixed
         mode).
     error_scales : Mapping[str, float] or None, optional
-        Keyword only. ``{"instance.variable": scale}`` of Real outputs, each scale finite and > 0 in
-        the output's unit; the controlled mode needs at least one.
+        Keyword only, with ``tolerance``. ``{"instance.variable": scale}`` of Real outputs, each scale
+        finite and > 0 in the output's unit; the controlled mode needs at least one.
     min_step, max_step : float or None, optional
-        Keyword only. The controlled mode's bounds of the step [s] (``None``: ``step/4096`` and
-        ``step``, :class:`~.controlled.StepControl`).
+        Keyword only, with ``tolerance``. The controlled mode's bounds of the step [s] (``None``:
+        ``step/4096`` and ``step``, :class:`~.controlled.StepControl`).
     refine : Mapping[str, float | None] or None, optional
-        Keyword only. ``{"instance.variable": cap}`` of recorded Boolean outputs: while one is false
-        the step is at most its cap [s], at least ``min_step`` (``None``: ``max_step/8``).
+        Keyword only, with ``tolerance``. ``{"instance.variable": cap}`` of recorded Boolean outputs:
+        while one is false the step is at most its cap [s], at least ``min_step`` (``None``:
+        ``max_step/8``).
 
     Raises
     ------
