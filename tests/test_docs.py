@@ -18,14 +18,16 @@
   :data:`SHORT_STOP`); the other Python blocks are fragments of a script shown beside them.
 * The variable tables of ``docs/fmus.md`` are the built FMUs' modelDescriptions, and the README's
   table of statuses is the guide's.
-* Every function and class of ``ballscrew_cosim.cosim.__all__`` that takes parameters has a numpydoc
-  ``Parameters`` section (read by griffe's numpy parser, the one the API reference renders with)
-  naming exactly its parameters, in order (a dataclass: its fields); so do the public methods of those
-  classes that have a docstring.
+* The API reference renders every name of ``ballscrew_cosim.cosim.__all__``; each function and class
+  it renders that takes parameters has a numpydoc ``Parameters`` section (read by griffe's numpy
+  parser, the one the reference is rendered with) naming exactly its parameters, in order (a
+  dataclass: its fields); so do the public methods of those classes that have a docstring.
 """
 from __future__ import annotations
 
 import dataclasses
+import enum
+import importlib
 import inspect
 import json
 import re
@@ -315,6 +317,7 @@ def test_the_source_paths_the_pages_name_exist():
     assert not missing, missing
 
 
+
 def documented_parameters(obj: object) -> list[str] | None:
     """The names of the numpydoc ``Parameters`` section of ``obj``'s docstring, in order (``x, y : float``
     is two), ``None`` if it has none: griffe's numpy parser, as mkdocstrings reads it."""
@@ -325,7 +328,10 @@ def documented_parameters(obj: object) -> list[str] | None:
 
 def signature_parameters(obj: object) -> list[str]:
     """The parameters of a function (``self`` left out) or of a class's constructor, a dataclass's
-    fields; none for a class whose constructor is a builtin's (``CosimError`` is ``Exception(*args)``)."""
+    fields; none for an enumeration (its members are its values) or a class whose constructor is a
+    builtin's (``CosimError`` is ``Exception(*args)``)."""
+    if inspect.isclass(obj) and issubclass(obj, enum.Enum):
+        return []
     if inspect.isclass(obj) and dataclasses.is_dataclass(obj):
         return [f.name for f in dataclasses.fields(obj) if f.init]
     try:
@@ -335,13 +341,35 @@ def signature_parameters(obj: object) -> list[str]:
     return [name for name in signature.parameters if name != "self"]
 
 
-PUBLIC = sorted(name for name in api.__all__ if inspect.isclass(getattr(api, name))
-                or inspect.isfunction(getattr(api, name)))
+def _rendered() -> dict[str, object]:
+    """Every function and class the API reference renders (the ``members`` of the ``::: module``
+    blocks of ``docs/api.md``), by the name it renders, and any of ``ballscrew_cosim.cosim.__all__``
+    it does not render."""
+    found: dict[str, object] = {}
+    for block in (ROOT / "docs" / "api.md").read_text().split("\n::: ")[1:]:
+        module = importlib.import_module(block.split()[0])
+        members = re.search(r"^ +members: \[([^\]]*)\]", block, re.M)
+        assert members, block[:200]
+        for name in (m.strip() for m in members.group(1).split(",")):
+            found[f"{module.__name__}.{name}"] = getattr(module, name)
+    shown = {id(obj) for obj in found.values()}
+    found.update({f"ballscrew_cosim.cosim.{name}": getattr(api, name) for name in api.__all__
+                  if id(getattr(api, name)) not in shown})
+    return {name: obj for name, obj in sorted(found.items()) if inspect.isclass(obj) or inspect.isfunction(obj)}
 
 
-@pytest.mark.parametrize("name", PUBLIC)
+RENDERED = _rendered()
+
+
+def test_the_api_reference_renders_every_public_name():
+    missing = sorted(name for name in RENDERED if name.startswith("ballscrew_cosim.cosim.")
+                     and name.count(".") == 2)
+    assert not missing, missing
+
+
+@pytest.mark.parametrize("name", sorted(RENDERED))
 def test_each_public_name_documents_its_parameters(name):
-    obj = getattr(api, name)
+    obj = RENDERED[name]
     expected, documented = signature_parameters(obj), documented_parameters(obj)
     if expected:
         assert documented is not None, f"{name}: no numpydoc Parameters section for {expected}"
@@ -350,21 +378,26 @@ def test_each_public_name_documents_its_parameters(name):
 
 def test_the_parameter_check_sees_the_public_names():
     """Not vacuous: most public names take parameters, and the parser reads a section."""
-    taking = [name for name in PUBLIC if signature_parameters(getattr(api, name))]
-    assert len(taking) >= 15 and {"simulate_system", "SystemSpec", "PlantParams", "Master"} <= set(taking), taking
+    taking = [name.rsplit(".", 1)[1] for name, obj in RENDERED.items() if signature_parameters(obj)]
+    assert len(taking) >= 20
+    assert {"simulate_system", "SystemSpec", "PlantParams", "Master", "FmiCallError"} <= set(taking)
     assert documented_parameters(api.preset) == ["name"]
-    assert documented_parameters(api.run_system) == signature_parameters(api.SystemSpec)
+    assert documented_parameters(api.run_system) == signature_parameters(api.SystemSpec) == \
+        [f.name for f in dataclasses.fields(api.SystemSpec)]
 
 
-METHODS = [(name, method) for name in PUBLIC if inspect.isclass(getattr(api, name))
-           for method, member in vars(getattr(api, name)).items()
-           if inspect.isfunction(member) and not method.startswith("_") and member.__doc__]
+METHODS = sorted({(f"{name}.{method}", member) for name, obj in RENDERED.items() if inspect.isclass(obj)
+                  for method, member in vars(obj).items()
+                  if inspect.isfunction(member) and not method.startswith("_") and member.__doc__}, key=lambda m: m[0])
 
 
-@pytest.mark.parametrize(("name", "method"), METHODS)
+def test_the_method_check_sees_the_methods():
+    assert len(METHODS) >= 20 and "ballscrew_cosim.cosim.fmi.fixed.FixedStepping.restore" in dict(METHODS)
+
+
+@pytest.mark.parametrize(("name", "method"), METHODS, ids=[name for name, _ in METHODS])
 def test_each_documented_public_method_documents_its_parameters(name, method):
-    function = vars(getattr(api, name))[method]
-    expected, documented = signature_parameters(function), documented_parameters(function)
+    expected, documented = signature_parameters(method), documented_parameters(method)
     if expected:
-        assert documented is not None, f"{name}.{method}: no numpydoc Parameters section for {expected}"
-    assert (documented or []) == expected, f"{name}.{method}: documented {documented}, signature {expected}"
+        assert documented is not None, f"{name}: no numpydoc Parameters section for {expected}"
+    assert (documented or []) == expected, f"{name}: documented {documented}, signature {expected}"
