@@ -148,6 +148,7 @@ class PlantParams:
         return replace(self, **{name: getattr(self, name) * f for name, f in factors.items()})
 
     def as_dict(self) -> dict[str, float]:
+        """The parameters by name, in field order (the plant FMU's parameters of the same names)."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 

@@ -60,6 +60,7 @@ class Summary:
     error_estimate: dict[str, float] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, object]:
+        """The fields by name (the run's JSON summary), ``error_estimate`` a copy."""
         return {"steps": self.steps, "rejected_steps": self.rejected_steps, "error_estimate": dict(self.error_estimate)}
 
 
@@ -100,6 +101,7 @@ class Result:
 
     @property
     def completed(self) -> bool:
+        """Whether the run ended without a failure (at the stop time, or stopped early on request)."""
         return self.failure is None
 
 
