@@ -16,6 +16,7 @@ import pytest
 
 from ballscrew_cosim.cosim.cli.common import FMU_FOLDERS
 from ballscrew_cosim.cosim.cli.main import parser
+from ballscrew_cosim.cosim.fmi.ssp_reader import read_ssp
 from ballscrew_cosim.fmu_build.native_build import FOLDER
 from tests.test_cli import ballscrew
 
@@ -113,3 +114,49 @@ def test_readings_confirmation_native_equals_python(plant_file, controller_file,
                                                                   (native_plant_file, native_controller_file)))
             assert python[0] == native[0], (reading, key)
             assert len(python[1]) > 100 and np.array_equal(python[1], native[1]), (reading, key)
+
+
+def _simulate(project, kind: str, *argv: str) -> tuple[str, bytes]:
+    """``ballscrew simulate ARGV --out KIND.csv`` in ``project``: its stdout (the output path as ``OUT``)
+    and the CSV's bytes."""
+    run = ballscrew("simulate", *argv, "--out", f"{kind}.csv", cwd=project)
+    assert run.returncode == 0, run.stderr
+    return run.stdout.replace(f"{kind}.csv", "OUT"), (project / f"{kind}.csv").read_bytes()
+
+
+@pytest.mark.parametrize("parameter_set", [[], ["--parameter-set", "table1"]], ids=["ssp-default", "table1"])
+def test_simulate_native_ssp_equals_python(project, parameter_set):
+    """``ballscrew simulate dist/native/BallScrewSystem.ssp`` (the SSP of the native pair, by path, with
+    its default parameter set and with ``table1``) equals the same command on ``dist/BallScrewSystem.ssp``:
+    the same printed summary, the same CSV bytes, through a breakaway (the nut slips: ``sticking`` is
+    false in some rows and true in others)."""
+    options = ["--stop-time", "0.3", "--step", "1e-3", *parameter_set]
+    out = {kind: _simulate(project, kind, str(folder / "BallScrewSystem.ssp"), *options)
+           for kind, folder in zip(KINDS, FMU_FOLDERS.values(), strict=True)}
+    assert out["native"] == out["python"]
+    header, *rows = out["python"][1].decode().splitlines()
+    assert len(rows) == 301 and header.startswith("time,plant.theta")
+    sticking = {row.split(",")[header.split(",").index("plant.sticking")] for row in rows}
+    assert sticking == {"true", "false"}, sticking
+
+
+@pytest.mark.parametrize("mode", [[], ["--tolerance", "1e-3", "--error-scale", "plant.x=4e-7"]],
+                         ids=["fixed", "controlled"])
+def test_simulate_native_fmus_by_option_equal_python(project, mode):
+    """``ballscrew simulate --fmu plant=dist/native/... --fmu controller=dist/native/...`` with the closed
+    loop's connections and the SSP's start values as ``--set`` (fixed and accuracy-controlled steps)
+    equals the same command on the pythonfmu FMUs: the same summary, the same CSV bytes, through a
+    breakaway."""
+    with read_ssp(project / "dist" / "BallScrewSystem.ssp") as system:
+        values = [f"--set={name}={value!r}" for name, value in system.start_values.items()]
+    out = {}
+    for kind, folder in zip(KINDS, FMU_FOLDERS.values(), strict=True):
+        argv = [f"--fmu=plant={folder / 'BallScrewPlant.fmu'}",
+                f"--fmu=controller={folder / 'BallScrewController.fmu'}",
+                "--connect", "plant.theta", "controller.theta", "--connect", "controller.torque", "plant.torque",
+                *values, "--stop-time", "0.3", "--step", "1e-3", *mode]
+        out[kind] = _simulate(project, kind, *argv)
+    assert out["native"] == out["python"]
+    header, *rows = out["python"][1].decode().splitlines()
+    assert len(rows) >= 301, len(rows)
+    assert {row.split(",")[header.split(",").index("plant.sticking")] for row in rows} == {"true", "false"}
