@@ -15,7 +15,9 @@ import json
 import math
 import shutil
 import subprocess
+import sys
 import threading
+import time
 import xml.etree.ElementTree as ET
 import zipfile
 
@@ -119,12 +121,15 @@ def test_manifest_lists_the_native_fmus_and_the_ssp_holds_them(fmu_dir):
             assert ssp.read(f"resources/{name}.fmu") == path.read_bytes()
     assert validate_ssp(folder / "BallScrewSystem.ssp") == []
 
-def _run_plant(fmu: FmuFile, steps: int = 3000) -> list[list[float]]:
+def _run_plant(fmu: FmuFile, steps: int = 3000, scale: float = 1.0) -> list[list[float]]:
+    """The plant (dual-mode) on a sine torque of ``2*scale`` times the breakaway torque: its Real outputs
+    at each step."""
     P = PRESETS["dual-mode"]
     inst = initialized(fmu, "numbers", Kr=P.Kr, theta0=P.theta0)
     rows = []
     for k in range(steps):
-        inst.slave.setReal([inst.vr("torque")], [2.0 * P.breakaway_torque * math.sin(2 * math.pi * 2.5 * k * 1e-3)])
+        u = 2.0 * scale * P.breakaway_torque * math.sin(2 * math.pi * 2.5 * k * 1e-3)
+        inst.slave.setReal([inst.vr("torque")], [u])
         inst.slave.doStep(k * 1e-3, 1e-3)
         rows.append(inst.slave.getReal([inst.vr(n) for n in ("theta", "omega", "x", "friction_torque", "p")]))
     inst.slave.terminate()
@@ -132,52 +137,113 @@ def _run_plant(fmu: FmuFile, steps: int = 3000) -> list[list[float]]:
     return rows
 
 
-def test_source_fmu_compiles_with_plain_cc_and_gives_the_same_numbers(native_plant_fmu, native_plant_file, tmp_path):
+#: The controller's parameters of the dual-mode PI+AFF run of a 400 nm move (adaptation gains nonzero).
+AFF_VALUES = {name.removeprefix("controller."): value for name, value in
+              Scenario(preset="dual-mode", controller="aff", amplitude=400e-9).start_values().items()
+              if name.startswith("controller.")}
+CONTROLLER_INTEGERS = ("mode", "trajectory")
+CONTROLLER_OUTPUTS = ("torque", "theta_ref", "x_ref", "error", "w0", "w1", "w2", "w3")
+
+
+def _run_controller(fmu: FmuFile, steps: int = 3000, scale: float = 1.0) -> list[list[float]]:
+    """The controller (PI+AFF of a 400 nm move) fed a measured angle that lags the move (``scale`` times
+    a 400 urad rise) and carries a small 37 Hz ripple: its Real outputs at each step (the law, the
+    reference and the adaptation)."""
+    integers = {name: int(AFF_VALUES[name]) for name in CONTROLLER_INTEGERS}
+    reals = {name: value for name, value in AFF_VALUES.items() if name not in CONTROLLER_INTEGERS}
+    inst = initialized(fmu, "numbers", integers, **reals)
+    outputs = [inst.vr(n) for n in CONTROLLER_OUTPUTS]
+    rows = []
+    for k in range(steps):
+        t = k * 1e-3
+        theta = 2e-4 * scale * (1.0 - math.cos(math.pi * t)) + 1e-6 * math.sin(2 * math.pi * 37.0 * t)
+        inst.slave.setReal([inst.vr("theta")], [theta])
+        inst.slave.doStep(t, 1e-3)
+        rows.append(inst.slave.getReal(outputs))
+    inst.slave.terminate()
+    inst.free()
+    return rows
+
+
+#: model -> (the native FMU's path fixture, its shared file fixture, the run that drives it)
+RUNS = {"plant": ("native_plant_fmu", "native_plant_file", _run_plant),
+        "controller": ("native_controller_fmu", "native_controller_file", _run_controller)}
+
+
+@pytest.mark.parametrize("model", list(RUNS))
+def test_source_fmu_compiles_with_plain_cc_and_gives_the_same_numbers(request, model, tmp_path):
     """What an importer on another platform does: unpack ``sources/``, compile every ``.c`` with plain
     ``cc -shared -fPIC ... -lm`` (none of the build's flags), put the library in place of the binary,
-    load it and step it: the same numbers as the shipped binary, bit for bit (x86-64 has no fused
-    multiply-add in its baseline, so plain cc does not contract either)."""
+    load it and step it with the inputs the shipped binary gets: the same numbers, bit for bit (x86-64
+    has no fused multiply-add in its baseline, so plain cc does not contract either). For each model."""
+    fmu_fixture, file_fixture, run_model = RUNS[model]
+    native_fmu, native_file = request.getfixturevalue(fmu_fixture), request.getfixturevalue(file_fixture)
+    identifier = native_file.model_description.coSimulation.modelIdentifier
     sources = tmp_path / "sources"
-    with zipfile.ZipFile(native_plant_fmu) as z:
+    with zipfile.ZipFile(native_fmu) as z:
         for name in z.namelist():
             if name.startswith("sources/"):
                 z.extract(name, tmp_path)
         entries = {info.filename: z.read(info) for info in z.infolist()}
     c_files = sorted(p.name for p in sources.glob("*.c"))
-    library = tmp_path / "BallScrewPlant.so"
+    library = tmp_path / f"{identifier}.so"
     run = subprocess.run(["cc", "-shared", "-fPIC", "-o", str(library), *(str(sources / c) for c in c_files), "-lm"],
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
-    rebuilt = tmp_path / "BallScrewPlant.fmu"
-    entries["binaries/linux64/BallScrewPlant.so"] = library.read_bytes()
+    binary = f"binaries/linux64/{identifier}.so"
+    assert binary in entries
+    entries[binary] = library.read_bytes()
+    rebuilt = tmp_path / f"{identifier}.fmu"
     with zipfile.ZipFile(rebuilt, "w") as z:
         for name, data in entries.items():
             z.writestr(name, data)
     with FmuFile(rebuilt) as fmu:
-        assert _run_plant(fmu) == _run_plant(native_plant_file)
+        assert run_model(fmu) == run_model(native_file)
     shutil.rmtree(sources)
 
 
-def test_instances_stepped_from_several_threads(native_plant_file):
-    """8 instances, each stepped in its own thread at once (ctypes releases the GIL in the FMU's calls):
-    each equals the same run alone, bit for bit (no shared state in the FMU)."""
-    alone = _run_plant(native_plant_file, 1000)
+THREAD_STEPS = 5000  # each thread's run: 10 to 20 ms of FMU calls alone, far above the switch interval set
+
+
+def test_instances_stepped_from_several_threads(native_plant_file, native_controller_file):
+    """8 instances, 4 of each native FMU, each stepped in its own thread on inputs of its own (scaled
+    by 1, 1.25, 1.5, 1.75): the threads wait on a barrier and start together, and the interpreter
+    switches threads every microsecond (ctypes releases the GIL in the FMU's calls), so the steps of
+    the instances interleave (checked: every run starts before any ends). Each equals the same run
+    alone, bit for bit: no state shared between instances, at a step or across steps."""
+    runs = [(run, fmu, 1.0 + 0.25 * (k // 2)) for k, (run, fmu) in
+            enumerate([(_run_plant, native_plant_file), (_run_controller, native_controller_file)] * 4)]
+    alone = [run(fmu, THREAD_STEPS, scale) for run, fmu, scale in runs]
+    barrier = threading.Barrier(len(runs))
     results: dict[int, list] = {}
+    spans: dict[int, tuple[float, float]] = {}
     errors: list[BaseException] = []
 
     def work(k: int) -> None:
+        run, fmu, scale = runs[k]
         try:
-            results[k] = _run_plant(native_plant_file, 1000)
+            barrier.wait(timeout=60)
+            start = time.perf_counter()
+            results[k] = run(fmu, THREAD_STEPS, scale)
+            spans[k] = (start, time.perf_counter())
         except BaseException as exc:  # noqa: BLE001  (reported by the test)
             errors.append(exc)
 
-    threads = [threading.Thread(target=work, args=(k,)) for k in range(8)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    try:
+        threads = [threading.Thread(target=work, args=(k,)) for k in range(len(runs))]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(interval)
     assert not errors, errors
-    assert all(results[k] == alone for k in range(8))
+    assert max(start for start, _ in spans.values()) < min(end for _, end in spans.values()), spans
+    assert len({str(rows[-1]) for rows in alone}) == len(runs)  # the runs differ from one another
+    for k, (run, _, scale) in enumerate(runs):
+        assert results[k] == alone[k], (k, run.__name__, scale)
 
 
 LOOPS = [(controller, preset, amplitude) for controller in ("pi", "ff", "aff") for preset in ("table1", "dual-mode")
