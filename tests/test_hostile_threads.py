@@ -1,4 +1,5 @@
-"""Hostile input, third round (issue 21 item 1): ``simulate_system`` called from many threads at once.
+"""Hostile input, third round (issue 21 item 1): ``simulate_system`` called from many threads at once
+(C test FMUs, and the closed loop with either pair of the project's FMUs).
 
 fmpy changes the process's working folder while it loads a binary; without a lock around what fmpy
 does to the process, 6 threads left the process in a deleted extraction folder (``os.getcwd()``
@@ -14,6 +15,8 @@ import subprocess
 import sys
 import textwrap
 from pathlib import Path
+
+import pytest
 
 from tests.cli_batch import ROOT, limit_memory
 
@@ -68,9 +71,13 @@ def test_threads_on_c_fmus(conformance_fmus, child_env):
     assert list(Path(child_env["TMPDIR"]).iterdir()) == []
 
 
-def test_threads_on_this_projects_pythonfmu_fmus(plant_fmu, controller_fmu, child_env):
-    """6 threads x 8 rounds of the closed loop (pythonfmu: every FMU in the one interpreter)."""
-    fmus = {"plant": str(plant_fmu), "controller": str(controller_fmu)}
+@pytest.mark.parametrize("kind", ["python", "native"])
+def test_threads_on_this_projects_fmus(request, kind, child_env):
+    """6 threads x 8 rounds of the closed loop, with the pythonfmu pair (every FMU in the one
+    interpreter) and with the native pair (C FMUs, the GIL released in their calls)."""
+    prefix = "" if kind == "python" else "native_"
+    fmus = {"plant": str(request.getfixturevalue(f"{prefix}plant_fmu")),
+            "controller": str(request.getfixturevalue(f"{prefix}controller_fmu"))}
     connections = [["plant.theta", "controller.theta"], ["controller.torque", "plant.torque"]]
     out = _threads(fmus, connections, 8, child_env)
     assert out == {"failures": [], "count": 0, "cwd": True, "rows": 21}, out
