@@ -11,7 +11,7 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -21,6 +21,10 @@ from . import InteropError
 
 SOURCE = Path(__file__).resolve().parent / "fmi2_host.c"
 TIMEOUT = 120.0  # [s], compiling and running
+#: The warnings of the native FMUs' build (``fmu_build/native_build.py``'s ``CFLAGS``, which ``cosim`` may
+#: not import: a test holds the two equal), as errors: the host compiles clean under them.
+WARNINGS = ("-std=c99", "-Wall", "-Wextra", "-Werror")
+CFLAGS = (*WARNINGS, "-O2")
 
 
 def fmi_headers() -> Path:
@@ -31,13 +35,14 @@ def fmi_headers() -> Path:
 
 
 @contextmanager
-def compiled_host(cc: str = "cc", source: Path = SOURCE) -> Iterator[Path]:
-    """Compile the C host with ``cc`` and fmpy's FMI 2.0 headers into a temporary folder; yield the
-    executable; the folder is removed on leaving the block. A failed compile raises
-    :class:`InteropError` with the command and the compiler's stderr."""
+def compiled_host(cc: str = "cc", source: Path = SOURCE, extra: Sequence[str] = ()) -> Iterator[Path]:
+    """Compile the C host with ``cc``, :data:`CFLAGS` and ``extra`` (after them: a sanitizer's flags)
+    and fmpy's FMI 2.0 headers into a temporary folder; yield the executable; the folder is removed on
+    leaving the block. A failed compile (a warning is one) raises :class:`InteropError` with the
+    command and the compiler's stderr."""
     with tempfile.TemporaryDirectory(prefix="interop_c_host_") as tmp:
         exe = Path(tmp) / "fmi2_host"
-        cmd = [cc, "-std=c99", "-O2", "-Wall", "-Wextra", f"-I{fmi_headers()}", "-o", str(exe), str(source), "-ldl"]
+        cmd = [cc, *CFLAGS, *extra, f"-I{fmi_headers()}", "-o", str(exe), str(source), "-ldl"]
         run = subprocess.run(cmd, capture_output=True, text=True, timeout=TIMEOUT)
         if run.returncode != 0:
             raise InteropError(f"{' '.join(cmd)} failed ({run.returncode}):\n{run.stderr[-3000:]}")

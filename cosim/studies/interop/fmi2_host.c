@@ -13,15 +13,16 @@
  *   fmi2_host --fmu DIR --model MODEL_IDENTIFIER --guid GUID --step H --torque FILE
  *             --vr-torque VR --vr-theta VR --vr-x VR --vr-sticking VR [--set VR=VALUE ...]
  *
- * FILE holds one torque [N.m] per line, one line per communication step. Values are printed with
- * 17 significant digits, so they read back exactly.
+ * FILE holds one torque [N.m] per line, one line per communication step (blank lines skipped; a line
+ * that is not one number ends the run with exit status 2). Values are printed with 17 significant
+ * digits, so they read back exactly.
  *
  * Build with the FMI 2.0 headers (for example those shipped in fmpy/c-code):
- *   cc -std=c99 -O2 -Wall -I<fmpy>/c-code -o fmi2_host fmi2_host.c -ldl
+ *   cc -std=c99 -Wall -Wextra -Werror -O2 -I<fmpy>/c-code -o fmi2_host fmi2_host.c -ldl
  * A pythonfmu FMU needs libpython in the process: run with LD_PRELOAD=<LIBDIR>/<LDLIBRARY> and,
  * unless that interpreter is the system one, PYTHONHOME (and PYTHONPATH) set.
  */
-#define _XOPEN_SOURCE 700 /* realpath, strtod, dlopen */
+#define _XOPEN_SOURCE 700 /* realpath, getline, ssize_t, dlopen */
 #include <dlfcn.h>
 #include <limits.h>
 #include <stdarg.h>
@@ -78,49 +79,67 @@ static int parse_real(const char *text, double *value)
     return *text != '\0' && *end == '\0';
 }
 
-/* Read one double per line; returns the count, or -1 on error (message printed). */
+/* Read one double per line (of any length; blank lines skipped); returns the count, or -1 on error
+   (message printed: the file unreadable, a line that is not one number, an embedded NUL byte). */
 static long read_torques(const char *path, double **out)
 {
     FILE *f = fopen(path, "r");
-    size_t n = 0, cap = 1024;
+    size_t n = 0, cap = 1024, size = 0;
+    unsigned long number = 0;
     double *values;
-    char line[256];
+    char *line = NULL;
+    ssize_t len;
+    long result = -1;
     if (!f) {
         perror(path);
         return -1;
     }
     values = malloc(cap * sizeof(double));
     if (!values) {
+        fprintf(stderr, "%s: out of memory\n", path);
         fclose(f);
         return -1;
     }
-    while (fgets(line, sizeof line, f)) {
+    while ((len = getline(&line, &size, f)) != -1) {
         char *end;
         double v;
+        number++;
+        if (strlen(line) != (size_t)len) {
+            fprintf(stderr, "%s: line %lu: a NUL byte\n", path, number);
+            goto fail;
+        }
         line[strcspn(line, "\r\n")] = '\0';
         if (line[0] == '\0') continue;
         v = strtod(line, &end);
-        if (*end != '\0') {
-            fprintf(stderr, "%s: line %lu: not a number: %s\n", path, (unsigned long)(n + 1), line);
-            free(values);
-            fclose(f);
-            return -1;
+        if (end == line || *end != '\0') {
+            fprintf(stderr, "%s: line %lu: not a number: %.80s%s\n", path, number, line,
+                    strlen(line) > 80 ? "..." : "");
+            goto fail;
         }
         if (n == cap) {
-            double *grown = realloc(values, 2 * cap * sizeof(double));
+            double *grown = (cap > ((size_t)-1) / (4 * sizeof(double))) ? NULL
+                                                                        : realloc(values, 2 * cap * sizeof(double));
             if (!grown) {
-                free(values);
-                fclose(f);
-                return -1;
+                fprintf(stderr, "%s: out of memory at line %lu\n", path, number);
+                goto fail;
             }
             values = grown;
             cap *= 2;
         }
         values[n++] = v;
     }
-    fclose(f);
+    if (ferror(f)) {
+        perror(path);
+        goto fail;
+    }
     *out = values;
-    return (long)n;
+    values = NULL;
+    result = (long)n;
+fail:
+    free(line);
+    free(values);
+    fclose(f);
+    return result;
 }
 
 /* file:// URI of an absolute path; a space becomes %20 (the only escape pythonfmu's binary decodes,
@@ -149,6 +168,7 @@ static char *file_uri(const char *path)
     if (!name) {                                                                         \
         fprintf(stderr, "fmi2_host: %s not found in %s: %s\n", #name, so_path, dlerror()); \
         dlclose(lib);                                                                    \
+        free(torques);                                                                   \
         return 1;                                                                        \
     }
 
