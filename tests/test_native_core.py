@@ -16,16 +16,32 @@ from __future__ import annotations
 import ctypes
 import math
 import random
+import shutil
 import struct
+import zipfile
 
 import pytest
 from hypothesis import given
 
+import ballscrew_cosim.model.plant as plant_module
+from ballscrew_cosim.cosim.fmi.fmu import FmuFile
+from ballscrew_cosim.fmu_build.native_build import NATIVE, compile_library
 from ballscrew_cosim.model.control import Controller, ControllerMode, ControllerParams, Reference
 from ballscrew_cosim.model.params import PRESETS, PlantParams, check_model, check_value
 from ballscrew_cosim.model.plant import Mode, Plant, PlantState
 from ballscrew_cosim.model.trajectories import PROFILE_INDEX, make_profile
-from tests.native_core import CControllerParams, CControllerState, CPlant, CProfile, c_params, c_reference
+from tests.fmi_helpers import initialized, refused
+from tests.native_core import (
+    CORE_SOURCES,
+    CControllerParams,
+    CControllerState,
+    Core,
+    CPlant,
+    CPlantState,
+    CProfile,
+    c_params,
+    c_reference,
+)
 from tests.properties import examples
 from tests.test_stepper_boundary import CASES, _combinations
 from tests.test_stepper_invariants import UNDAMPED, UNDAMPED_SOFT, scenarios
@@ -179,3 +195,119 @@ def test_model_limits_word_for_word(native_core, changes):
     except ValueError as exc:
         expected = str(exc)
     assert native_core.check(native_core.lib.bs_check_plant_model, c_params(P)) == expected
+
+
+# -- the refusal of a step with too many stick/slip switches ----------------------------------------------
+MAX_EVENTS_LINE = b"#define BS_MAX_EVENTS_PER_STEP 10000"
+
+
+def _capped_core(tmp_path, cap: int) -> Core:
+    """The C core built as the ``native_core`` fixture builds it, from a copy of its sources whose
+    ``BS_MAX_EVENTS_PER_STEP`` is ``cap`` (the only change)."""
+    folder = tmp_path / f"core_{cap}"
+    shutil.copytree(NATIVE / "core", folder)
+    header = (folder / "core.h").read_bytes()
+    assert header.count(MAX_EVENTS_LINE) == 1
+    (folder / "core.h").write_bytes(header.replace(MAX_EVENTS_LINE, b"#define BS_MAX_EVENTS_PER_STEP %d" % cap))
+    target = folder / "libballscrew_core.so"
+    compile_library(folder, target, list(CORE_SOURCES), extra=("-fvisibility=default",))
+    return Core(target)
+
+
+#: (parameters, start state, torque [x breakaway], step [s], the switches Python's stepper locates in
+#: the step): none; a breakaway; a slip that stops, sticks and breaks away the other way; the same after
+#: a stick that breaks away; and an undamped one that sticks again at the end (the most found: 4)
+EVENT_CASES = [(DUAL, PlantState(), -3.0, 1e-3, 0), (DUAL, PlantState(), -3.0, 0.1, 1),
+               (DUAL, PlantState(0.0, 1e-3, DUAL.theta0, Mode.SLIP_POS), -3.0, 0.1, 2),
+               (DUAL, PlantState(0.0, 0.3, 0.99 * DUAL.theta0, Mode.STICK), -10.0, 0.1, 3),
+               (UNDAMPED, PlantState(0.0, 0.05, 0.99 * UNDAMPED.theta0, Mode.STICK), -0.5, 1.0, 4)]
+
+
+def test_the_event_caps_are_one(monkeypatch):
+    """The two implementations stop at the same number of switches in one step (10,000). Unreachable
+    with valid inputs: with B, Br >= 0 and a torque held over the step the energy never grows, so a
+    step has at most a few switches (stick, slip one way, stick, slip the other way, stick: the cases
+    below have 0 to 4, the most found over a grid of states, torques and steps up to 100 s); the cap
+    is therefore compared by lowering it in both."""
+    assert int(MAX_EVENTS_LINE.split()[-1]) == plant_module._MAX_EVENTS_PER_STEP == 10_000
+    assert MAX_EVENTS_LINE in (NATIVE / "core" / "core.h").read_bytes()
+    counted = []
+    advance_to_event = Plant._advance_to_event
+
+    def counting(self, *args):
+        state, t_event = advance_to_event(self, *args)
+        counted.append(t_event is not None)
+        return state, t_event
+
+    monkeypatch.setattr(Plant, "_advance_to_event", counting)
+    for P, start, multiple, h, switches in EVENT_CASES:
+        counted.clear()
+        Plant(P).advance(start, multiple * P.breakaway_torque, h)
+        assert sum(counted) == switches, (start, h, counted)
+
+
+@pytest.mark.parametrize("cap", [1, 2, 3, 4])
+def test_too_many_events_refused_alike(monkeypatch, tmp_path, cap):
+    """With the cap lowered to 1, 2, 3 or 4 in both (``BS_MAX_EVENTS_PER_STEP`` compiled in, the module's
+    ``_MAX_EVENTS_PER_STEP`` patched), each step of 0 to 4 switches: where Python's stepper raises
+    its RuntimeError, the C stepper answers ``BS_STEP_TOO_MANY_EVENTS`` and leaves the state as it was;
+    elsewhere both give the same state, bit for bit (a step whose switches reach the cap is refused
+    by both, as the loops are written)."""
+    core = _capped_core(tmp_path, cap)
+    monkeypatch.setattr(plant_module, "_MAX_EVENTS_PER_STEP", cap)
+    refused_cases = 0
+    for P, start, multiple, h, switches in EVENT_CASES:
+        python, c = Plant(P), CPlant(core, P)
+        u = multiple * P.breakaway_torque
+        state = CPlantState(start.theta, start.omega, start.p, int(start.mode))
+        result = core.lib.bs_plant_advance(c.buffer, ctypes.byref(state), u, h)
+        if switches >= cap:
+            with pytest.raises(RuntimeError, match=f"^more than {cap} stick/slip switches in one step of {h!r} s$"):
+                python.advance(start, u, h)
+            assert result == 1  # BS_STEP_TOO_MANY_EVENTS
+            assert (state.theta, state.omega, state.p, state.mode) == (*start[:3], int(start.mode))
+            refused_cases += 1
+        else:
+            assert result == 0
+            assert _bits(python.advance(start, u, h)) == _bits(PlantState(state.theta, state.omega, state.p,
+                                                                        Mode(state.mode)))
+    assert refused_cases == sum(s >= cap for *_, s in EVENT_CASES) >= 1
+
+
+def test_the_native_plant_refuses_too_many_events_with_pythons_message(native_plant_fmu, monkeypatch, tmp_path):
+    """The native plant FMU built (with the build's flags) from its own ``sources/`` with the cap at 1:
+    the step with one switch is refused with fmi2Error and the message of Python's RuntimeError, the
+    outputs keep the state before it, and a shorter step without a switch then runs. (The pythonfmu
+    FMU lets the RuntimeError through, which pythonfmu turns into fmi2Fatal.)"""
+    sources = tmp_path / "sources"
+    with zipfile.ZipFile(native_plant_fmu) as z:
+        for name in z.namelist():
+            if name.startswith("sources/"):
+                z.extract(name, tmp_path)
+        entries = {info.filename: z.read(info) for info in z.infolist()}
+    header = (sources / "core.h").read_bytes()
+    assert header.count(MAX_EVENTS_LINE) == 1
+    (sources / "core.h").write_bytes(header.replace(MAX_EVENTS_LINE, b"#define BS_MAX_EVENTS_PER_STEP 1"))
+    library = tmp_path / "BallScrewPlant.so"
+    compile_library(sources, library, sorted(p.name for p in sources.glob("*.c")))
+    entries["binaries/linux64/BallScrewPlant.so"] = library.read_bytes()
+    rebuilt = tmp_path / "BallScrewPlant.fmu"
+    with zipfile.ZipFile(rebuilt, "w") as z:
+        for name, data in entries.items():
+            z.writestr(name, data)
+    monkeypatch.setattr(plant_module, "_MAX_EVENTS_PER_STEP", 1)
+    _, start, multiple, h, _ = EVENT_CASES[1]
+    u = multiple * DUAL.breakaway_torque
+    with pytest.raises(RuntimeError) as python_refusal:
+        Plant(DUAL).advance(start, u, h)
+    with FmuFile(rebuilt) as fmu:
+        inst = initialized(fmu, "capped", Kr=DUAL.Kr, theta0=DUAL.theta0)
+        outputs = [inst.vr(n) for n in ("theta", "omega", "p")]
+        inst.slave.setReal([inst.vr("torque")], [u])
+        refused(inst.slave.doStep, 0.0, h, status="error")
+        assert str(python_refusal.value) in inst.last_message(), inst.last_message()
+        assert inst.slave.getReal(outputs) == [0.0, 0.0, 0.0]
+        inst.slave.doStep(0.0, 1e-3)
+        assert inst.slave.getReal(outputs) == list(Plant(DUAL).advance(start, u, 1e-3)[:3])
+        inst.slave.terminate()
+        inst.free()
