@@ -63,7 +63,8 @@ def dual_mode(tmp_path_factory, plant_file, controller_file):
 @pytest.fixture(scope="module")
 def table1(tmp_path_factory, native_plant_file, native_controller_file):
     """On the native pair (faster; the same numbers as the pythonfmu pair's, which
-    test_the_native_pair_gives_the_same_verdicts_and_digits checks on the dual-mode reproduction)."""
+    test_the_native_pair_gives_the_same_verdicts_and_digits checks on the dual-mode reproduction and
+    test_the_native_pair_gives_the_same_table1_reproduction on this one)."""
     out = tmp_path_factory.mktemp("paper_table1")
     with pytest.MonkeyPatch.context() as patch:  # the grids run_preset reads (see the module docstring)
         patch.setattr(paper_runs, "RATES", TABLE1_RATES)
@@ -220,3 +221,33 @@ def test_the_native_pair_gives_the_same_verdicts_and_digits(dual_mode, tmp_path,
     csvs = sorted(p.relative_to(dual_mode.out) for p in (dual_mode.out / "csv").rglob("*.csv"))
     assert len(csvs) > 20
     assert all((native.out / p).read_bytes() == (dual_mode.out / p).read_bytes() for p in csvs)
+
+
+def test_the_native_pair_gives_the_same_table1_reproduction(table1, native_plant_file, plant_file, controller_file):
+    """The table1 reproduction (the fixture's on the native pair, with its subsets of the grids) run
+    again on the pythonfmu pair: the same verdicts with the same deciding numbers (what ``ballscrew
+    paper`` prints, and the exact values behind them), the same chosen and first diverging rates and
+    re-tuned Kc, every sweep and re-tune point's metrics, and every run's rows bit for bit, its
+    failure message included (table1's high-gain runs diverge at this step)."""
+    from ballscrew_cosim.cosim.studies.paper.report import claim_numbers
+
+    assert table1.presets[0].runs["pi_25"].scenario.preset == "table1"
+    with pytest.MonkeyPatch.context() as patch:  # the table1 fixture's grids
+        patch.setattr(paper_runs, "RATES", TABLE1_RATES)
+        patch.setattr(paper_runs, "RETUNE_KC", TABLE1_RETUNE_KC)
+        python = paper.reproduce(["table1"], table1.out, STEP, plant=plant_file, controller=controller_file,
+                                 write=False)
+    assert [(c.number, c.holds, claim_numbers(c), c.numbers) for c in python.claims()] == \
+           [(c.number, c.holds, claim_numbers(c), c.numbers) for c in table1.claims()]
+    (a,), (b,) = python.presets, table1.presets
+    assert (a.rate, a.rate_divergent, a.kc_retuned) == (b.rate, b.rate_divergent, b.kc_retuned)
+    assert a.retune == b.retune
+    assert [(p.rate, p.amplitude, p.metrics, p.error) for p in a.sweep] == \
+           [(p.rate, p.amplitude, p.metrics, p.error) for p in b.sweep]
+    runs = {**a.runs, **a.grid_runs}
+    assert runs.keys() == {**b.runs, **b.grid_runs}.keys() and len(runs) > 20
+    for key, run in runs.items():
+        other = b.runs.get(key) or b.grid_runs[key]
+        assert run.rows.dtype == other.rows.dtype and run.rows.tobytes() == other.rows.tobytes(), key
+        assert (run.error, run.metrics) == (other.error, other.metrics), key
+    assert any(run.error for run in runs.values())  # the diverging runs are compared too
