@@ -264,6 +264,23 @@ def test_bad_start_values_are_refused_in_one_line(fmus, variable, value, message
     assert repr(value) in str(refused.value) or variable.startswith("y")
 
 
+def test_a_fed_back_source_feeding_two_fmus_is_extrapolated_once_for_each(fmus):
+    """Jacobi in the controlled mode, the fed-back inputs extrapolated to the middle of each step: the
+    Integrator's ``y = t`` (``u = 1``) feeds two Gains (``y = 2 u + 0.5``). Each Gain's input over a step
+    is the source's value extrapolated once, exactly the step's midpoint for this linear source; the
+    extrapolation written into the source's buffer for the first Gain and not put back gave the second
+    one the value extrapolated twice."""
+    result = run_system({"i": fmus["Integrator"], "g1": fmus["Gain"], "g2": fmus["Gain"]},
+                        [("i.y", "g1.u"), ("i.y", "g2.u")], stop_time=1.0, step=0.25, algorithm="jacobi",
+                        tolerance=1e-3, error_scales={"g1.y": 1.0, "g2.y": 1.0}, start_values={"i.u": 1.0},
+                        record=["i.y", "g1.y", "g2.y"])
+    t, g1, g2 = (result.data[name] for name in ("time", "g1.y", "g2.y"))
+    assert result.error is None and t[-1] == 1.0 and len(t) > 10
+    assert g1.tolist() == g2.tolist()
+    midpoint = 2.0 * 0.5 * (t[1:-1] + t[2:]) + 0.5  # from the second step on (the first has no previous point)
+    np.testing.assert_allclose(g1[2:], midpoint, rtol=0, atol=1e-12)
+
+
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_connections_of_every_type_through_a_chain(fmus, algorithm):
     """a.y_T -> b.u_T -> b.y_T -> c.u_T for every type T at once. Gauss-Seidel: c's outputs equal a's
