@@ -56,6 +56,7 @@ from ..loop.reference_loop import run_direct
 from ..loop.run import run_loop
 from ..loop.scenario import Scenario, closed_loop, metrics, run_scenario, write_csv
 from . import accuracy_cost
+from .interop.c_host import WARNINGS
 from .step_cost import PARAMETER_SETS, measure_steps
 
 if TYPE_CHECKING:
@@ -70,7 +71,7 @@ NATIVE = "native"  # the native FMUs' folder of the build (fmu_build.native_buil
 PHYSICS_STEP = Path(__file__).resolve().parent / "physics_step.c"
 #: The core sources the C physics step needs (of the native plant FMU's ``sources/``).
 PHYSICS_SOURCES = ("linear.c", "plant.c", "checks.c")
-CFLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-fno-fast-math", "-ffp-contract=off")  # the native build's
+CFLAGS = (*WARNINGS, "-O2", "-fno-fast-math", "-ffp-contract=off")  # the native build's (warnings as errors)
 FMI_CALLS_PER_FLOOR_STEP = 6  # two instances x (set, step, get)
 #: ``paper --readings`` through the FMUs (its confirmation runs, ``readings.run_job_fmu``), reduced: these
 #: jobs of the dual-mode reading at the screening step, with each pair (the screening runs on the model
