@@ -281,6 +281,44 @@ def test_a_fed_back_source_feeding_two_fmus_is_extrapolated_once_for_each(fmus):
     np.testing.assert_allclose(g1[2:], midpoint, rtol=0, atol=1e-12)
 
 
+def test_an_interrupt_between_two_calls_puts_the_extrapolated_sources_back(conformance_fmus):
+    """A step of the Integrator feeding two Gains (Jacobi: both fed back), the inputs extrapolated: a
+    ``KeyboardInterrupt`` raised by the second Gain's set call, after the first Gain's extrapolation
+    was applied, leaves the source's output buffer as it was before the step (it kept the
+    extrapolated value when only a refused call put it back)."""
+    from ballscrew_cosim.cosim.fmi.master import Component, Master
+    from ballscrew_cosim.cosim.fmi.ports import REAL
+    from ballscrew_cosim.cosim.fmi.stepping import Hold, Stepper
+
+    with FmuFile(conformance_fmus["Integrator"]) as integrator, FmuFile(conformance_fmus["Gain"]) as gain:
+        connections = [("i.y", "g1.u"), ("i.y", "g2.u")]
+        master = Master([Component("i", integrator), Component("g1", gain), Component("g2", gain)], connections,
+                        0.25, "jacobi", start_values={"i.u": 1.0})
+        session = master.start(1.0)
+        try:
+            assert session.advance(2)
+            order = session.order
+            hold = Hold(order, [(tuple(a.split(".")), tuple(b.split("."))) for a, b in connections], True, True)
+            hold.previous = (0.25, [0.25])
+            stepper = Stepper(order, False, hold=hold)
+            source, i = next(p for p in order if p.name == "i").output(REAL, "y")
+            assert source[i] == 0.5
+            plan = list(stepper.extrapolating_plan)  # ..., g2's extrapolation, then g2's copies and calls
+            g2 = next(k for k, (_, calls) in enumerate(plan) if calls and calls[0][0].name == "g2")
+            copies, calls = plan[g2 + 1]
+
+            def interrupted() -> int:
+                raise KeyboardInterrupt
+
+            plan[g2 + 1] = (copies, ((calls[0][0], "fmi2SetReal", interrupted), *calls[1:]))
+            stepper.extrapolating_plan = tuple(plan)
+            with pytest.raises(KeyboardInterrupt):
+                stepper.step(0.5, 0.25)
+            assert source[i] == 0.5
+        finally:
+            session.close()
+
+
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_connections_of_every_type_through_a_chain(fmus, algorithm):
     """a.y_T -> b.u_T -> b.y_T -> c.u_T for every type T at once. Gauss-Seidel: c's outputs equal a's
@@ -677,16 +715,21 @@ def test_the_memory_rule_counts_32_bytes_a_row_of_one_real(fmus, monkeypatch):
 
 def test_the_fmus_are_told_whether_an_earlier_state_may_come_back(fmus, conformance_fmus):
     """fmi2DoStep's ``noSetFMUStatePriorToCurrentPoint`` (FMI 2.0, 4.2.2): true while no state from
-    before the step can be set again, also when a loop repeats a step or the controlled mode retries
-    one (both set the state at the step's start only); false at every step after a ``save`` (or a
-    ``deserialize``), whose snapshot may be restored (it said true at every step, a promise a restore
-    then broke). The Warn FMU reports the last flag it was given."""
+    before the step can be set again, also when a loop repeats a step (it sets the state at the
+    step's start only); false at every step after a ``save`` (or a ``deserialize``), whose snapshot
+    may be restored (it said true at every step, a promise a restore then broke). In the controlled
+    mode a checked step's two halves may be rolled back to the step's start: the first half says true
+    (its own start), the second false (it said true, and a rejected step then set the state of the
+    first half's start); an unchecked step (no states taken) says true twice. The Warn FMU reports the
+    last flag it was given, the controlled mode's rows are the halves' ends."""
     from ballscrew_cosim.cosim.fmi.master import Component, Master
 
     fixed = run_system({"w": fmus["Warn"]}, step=0.25, stop_time=1.0)
-    controlled = run_system({"w": fmus["Warn"]}, step=0.25, stop_time=1.0, tolerance=1e-3, error_scales={"w.y": 1.0})
-    for result in (fixed, controlled):
-        assert result.failure is None and result.data["w.no_set_prior"][1:].tolist() == [1] * (len(result.data) - 1)
+    assert fixed.failure is None and fixed.data["w.no_set_prior"][1:].tolist() == [1] * (len(fixed.data) - 1)
+    controlled = run_system({"w": fmus["Warn"]}, step=0.25, stop_time=4.0, tolerance=1e-3, error_scales={"w.y": 1.0})
+    flags = controlled.data["w.no_set_prior"].tolist()
+    assert controlled.failure is None and all(flags[1::2])  # the first halves
+    assert flags[2] == 0 and set(flags[2::2]) == {0, 1}  # the first step is checked; the steps after it, not all
     with FmuFile(conformance_fmus["Warn"]) as fmu:
         master = Master([Component("w", fmu)], [], 0.25, record=["w.no_set_prior"])
         flags = _rolled_back(master, 2.0, 2, 2, 6)["w.no_set_prior"].tolist()

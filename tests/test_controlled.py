@@ -124,7 +124,7 @@ def test_rollback_is_bit_exact_and_runs_repeat(plant_file, controller_file, algo
     try:
         t = 0.0
         for h in taken:
-            replay.hold.previous = replay.halves(t, h)
+            replay.hold.previous = replay.halves(t, h, checked=False)  # a replay: no rollback
             t = 0.3 if h == 0.3 - t else t + h
             replay.accepted(t)
     finally:

@@ -289,7 +289,7 @@ class ControlledStepping:
         self._exchanged = run.exchanged_buffers()
         self._companion_scaled = [companion.locate(name) for name in scales]
         self.hold, self._companion_hold = _hold(run, control.extrapolate), _hold(companion, control.extrapolate)
-        self._step = run.stepper(reads=run.reads, hold=self.hold).step
+        self._stepper = run.stepper(reads=run.reads, hold=self.hold)
         self._trial = run.stepper(self._trial_ports, _scaled_reads(scales, self._trial_ports), self.hold).step
         self._companion_step = companion.stepper(reads=_scaled_reads(scales, companion.order),
                                                  hold=self._companion_hold).step
@@ -326,7 +326,7 @@ class ControlledStepping:
                 if stop_time - (t + h) < min_step:  # land on the stop time without a sliver of a step
                     h = stop_time - t
                 if unchecked > 0 and h == limit == last_limit:
-                    halfway = self.halves(t, h)  # no check: no states taken, nothing to roll back
+                    halfway = self.halves(t, h, checked=False)  # no check: no states taken, nothing to roll back
                     unchecked, factor = unchecked - 1, GROW
                 else:
                     h, halfway, factor, rate = self._checked(t, h, allowed, exponent)
@@ -363,7 +363,7 @@ class ControlledStepping:
                 self._trial(t, h)
                 y1 = [values[i] for _, values, i, _ in self._scaled]
                 self._roll_back(self._trial_ports, states, before)
-                halfway = self.halves(t, h)
+                halfway = self.halves(t, h, checked=True)
                 rate = 0.0  # the largest |y2 - y1|/scale (NaN if one is), then per unit time
                 for (_, values, i, scale), y in zip(self._scaled, y1, strict=False):
                     local = abs((values[i] - y) / scale)
@@ -381,16 +381,21 @@ class ControlledStepping:
         finally:
             session.free_states(states, t)
 
-    def halves(self, t: float, h: float) -> tuple[float, list[float]]:
+    def halves(self, t: float, h: float, checked: bool) -> tuple[float, list[float]]:
         """The two steps ``h/2`` from ``t``; the row at ``t + h/2`` is stored pending (:meth:`accepted`
-        keeps it); the held values' point there (the hold's ``previous`` once the step is accepted)."""
-        hold, recorder = self.hold, self.session.recorder
+        keeps it); the held values' point there (the hold's ``previous`` once the step is accepted).
+        A ``checked`` step may be rejected and the FMUs set back to their states at ``t``: its second
+        half tells them so (``noSetFMUStatePriorToCurrentPoint`` false; it said true, and the rollback
+        from ``t + h/2`` to ``t`` broke that promise)."""
+        hold, recorder, stepper = self.hold, self.session.recorder, self._stepper
         start = hold.values()
-        self._step(t, 0.5 * h)
+        stepper.no_set_prior = 1  # a rollback sets the states of this half's start
+        stepper.step(t, 0.5 * h)
         recorder.pending(t + 0.5 * h)
         halfway = (t + 0.5 * h, hold.values())
         hold.previous = (t, start)
-        self._step(t + 0.5 * h, 0.5 * h)
+        stepper.no_set_prior = 0 if checked else 1
+        stepper.step(t + 0.5 * h, 0.5 * h)
         return halfway
 
     def accepted(self, t: float) -> None:

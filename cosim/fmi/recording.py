@@ -26,8 +26,8 @@ Field = tuple[str, str, int, int]
 
 
 class Recorder:
-    """Rows of the buffers ``buffers`` (numbers: numpy arrays copied from views of the ctypes buffers;
-    strings: tuples of text), ``capacity`` of them at first; ``fields`` the columns of the table;
+    """Rows of the buffers ``buffers`` (numbers: rows of numpy arrays, each copied as bytes from the
+    ctypes buffer; strings: tuples of text), ``capacity`` of them at first; ``fields`` the columns of the table;
     ``what`` names the run and ``remedy`` ends the refusal to grow (what the caller may change)."""
 
     def __init__(self, buffers: Sequence[Buffer], capacity: int, fields: Sequence[Field], what: str = "the run",

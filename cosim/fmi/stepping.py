@@ -136,13 +136,15 @@ Plan = tuple[tuple[list[tuple[ctypes.Array, int, ctypes.Array, int]], tuple[Call
 
 class Stepper:
     """One communication step ``stepper.step(t, h)`` of ``ports`` (Gauss-Seidel: each port fed, stepped
-    and read in turn; Jacobi: all fed, all stepped, all read), the fed-back inputs as ``hold`` says
-    (``None``: held), then the recorded-only variables ``reads`` read.
+    and read in turn; Jacobi: every port fed, then each stepped and read: no port's input is set after
+    any port has stepped, and fmi2DoStep reads no buffer of the master), the fed-back inputs as
+    ``hold`` says (``None``: held), then the recorded-only variables ``reads`` read.
 
     The step is planned once here as a flat :data:`Plan` of bound calls (fmi2DoStep's time, step size
     and flag bound as ctypes values written once per step), one plan with the extrapolation of the
     fed-back inputs and one without: a step is two plain loops, with no function call of the master's
-    own between two FMI calls (the master per step costs about 1 us over a hand-written ctypes loop)."""
+    own between two FMI calls (`make bench`: the master over two trivial native FMUs 0.96-1.05x a
+    hand-written loop of the same ctypes calls)."""
 
     def __init__(self, ports: Sequence[Port], gauss_seidel: bool, reads: Sequence[Read] = (),
                  hold: Hold | None = None) -> None:
@@ -158,8 +160,9 @@ class Stepper:
     @property
     def no_set_prior(self) -> int:
         """fmi2DoStep's ``noSetFMUStatePriorToCurrentPoint``: fmi2True (the FMU may drop its history)
-        while no state from before the step can be set again; the caller clears it once one can (a
-        repeated step or the controlled mode's trials set the state at the step's start only)."""
+        while no state from before the step can be set again; the caller clears it once one can (after
+        a save; the controlled mode's run, whose rejected step sets the states of its start after a half
+        step)."""
         return self._no_set_prior.value
 
     @no_set_prior.setter
@@ -206,8 +209,8 @@ class Stepper:
                 for inst, name, run in calls:
                     if (status := run()) > 1:
                         raise CallFailed(inst, name, status)
-        except CallFailed:
-            for e in self._extrapolations.values():  # a set refused between apply and restore
+        except BaseException:  # a set refused, or an interrupt, between apply and restore
+            for e in self._extrapolations.values():
                 e.restore()
             raise
         if self.reads:
