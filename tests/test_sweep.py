@@ -64,6 +64,37 @@ def test_failed_samples_are_rows_with_their_error(fmus, two_worker_client):
         assert all(math.isnan(r[m]) for m in METRICS)
 
 
+def _forget_fmus(key: str) -> None:
+    sweep._WORKER_BLOBS.pop(key, None)
+
+
+def test_a_worker_without_the_fmus_hands_its_samples_back(fmus, tmp_path, monkeypatch):
+    """A worker that missed the registration of the sweep's FMUs (stopped while the scheduler sent
+    them, then resumed; here: the plugin registered, then taken off one worker) answers
+    ``sweep.NO_FMUS``: its samples run on the other worker and every row has its result (each
+    sample failed with a ``KeyError`` of the archives' digest on it, while it took most of the queue)."""
+    from distributed import Client
+
+    monkeypatch.setenv("TMPDIR", str(tmp_path))  # the cluster's scratch space
+    blobs = {name: path.read_bytes() for name, path in fmus.items()}
+    plugin = sweep.WorkerFmus(blobs)
+    cluster = local_cluster(2)
+    client = Client(cluster)
+    try:
+        client.register_plugin(plugin)
+        without = sorted(client.scheduler_info()["workers"])[1]
+        client.run(_forget_fmus, plugin.key, workers=[without])
+        assert client.submit(sweep.run_sample, plugin.key, BASE, 0, workers=[without], pure=False).result() == {
+            "sample": 0, "error": sweep.NO_FMUS, "worker": without}
+        rows = run_sweep(BASE, ["aff"], RANGES, 6, 7, fmus, client=client)
+        reference = run_sweep(BASE, ["aff"], RANGES, 6, 7, fmus, workers=1)
+    finally:
+        client.close()
+        cluster.close()
+    assert all(r["error"] == "" for r in rows), [r["error"] for r in rows]
+    assert [(r["sample"], r["rms_error"]) for r in rows] == [(r["sample"], r["rms_error"]) for r in reference]
+
+
 def test_grid_and_bad_ranges():
     assert samples(RANGES[:2], 3, 0, "grid").shape == (9, 2)
     with pytest.raises(ValueError, match="expected NAME=LOW:HIGH"):

@@ -186,11 +186,20 @@ class WorkerFmus(WorkerPlugin):
             fmu.close()
 
 
+#: The answer of a worker that missed the sweep's FMUs: its sample goes to another worker.
+NO_FMUS = "this worker never received the sweep's FMUs (it did not answer their registration)"
+
+
 def run_sample(key: str, scenario: Scenario, index: int) -> dict:
     """One sample on the FMUs ``key`` (:class:`WorkerFmus`): a full co-simulation on this worker's
     reused instances; never raises. A failed run's row has its error and no metrics (NaN in the file:
     the metrics of the rows before a failure describe a shorter run; a failure at the first step gave
-    an RMS error of 0.0)."""
+    an RMS error of 0.0). A worker that never got the FMUs (:func:`_register`) answers
+    :data:`NO_FMUS` with its address, for the client to run the sample elsewhere."""
+    if key not in _WORKER_BLOBS and key not in _WORKER_CACHE:
+        from distributed import get_worker
+
+        return {"sample": index, "error": NO_FMUS, "worker": get_worker().address}
     files, instances = _worker_fmus(key)
     if not instances:
         instances.update({name: files[name].instantiate(name) for name in COMPONENTS})
@@ -411,11 +420,23 @@ def _register(client, plugin: WorkerFmus) -> None:
     get it too), and the workers that answer have it; the one that does not held the broadcast for
     distributed's connect timeout (30 s by default), after which the registration raised
     ``CommClosedError`` (an ``OSError``) and the sweep ended in its traceback. Now the sweep goes on: a
-    sample sent to the stopped worker times out, as any stuck sample does, and it gets no more."""
+    sample sent to the stopped worker times out, as any stuck sample does, and it gets no more; a
+    worker that resumes without the FMUs answers :data:`NO_FMUS` and gets no more either. If the
+    scheduler does not hold the plugin, the failure was the scheduler's: ``SchedulerUnreachable``."""
     try:
         client.register_plugin(plugin)
-    except OSError:
-        pass
+    except OSError as exc:
+        name = plugin.name  # the check sends the name, not the plugin and its archives
+
+        def held(dask_scheduler) -> bool:
+            return name in dask_scheduler.worker_plugins
+
+        try:
+            kept = client.run_on_scheduler(held)
+        except OSError:
+            kept = False
+        if not kept:
+            raise SchedulerUnreachable(f"the sweep's FMUs did not reach the Dask scheduler ({exc})") from None
 
 
 def _order(controllers: list[str], factors: np.ndarray) -> list[tuple[str, int]]:
@@ -432,19 +453,20 @@ def _collect(client, key: str, jobs: list, timeout: float, done: dict, progress)
     usable workers have threads (so that a sample's clock starts when it can run), each with its
     deadline; fill ``done`` by (controller, sample). A sample past its deadline, or finished on a
     worker that does not send its row within :data:`RESULT_TIMEOUT`, is recorded as failed and its
-    worker is no longer used.
+    worker is no longer used; a sample that a worker without the FMUs answered (:data:`NO_FMUS`) goes
+    back to the queue, and that worker is no longer used.
 
     On Ctrl-C the samples in flight are waited for (until their deadline; a second Ctrl-C stops the
     wait) before ``KeyboardInterrupt`` goes on: workers closed in the middle of a sample left their
     FMU extractions in the temporary folder."""
     queue = list(jobs)
-    running: dict = {}  # future -> (controller, index, scale, deadline)
+    running: dict = {}  # future -> (controller, index, scale, scenario, deadline)
     stuck: set[str] = set()
 
     def settle(late: list) -> None:
         """Record the finished samples and the ``late`` ones (failed) and drop them from ``running``."""
         for future in [f for f in running if f.done()] + late:
-            controller, i, scale, _ = running.pop(future)
+            controller, i, scale, scenario, _ = running.pop(future)
             if future in late:
                 future.cancel()
                 row = {"sample": i, "error": f"no result within the sample timeout of {timeout:g} s "
@@ -458,6 +480,10 @@ def _collect(client, key: str, jobs: list, timeout: float, done: dict, progress)
                                                  f"within {RESULT_TIMEOUT:g} s (worker stuck); it gets no more samples"}
                 except Exception as exc:  # a worker died: record it, keep the sweep
                     row = {"sample": i, "error": f"worker failure: {exc!r}"}
+                if row["error"] == NO_FMUS:
+                    stuck.add(row["worker"])
+                    queue.insert(0, (controller, i, scale, scenario))
+                    continue
             done[(controller, i)] = {"controller": controller, **row, **scale}
             if progress is not None:
                 progress(1)
@@ -469,14 +495,14 @@ def _collect(client, key: str, jobs: list, timeout: float, done: dict, progress)
             if not usable and not running:
                 for controller, i, scale, _ in queue:
                     done[(controller, i)] = {"controller": controller, "sample": i, **scale,
-                                             "error": f"not run: every worker stopped answering (sample "
-                                                      f"timeout {timeout:g} s)"}
+                                             "error": f"not run: every worker stopped answering or never "
+                                                      f"received the FMUs (sample timeout {timeout:g} s)"}
                 return
             while queue and len(running) < sum(usable.values()):
                 controller, i, scale, scenario = queue.pop(0)
                 where = {"workers": list(usable), "allow_other_workers": False} if stuck else {}
                 future = client.submit(run_sample, key, scenario, i, pure=False, **where)
-                running[future] = (controller, i, scale, time.monotonic() + timeout)
+                running[future] = (controller, i, scale, scenario, time.monotonic() + timeout)
             _wait(client, running, "FIRST_COMPLETED")
             now = time.monotonic()
             late = [f for f, (*_, deadline) in running.items() if not f.done() and now >= deadline]
