@@ -37,6 +37,7 @@ import functools
 import inspect
 import math
 import numbers
+import re
 from collections.abc import Callable, Iterable, Mapping
 from collections.abc import Iterable as IterableABC
 from contextlib import ExitStack
@@ -376,13 +377,30 @@ def run_spec(spec: SystemSpec) -> Result:
         return run_controlled(master, control, run.stop, run.start, stop=spec.stop)
 
 
+#: A numpydoc ``Parameters`` section, through the line before the next section's title
+_PARAMETERS = re.compile(r"^Parameters\n-+\n.*?(?=^\S[^\n]*\n-+\n|\Z)", re.M | re.S)
+
+
+def with_parameters(doc: str, of: str) -> str:
+    """The cleaned numpydoc docstring ``doc`` with the ``Parameters`` section of the docstring ``of``
+    inserted before its ``Returns``: a function of a :class:`SystemSpec` documents its fields by the
+    spec's own section, written once (the API reference's hook, ``docs/_hooks/spec_signature.py``,
+    does the same for the rendered page)."""
+    section = _PARAMETERS.search(inspect.cleandoc(of))
+    if section is None or "\nReturns\n-------\n" not in doc:
+        raise ValueError("a Parameters section to copy and a Returns section to insert it before are needed")
+    return doc.replace("\nReturns\n-------\n", f"\n{section.group(0).rstrip()}\n\nReturns\n-------\n", 1)
+
+
 def _takes_spec(spec: Callable[P, SystemSpec]) -> Callable[[Callable[[SystemSpec], R]], Callable[P, R]]:
-    """A function of a :class:`SystemSpec` called with the spec's arguments (its signature, checked once)."""
+    """A function of a :class:`SystemSpec` called with the spec's arguments (its signature, checked
+    once), documented with the spec's parameters (:func:`with_parameters`)."""
     def decorate(run: Callable[[SystemSpec], R]) -> Callable[P, R]:
         @functools.wraps(run)
         def call(*args: P.args, **kwargs: P.kwargs) -> R:
             return run(spec(*args, **kwargs))
         call.__signature__ = inspect.signature(spec)  # type: ignore[attr-defined]
+        call.__doc__ = with_parameters(inspect.cleandoc(run.__doc__ or ""), spec.__doc__ or "")
         return call
     return decorate
 
@@ -394,43 +412,6 @@ def run_system(spec: SystemSpec) -> Result:
 
     The arguments are the fields of :class:`SystemSpec` (its docstring says each one's range), checked
     once there.
-
-    Parameters
-    ----------
-    fmus : Mapping[str, str | Path | FmuFile]
-        Instance name -> FMU file (a path or an open ``FmuFile``), in the stepping order.
-    connections : Iterable[tuple[str, str]], optional
-        ``("a.y", "b.u")`` pairs, output to input.
-    start_values : Mapping[str, object] or None, optional
-        Parameter and input values by ``instance.variable``.
-    input : numpy.ndarray or str or Path or None, optional
-        A time table of inputs, a structured array or a CSV file (``time`` [s] and input columns).
-    interpolation : str, optional
-        ``"linear"`` or ``"hold"``, of the table's Real columns.
-    start_time, stop_time : float or None, optional
-        The run [s] (``None``: :func:`experiment`).
-    step : float or None, optional
-        The communication step [s], > 0; with ``tolerance`` the initial one (``None``: :func:`experiment`).
-    algorithm : str, optional
-        ``"gauss-seidel"`` or ``"jacobi"``.
-    record : Iterable[str] or None, optional
-        The recorded ``instance.variable`` names (``None``: every output).
-    loop_iterations : int, optional
-        Iterations of an algebraic loop, 0 to 1000 (0: a loop is refused).
-    loop_tolerance : float, optional
-        Their convergence test, relative, in (0, 1).
-    integer_to_real : bool, optional
-        Whether Integer outputs may feed Real inputs.
-    stop : Callable[[], bool] or None, optional
-        Keyword only: true ends the run early with the rows so far.
-    tolerance : float or None, optional
-        Keyword only: the controlled mode's tolerance [1] (``None``: fixed steps).
-    error_scales : Mapping[str, float] or None, optional
-        Keyword only: the error-scaled Real outputs and their scales (in their units).
-    min_step, max_step : float or None, optional
-        Keyword only: the controlled mode's bounds of the step [s].
-    refine : Mapping[str, float | None] or None, optional
-        Keyword only: Boolean outputs whose false value caps the step, and their caps [s].
 
     Returns
     -------
@@ -458,43 +439,6 @@ def simulate_system(spec: SystemSpec) -> np.ndarray:
 
     An FMU that asks to stop ends the rows at its last successful time. The arguments are the fields
     of :class:`SystemSpec` (its docstring says each one's range), checked once there (:func:`run_system`).
-
-    Parameters
-    ----------
-    fmus : Mapping[str, str | Path | FmuFile]
-        Instance name -> FMU file (a path or an open ``FmuFile``), in the stepping order.
-    connections : Iterable[tuple[str, str]], optional
-        ``("a.y", "b.u")`` pairs, output to input.
-    start_values : Mapping[str, object] or None, optional
-        Parameter and input values by ``instance.variable``.
-    input : numpy.ndarray or str or Path or None, optional
-        A time table of inputs, a structured array or a CSV file (``time`` [s] and input columns).
-    interpolation : str, optional
-        ``"linear"`` or ``"hold"``, of the table's Real columns.
-    start_time, stop_time : float or None, optional
-        The run [s] (``None``: :func:`experiment`).
-    step : float or None, optional
-        The communication step [s], > 0; with ``tolerance`` the initial one (``None``: :func:`experiment`).
-    algorithm : str, optional
-        ``"gauss-seidel"`` or ``"jacobi"``.
-    record : Iterable[str] or None, optional
-        The recorded ``instance.variable`` names (``None``: every output).
-    loop_iterations : int, optional
-        Iterations of an algebraic loop, 0 to 1000 (0: a loop is refused).
-    loop_tolerance : float, optional
-        Their convergence test, relative, in (0, 1).
-    integer_to_real : bool, optional
-        Whether Integer outputs may feed Real inputs.
-    stop : Callable[[], bool] or None, optional
-        Keyword only: true ends the run early with the rows so far.
-    tolerance : float or None, optional
-        Keyword only: the controlled mode's tolerance [1] (``None``: fixed steps).
-    error_scales : Mapping[str, float] or None, optional
-        Keyword only: the error-scaled Real outputs and their scales (in their units).
-    min_step, max_step : float or None, optional
-        Keyword only: the controlled mode's bounds of the step [s].
-    refine : Mapping[str, float | None] or None, optional
-        Keyword only: Boolean outputs whose false value caps the step, and their caps [s].
 
     Returns
     -------

@@ -5,7 +5,9 @@ the function the dataclass's signature at run time (``__signature__``: ``fmus, c
 griffe reads the source, not the running function: it rendered ``run_system(spec)`` and warned that
 each documented parameter "does not appear in the function signature". This extension gives every
 function decorated ``@_takes_spec(Name)`` the parameters of the ``__init__`` that griffe's dataclasses
-extension made for ``Name`` (so it is listed after ``dataclasses`` in ``mkdocs.yml``).
+extension made for ``Name`` (so it is listed after ``dataclasses`` in ``mkdocs.yml``), and the
+``Parameters`` section of ``Name``'s docstring, as the decorator gives the running function's
+``__doc__`` (``with_parameters``: the fields are documented once, in the spec's docstring).
 """
 from __future__ import annotations
 
@@ -14,6 +16,8 @@ from collections.abc import Iterator
 from typing import Any
 
 import griffe
+
+from ballscrew_cosim.cosim.fmi.simulate import with_parameters
 
 DECORATOR = re.compile(r"_takes_spec\((\w+)\)$")
 
@@ -34,5 +38,8 @@ class SpecSignature(griffe.Extension):
             for decorator in func.decorators:
                 match = DECORATOR.match(str(decorator.value))
                 if match and func.parent is not None and match.group(1) in func.parent.members:
-                    init = func.parent.members[match.group(1)].all_members["__init__"]
+                    spec = func.parent.members[match.group(1)]
+                    init = spec.all_members["__init__"]
                     func.parameters = griffe.Parameters(*(p for p in init.parameters if p.name != "self"))
+                    if func.docstring is not None and spec.docstring is not None:
+                        func.docstring.value = with_parameters(func.docstring.value, spec.docstring.value)
