@@ -55,5 +55,10 @@ def test_the_ratios_and_the_breakdown_read_the_rows_they_name():
     assert ratio["libcosim / project, native pair"] == m["native_libcosim"] / m["native"]
     assert ratio["ballscrew run end to end, pythonfmu pair / native pair"] == m["end_to_end"] / m["native_end_to_end"]
     lines = bench._where_the_time_goes(m)
+    assert f"{m['native_floor'] / bench.FMI_CALLS_PER_FLOOR_STEP:.3f} us" in lines[0]
     assert f"{m['native_master'] - m['native_floor']:.3f} us" in lines[1]
+    assert f"{m['native'] - m['native_master']:.3f} us" in lines[2] and f"{m['native_physics']:.3f} us" in lines[2]
+    assert f"{m['native_recorded'] - m['native']:.3f} us" in lines[3]
     assert f"{m['native_end_to_end'] - m['native_recorded']:.3f} us" in lines[4]
+    with pytest.raises(KeyError, match="no bench row starts with 'C physics alone'"):
+        bench._medians([t for t in timings if not t.name.startswith("C physics")])

@@ -385,10 +385,10 @@ def signature_parameters(obj: object) -> list[str]:
     return [name for name in signature.parameters if name != "self"]
 
 
-def _rendered() -> dict[str, object]:
-    """Every function and class the API reference renders (the ``members`` of the ``::: module``
-    blocks of ``docs/api.md``), by the name it renders, and any of ``ballscrew_cosim.cosim.__all__``
-    it does not render."""
+def _api_page() -> tuple[dict[str, object], list[str]]:
+    """Every object the API reference renders (the ``members`` of the ``::: module`` blocks of
+    ``docs/api.md``), by the name it renders, and the names of ``ballscrew_cosim.cosim.__all__`` it
+    does not render (whatever they are: a constant such as ``PRESETS`` too)."""
     found: dict[str, object] = {}
     for block in (ROOT / "docs" / "api.md").read_text().split("\n::: ")[1:]:
         module = importlib.import_module(block.split()[0])
@@ -397,18 +397,20 @@ def _rendered() -> dict[str, object]:
         for name in (m.strip() for m in members.group(1).split(",")):
             found[f"{module.__name__}.{name}"] = getattr(module, name)
     shown = {id(obj) for obj in found.values()}
-    found.update({f"ballscrew_cosim.cosim.{name}": getattr(api, name) for name in api.__all__
-                  if id(getattr(api, name)) not in shown})
-    return {name: obj for name, obj in sorted(found.items()) if inspect.isclass(obj) or inspect.isfunction(obj)}
+    return found, sorted(name for name in api.__all__ if id(getattr(api, name)) not in shown)
 
 
-RENDERED = _rendered()
+SHOWN, UNRENDERED = _api_page()
+#: The functions and classes the page renders, and those of ``__all__`` it does not (their check fails
+#: below, and their parameters are checked all the same)
+RENDERED = {name: obj for name, obj in sorted({**SHOWN, **{f"ballscrew_cosim.cosim.{n}": getattr(api, n)
+                                                            for n in UNRENDERED}}.items())
+            if inspect.isclass(obj) or inspect.isfunction(obj)}
 
 
 def test_the_api_reference_renders_every_public_name():
-    missing = sorted(name for name in RENDERED if name.startswith("ballscrew_cosim.cosim.")
-                     and name.count(".") == 2)
-    assert not missing, missing
+    assert not UNRENDERED, UNRENDERED
+    assert "PRESETS" in api.__all__ and any(name.endswith(".PRESETS") for name in SHOWN)  # a constant counts
 
 
 @pytest.mark.parametrize("name", sorted(RENDERED))

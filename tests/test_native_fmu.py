@@ -203,17 +203,12 @@ def test_source_fmu_compiles_with_plain_cc_and_gives_the_same_numbers(request, m
 
 
 THREAD_STEPS = 5000  # each thread's run: 10 to 20 ms of FMU calls alone, far above the switch interval set
+THREAD_ATTEMPTS = 3  # tries for the threads to overlap (each try's rows are checked)
 
 
-def test_instances_stepped_from_several_threads(native_plant_file, native_controller_file):
-    """8 instances, 4 of each native FMU, each stepped in its own thread on inputs of its own (scaled
-    by 1, 1.25, 1.5, 1.75): the threads wait on a barrier and start together, and the interpreter
-    switches threads every microsecond (ctypes releases the GIL in the FMU's calls), so the steps of
-    the instances interleave (checked: every run starts before any ends). Each equals the same run
-    alone, bit for bit: no state shared between instances, at a step or across steps."""
-    runs = [(run, fmu, 1.0 + 0.25 * (k // 2)) for k, (run, fmu) in
-            enumerate([(_run_plant, native_plant_file), (_run_controller, native_controller_file)] * 4)]
-    alone = [run(fmu, THREAD_STEPS, scale) for run, fmu, scale in runs]
+def _threaded(runs: list) -> tuple[dict[int, list], dict[int, tuple[float, float]]]:
+    """Each of ``runs`` in its own thread, started together on a barrier with the interpreter switching
+    threads every microsecond: the rows of each and its ``(start, end)`` [s, perf_counter]."""
     barrier = threading.Barrier(len(runs))
     results: dict[int, list] = {}
     spans: dict[int, tuple[float, float]] = {}
@@ -240,10 +235,29 @@ def test_instances_stepped_from_several_threads(native_plant_file, native_contro
     finally:
         sys.setswitchinterval(interval)
     assert not errors, errors
-    assert max(start for start, _ in spans.values()) < min(end for _, end in spans.values()), spans
+    return results, spans
+
+
+def test_instances_stepped_from_several_threads(native_plant_file, native_controller_file):
+    """8 instances, 4 of each native FMU, each stepped in its own thread on inputs of its own (scaled
+    by 1, 1.25, 1.5, 1.75): the threads wait on a barrier and start together, and the interpreter
+    switches threads every microsecond (ctypes releases the GIL in the FMU's calls), so the steps of
+    the instances interleave (checked: every run starts before any ends; tried again, up to
+    :data:`THREAD_ATTEMPTS` times, on a machine so busy that one thread ran to its end before another
+    started). Each equals the same run alone, bit for bit: no state shared between instances, at a
+    step or across steps."""
+    runs = [(run, fmu, 1.0 + 0.25 * (k // 2)) for k, (run, fmu) in
+            enumerate([(_run_plant, native_plant_file), (_run_controller, native_controller_file)] * 4)]
+    alone = [run(fmu, THREAD_STEPS, scale) for run, fmu, scale in runs]
+    for attempt in range(THREAD_ATTEMPTS):  # a machine busy enough to run one thread to its end alone: again
+        results, spans = _threaded(runs)
+        for k, (run, _, scale) in enumerate(runs):
+            assert results[k] == alone[k], (k, run.__name__, scale, attempt)
+        if max(start for start, _ in spans.values()) < min(end for _, end in spans.values()):
+            break
+    else:
+        raise AssertionError(f"the threads did not overlap in {THREAD_ATTEMPTS} attempts: {spans}")
     assert len({str(rows[-1]) for rows in alone}) == len(runs)  # the runs differ from one another
-    for k, (run, _, scale) in enumerate(runs):
-        assert results[k] == alone[k], (k, run.__name__, scale)
 
 
 LOOPS = [(controller, preset, amplitude) for controller in ("pi", "ff", "aff") for preset in ("table1", "dual-mode")

@@ -198,7 +198,8 @@ def table(data: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Metrics:
-    """The tracking metrics of a run's rows (:func:`metrics`; time-weighted with variable steps).
+    """The tracking metrics of a run's rows (:func:`metrics` on a uniform grid; the controlled mode's
+    variable steps: :func:`~.controlled_loop.weighted_metrics`, time-weighted).
 
     Parameters
     ----------

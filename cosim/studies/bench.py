@@ -391,8 +391,15 @@ ROWS = {
 
 
 def _medians(timings: list[Timing]) -> dict[str, float]:
-    """The median of each row of :data:`ROWS` [us per step], by its short name."""
-    return {key: next(f.median_us for f in timings if f.name.startswith(prefix)) for key, prefix in ROWS.items()}
+    """The median of each row of :data:`ROWS` [us per step], by its short name; ``KeyError`` naming a
+    prefix that no row has (a case renamed in :func:`run_bench` and not here)."""
+    medians = {}
+    for key, prefix in ROWS.items():
+        found = [f.median_us for f in timings if f.name.startswith(prefix)]
+        if not found:
+            raise KeyError(f"no bench row starts with {prefix!r} (ROWS[{key!r}])")
+        medians[key] = found[0]
+    return medians
 
 
 def _ratios(m: dict[str, float]) -> dict[str, dict]:
