@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import pytest
 
+from ballscrew_cosim.cosim.fmi.errors import FmiCallError
 from ballscrew_cosim.cosim.fmi.simulate import run_system
 
 WARNINGS = {"w.warn_step": True, "w.warn_read": True}
@@ -71,6 +72,24 @@ def test_warnings_from_sets_are_successes(fmus, algorithm, mode):
     assert warned.data["time"][-1] == STOP and warned.data.tolist() == quiet.data.tolist()
     messages = [(r.status, r.message.split(":")[0]) for r in warned.logs["w"]]
     assert ("warning", "fmi2SetReal") in messages and {status for status, _ in messages} == {"warning"}
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("shape, call", [("alone", "fmi2GetReal"), ("feeding a gain", "fmi2GetReal"),
+                                         ("fed by a gain", "fmi2SetReal")])
+def test_a_discard_from_a_get_or_a_set_is_a_failure(fmus, shape, call, mode):
+    """Warn's get calls (``discard_read``: alone, its output read for the record only; feeding a Gain,
+    read for the exchange) or set calls (``discard_write``: fed by a Gain) answer fmi2Discard: the
+    first such call, in the initial exchange or the first row, ends the run before any step with one
+    ``FmiCallError`` naming the instance, the call and the status (a status checked as ``> fmi2Discard``
+    let the values through)."""
+    system, connections = {"alone": _system(fmus, "alone"), "feeding a gain": _system(fmus, "feeding a gain"),
+                           "fed by a gain": ({"g": fmus["Gain"], "w": fmus["Warn"]}, [("g.y", "w.u")])}[shape]
+    start = {"w.discard_write": True} if call == "fmi2SetReal" else {"w.discard_read": True}
+    with pytest.raises(FmiCallError) as refused:
+        run_system(system, connections, start_values=start, stop_time=STOP, step=STEP, **MODES[mode])
+    assert (refused.value.instance, refused.value.call, refused.value.status) == ("w", call, "discard")
+    assert str(refused.value).startswith(f"w: {call} failed at t = 0 s (status discard)"), str(refused.value)
 
 
 @pytest.mark.parametrize("mode", MODES)

@@ -264,7 +264,19 @@ static void store(Value *target, VariableType type, const void *values, size_t i
     }
 }
 
-/* All values are checked before any is applied: a refused call changes nothing. */
+/* What a get or set call (``what``: "read" or "write") answers after its work: ``status`` as the model
+ * set it, a warning or a discard logged (a discard from a get or set is a failure to the master). */
+static fmi2Status answered(Instance *inst, fmi2Status status, const char *function, const char *what) {
+    if (status == fmi2Warning)
+        log_message(inst, fmi2Warning, "logStatusWarning", "%s: a warning from every %s (warn_%s)", function, what, what);
+    else if (status != fmi2OK)
+        log_message(inst, status, "logStatusDiscard", "%s: a discard from every %s (discard_%s)", function, what, what);
+    return status;
+}
+
+/* All values are checked before any is applied: a refused call changes nothing. A call that sets an
+ * input answers the model's write_status (one that sets parameters only, fmi2OK: a model's status
+ * parameters are set with it). */
 static fmi2Status set_values(Instance *inst, const fmi2ValueReference vr[], size_t nvr, const void *values,
                              VariableType type, const char *function) {
     if (!allowed(inst, INPUT_SETTABLE, function)) return fmi2Error;
@@ -276,11 +288,13 @@ static fmi2Status set_values(Instance *inst, const fmi2ValueReference vr[], size
             !valid_value(inst, variable, type, values, i, function))
             return fmi2Error;
     }
-    for (size_t i = 0; i < nvr; ++i) store(&inst->d.values[vr[i]], type, values, i);
+    int inputs = 0;
+    for (size_t i = 0; i < nvr; ++i) {
+        store(&inst->d.values[vr[i]], type, values, i);
+        inputs |= VARIABLES[vr[i]].causality == CAUSALITY_INPUT;
+    }
     refresh(inst);
-    if (!inst->d.write_warning) return fmi2OK;
-    log_message(inst, fmi2Warning, "logStatusWarning", "%s: a warning from every write (write_warning)", function);
-    return fmi2Warning;
+    return inputs ? answered(inst, inst->d.write_status, function, "write") : fmi2OK;
 }
 
 static fmi2Status get_values(Instance *inst, const fmi2ValueReference vr[], size_t nvr, void *values,
@@ -299,9 +313,7 @@ static fmi2Status get_values(Instance *inst, const fmi2ValueReference vr[], size
             default: ((fmi2Integer *)values)[i] = value->integer; break;
         }
     }
-    if (!inst->d.read_warning) return fmi2OK;
-    log_message(inst, fmi2Warning, "logStatusWarning", "%s: a warning from every read (read_warning)", function);
-    return fmi2Warning;
+    return answered(inst, inst->d.read_status, function, "read");
 }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {

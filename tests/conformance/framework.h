@@ -48,8 +48,8 @@ typedef struct {
     fmi2Real stop_time;          /* s */
     fmi2Boolean terminated;      /* the model asked to end the simulation (fmi2Terminated) */
     fmi2Real internal[INTERNAL_SLOTS];
-    fmi2Boolean read_warning;    /* set by a model: every get call answers fmi2Warning (and logs it) */
-    fmi2Boolean write_warning;   /* set by a model: every set call answers fmi2Warning (and logs it) */
+    fmi2Status read_status;      /* set by a model: what every get call answers (fmi2OK; fmi2Warning or fmi2Discard logged) */
+    fmi2Status write_status;     /* set by a model: what every set call answers (fmi2OK; fmi2Warning or fmi2Discard logged) */
     fmi2Boolean no_set_prior;    /* the last fmi2DoStep's noSetFMUStatePriorToCurrentPoint */
     Value values[NUMBER_OF_VARIABLES];
 } ModelData;
