@@ -281,6 +281,26 @@ def test_a_fed_back_source_feeding_two_fmus_is_extrapolated_once_for_each(fmus):
     np.testing.assert_allclose(g1[2:], midpoint, rtol=0, atol=1e-12)
 
 
+def test_an_fmu_feeding_its_own_input_is_extrapolated(fmus):
+    """The Integrator feeding its own input (``y' = y``, ``y(0) = 1``), Gauss-Seidel in the controlled
+    mode: its input has not stepped when it is set, so it is fed back and extrapolated to the middle of
+    each half step through the row before; the rows follow that recursion to rounding, and are far
+    from the held input's (Euler's) recursion."""
+    result = run_system({"i": fmus["Integrator"]}, [("i.y", "i.u")], stop_time=1.0, step=0.25, tolerance=1e-3,
+                        error_scales={"i.y": 1.0}, start_values={"i.x0": 1.0})
+    t, y = result.data["time"], result.data["i.y"]
+    assert result.error is None and t[-1] == 1.0 and len(t) > 10
+    extrapolated, held = [1.0, 1.0 + t[1]], [1.0]  # the first half step has no earlier point: held
+    for k in range(1, len(t) - 1):
+        h = t[k + 1] - t[k]
+        extrapolated.append(extrapolated[k] + h * (extrapolated[k] + 0.5 * h * (extrapolated[k] - extrapolated[k - 1])
+                                                   / (t[k] - t[k - 1])))
+    for k in range(len(t) - 1):
+        held.append(held[k] * (1.0 + (t[k + 1] - t[k])))
+    np.testing.assert_allclose(y, extrapolated, rtol=1e-14, atol=0)
+    assert abs(held[-1] - y[-1]) > 1e-2 and abs(y[-1] - math.e) < 1e-3  # 0.033 and 7.4e-4 measured
+
+
 def test_an_interrupt_between_two_calls_puts_the_extrapolated_sources_back(conformance_fmus):
     """A step of the Integrator feeding two Gains (Jacobi: both fed back), the inputs extrapolated: a
     ``KeyboardInterrupt`` raised by the second Gain's set call, after the first Gain's extrapolation
