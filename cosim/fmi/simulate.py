@@ -451,13 +451,8 @@ def simulate_system(spec: SystemSpec) -> np.ndarray:
     CosimError
         A failed FMI call during the steps (an :class:`~.errors.FmiCallError`) or an unconverged loop,
         with the failure's message.
-    ConfigError
-        For an argument of a wrong type or out of range, before any FMU is instantiated (one line,
-        ``argument`` naming it).
-    FmuError
-        For an FMU file that is refused, or whose binary does not load.
-    FmiCallError
-        For a failed FMI call before the steps (instantiation, start values, initialization).
+    ConfigError, FmuError, FmiCallError
+        Before the steps, as :func:`run_system` raises them.
     """
     result = run_spec(spec)
     failure = result.failure
