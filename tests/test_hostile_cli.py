@@ -287,6 +287,7 @@ def test_check_memory_limit(monkeypatch):
 # -- 10. a stuck sweep worker ------------------------------------------------------------------------
 STUCK_WORKER = """
     import faulthandler, math, os, signal, time
+    import psutil
     faulthandler.dump_traceback_later(200, exit=True)  # a hang shows where, before the test's 240 s
     from distributed import Client
     from ballscrew_cosim.cosim.loop.scenario import Scenario
@@ -299,8 +300,10 @@ STUCK_WORKER = """
 
     cluster = local_cluster(2)
     client = Client(cluster)
-    pids = client.run(os.getpid)
-    victim = sorted(pids.values())[1]
+    # the worker processes, found without the scheduler connecting to them (client.run would)
+    workers = [p.pid for p in psutil.Process().children(recursive=True) if "spawn_main" in " ".join(p.cmdline())]
+    assert len(workers) == 2, workers
+    victim = sorted(workers)[1]
     finished = []
 
     def progress(n):
@@ -308,8 +311,8 @@ STUCK_WORKER = """
         if len(finished) == STOP_AFTER:
             os.kill(victim, signal.SIGSTOP)
 
-    if STOP_AFTER == 0:  # stopped before the sweep: its FMUs' registration waited on it, then a traceback
-        os.kill(victim, signal.SIGSTOP)
+    if STOP_AFTER == 0:  # stopped before the scheduler ever connected to it: the registration of the
+        os.kill(victim, signal.SIGSTOP)  # sweep's FMUs waited on it for ever (REGISTER_TIMEOUT now)
     t0 = time.monotonic()
     rows = run_sweep(Scenario(stop_time=0.3, step=2e-4), ["aff"], [Range("Kr", 0.7, 1.3)], 12, 0,
                      {"plant": PLANT, "controller": CONTROLLER}, client=client, progress=progress,
@@ -337,6 +340,7 @@ def test_a_stopped_worker_does_not_hang_the_sweep(fmu_dir, child_env, stop_after
     run = subprocess.run([sys.executable, "-c", script + textwrap.dedent(STUCK_WORKER)], capture_output=True,
                          text=True, timeout=240, cwd=ROOT, env=child_env, preexec_fn=_limit_memory)
     assert run.returncode == 0 and run.stdout.startswith("ok"), run.stdout + run.stderr[-3000:]
+    assert not os.listdir(child_env["TMPDIR"])  # the stopped worker, killed at the close, left its extractions
 
 
 # -- 12. one-line errors ------------------------------------------------------------------------------
@@ -380,6 +384,11 @@ def test_unreachable_scheduler_one_line_quickly(fmu_dir, tmp_path):
                     *_fmus(fmu_dir))
     one_line(run, "--scheduler 'nonsense': not a scheduler address (missing port number")
     assert not (tmp_path / "s.csv").exists()
+    for scheme in ("tls", "ucx"):  # distributed's connectors raised a TypeError (a traceback, exit 1)
+        run = ballscrew("sweep", "--vary", "Kr=0.9:1.1", "--scheduler", f"{scheme}://127.0.0.1:9", "--out",
+                        str(tmp_path / "s.csv"), *_fmus(fmu_dir))
+        one_line(run, f"--scheduler '{scheme}://127.0.0.1:9': this client cannot connect by that scheme (")
+        assert not (tmp_path / "s.csv").exists()
 
 
 #: ``ballscrew sweep`` whose local cluster, if it were started, ends the child at once (a sweep that is

@@ -176,6 +176,9 @@ class WorkerFmus(WorkerPlugin):
 
     def setup(self, worker) -> None:
         _WORKER_BLOBS[self.key] = self.blobs
+        # the worker's FMU extractions in its own folder, which its cluster removes: a worker killed
+        # (or stopped, then killed at the cluster's close) left them in the temporary folder
+        tempfile.tempdir = worker.local_directory
 
     def teardown(self, worker) -> None:
         _WORKER_BLOBS.pop(self.key, None)
@@ -395,6 +398,9 @@ def run_sweep(base: Scenario, controllers: list[str], ranges: list[Range], n: in
                                            f"{CONNECT_TIMEOUT:g} s ({exc})") from None
             except ValueError as exc:  # distributed's parse of the address
                 raise SchedulerUnreachable(f"--scheduler {scheduler!r}: not a scheduler address ({exc})") from None
+            except TypeError as exc:  # a scheme whose connector needs what the command does not give
+                raise SchedulerUnreachable(f"--scheduler {scheduler!r}: this client cannot connect by that scheme "
+                                           f"({exc})") from None
         plugin = WorkerFmus(blobs)
         _register(client, plugin)
         try:
@@ -414,18 +420,28 @@ def run_sweep(base: Scenario, controllers: list[str], ranges: list[Range], n: in
     return [_complete(done[key], names) for key in _order(controllers, factors)]
 
 
+#: [s] How long the sweep waits for the scheduler to send its FMUs to the workers (milliseconds for
+#: workers that answer; the archives are about 1.5 MB a worker).
+REGISTER_TIMEOUT = 30.0
+
+
 def _register(client, plugin: WorkerFmus) -> None:
-    """``client.register_plugin(plugin)``, where a worker that does not answer (stopped) does not end
-    the sweep. The scheduler keeps the plugin before it sends it to each worker (those that join later
-    get it too), and the workers that answer have it; the one that does not held the broadcast for
-    distributed's connect timeout (30 s by default), after which the registration raised
-    ``CommClosedError`` (an ``OSError``) and the sweep ended in its traceback. Now the sweep goes on: a
-    sample sent to the stopped worker times out, as any stuck sample does, and it gets no more; a
-    worker that resumes without the FMUs answers :data:`NO_FMUS` and gets no more either. If the
-    scheduler does not hold the plugin, the failure was the scheduler's: ``SchedulerUnreachable``."""
+    """Register ``plugin``, waited for at most :data:`REGISTER_TIMEOUT`; a worker that does not answer
+    (stopped) does not end the sweep. The scheduler keeps the plugin before it sends it to each worker
+    (those that join later get it too), and the workers that answer have it. ``Client.register_plugin``
+    waits without a limit, and the scheduler's send to a stopped worker it had never connected to never
+    ended (the sweep hung for ever; to a worker it had connected to, the send failed after distributed's
+    connect timeout, 30 s, and the sweep ended in a ``CommClosedError`` traceback): its coroutine is run
+    here with the client's own ``callback_timeout`` (``distributed`` pinned to the versions whose
+    ``Client._register_worker_plugin`` takes these arguments, ``pyproject.toml``). Past the wait, or
+    after the send failed, the sweep goes on: a sample sent to the stopped worker times out, as any
+    stuck sample does, and it gets no more; a worker that resumes without the FMUs answers
+    :data:`NO_FMUS` and gets no more either. If the scheduler does not hold the plugin, the failure was
+    the scheduler's: ``SchedulerUnreachable``."""
     try:
-        client.register_plugin(plugin)
-    except OSError as exc:
+        client.sync(client._register_worker_plugin, plugin=plugin, name=plugin.name, idempotent=plugin.idempotent,
+                    callback_timeout=REGISTER_TIMEOUT)
+    except OSError as exc:  # TimeoutError and distributed's CommClosedError are OSErrors
         name = plugin.name  # the check sends the name, not the plugin and its archives
 
         def held(dask_scheduler) -> bool:
@@ -436,7 +452,8 @@ def _register(client, plugin: WorkerFmus) -> None:
         except OSError:
             kept = False
         if not kept:
-            raise SchedulerUnreachable(f"the sweep's FMUs did not reach the Dask scheduler ({exc})") from None
+            raise SchedulerUnreachable(f"the sweep's FMUs did not reach the Dask scheduler "
+                                       f"({exc or type(exc).__name__})") from None
 
 
 def _order(controllers: list[str], factors: np.ndarray) -> list[tuple[str, int]]:
