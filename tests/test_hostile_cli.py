@@ -343,6 +343,60 @@ def test_a_stopped_worker_does_not_hang_the_sweep(fmu_dir, child_env, stop_after
     assert not os.listdir(child_env["TMPDIR"])  # the stopped worker, killed at the close, left its extractions
 
 
+#: A sweep on a cluster of ``dask scheduler`` and ``dask worker`` processes whose scheduler is killed
+#: when the first sample has finished.
+LOST_SCHEDULER = """
+    import faulthandler, json, math, os, signal, subprocess, sys, tempfile, time
+    faulthandler.dump_traceback_later(150, exit=True)
+    from distributed import Client
+    from ballscrew_cosim.cosim.loop.scenario import Scenario
+    from ballscrew_cosim.cosim.studies.sweep import LOST, METRICS, Range, run_sweep
+
+    scratch = tempfile.mkdtemp()
+    env = {**os.environ, "DASK_TEMPORARY_DIRECTORY": scratch}
+    address_file = os.path.join(scratch, "scheduler.json")
+    start = lambda *args: subprocess.Popen([sys.executable, "-m", *args], env=env, stdout=subprocess.DEVNULL,
+                                           stderr=subprocess.DEVNULL)
+    scheduler = start("distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                      "--scheduler-file", address_file)
+    while not os.path.exists(address_file):
+        time.sleep(0.1)
+    time.sleep(0.2)
+    address = json.load(open(address_file))["address"]
+    worker = start("distributed.cli.dask_worker", address, "--nthreads", "1", "--no-dashboard")
+    client = Client(address)
+    client.wait_for_workers(1, timeout=60)
+    finished = []
+
+    def progress(n):
+        finished.append(n)
+        if len(finished) == 1:
+            scheduler.kill()
+
+    rows = run_sweep(Scenario(stop_time=0.5, step=2e-4), ["aff"], [Range("Kr", 0.7, 1.3)], 8, 0,
+                     {"plant": PLANT, "controller": CONTROLLER}, client=client, progress=progress, sample_timeout=30)
+    assert [r["sample"] for r in rows] == list(range(8)), rows
+    good = [r for r in rows if not r["error"]]
+    lost = [r for r in rows if r["error"]]
+    assert good and lost and all(r["error"] == LOST for r in lost), [r["error"] for r in rows]
+    assert all(not math.isnan(r["rms_error"]) for r in good) and all(math.isnan(r["rms_error"]) for r in lost)
+    worker.kill()
+    worker.wait()
+    scheduler.wait()
+    client.close(timeout=5)
+    print("ok", len(good), len(lost))
+"""
+
+
+def test_a_scheduler_lost_mid_sweep_keeps_the_finished_rows(fmu_dir, child_env):
+    """It ended in a ``FuturesCancelledError`` traceback, the finished rows not written."""
+    script = (f"PLANT = {str(fmu_dir / 'BallScrewPlant.fmu')!r}\n"
+              f"CONTROLLER = {str(fmu_dir / 'BallScrewController.fmu')!r}\n")
+    run = subprocess.run([sys.executable, "-c", script + textwrap.dedent(LOST_SCHEDULER)], capture_output=True,
+                         text=True, timeout=180, cwd=ROOT, env=child_env)
+    assert run.returncode == 0 and run.stdout.startswith("ok"), run.stdout + run.stderr[-3000:]
+
+
 # -- 12. one-line errors ------------------------------------------------------------------------------
 def test_sweep_plot_only_on_a_run_csv_or_a_missing_file(fmu_dir, tmp_path):
     run_csv = tmp_path / "run.csv"

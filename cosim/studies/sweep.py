@@ -30,6 +30,7 @@ import threading
 import time
 import weakref
 from collections.abc import Callable
+from concurrent.futures import CancelledError
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -471,7 +472,8 @@ def _collect(client, key: str, jobs: list, timeout: float, done: dict, progress)
     deadline; fill ``done`` by (controller, sample). A sample past its deadline, or finished on a
     worker that does not send its row within :data:`RESULT_TIMEOUT`, is recorded as failed and its
     worker is no longer used; a sample that a worker without the FMUs answered (:data:`NO_FMUS`) goes
-    back to the queue, and that worker is no longer used.
+    back to the queue, and that worker is no longer used. When the connection to the scheduler is lost,
+    the samples without a row are :data:`LOST`, and the finished ones are kept.
 
     On Ctrl-C the samples in flight are waited for (until their deadline; a second Ctrl-C stops the
     wait) before ``KeyboardInterrupt`` goes on: workers closed in the middle of a sample left their
@@ -505,7 +507,7 @@ def _collect(client, key: str, jobs: list, timeout: float, done: dict, progress)
             if progress is not None:
                 progress(1)
 
-    try:
+    def run_all() -> None:
         while queue or running:
             usable = {w: info["nthreads"] for w, info in client.scheduler_info()["workers"].items()
                       if w not in stuck}
@@ -527,6 +529,11 @@ def _collect(client, key: str, jobs: list, timeout: float, done: dict, progress)
                 processing = client.processing()
                 stuck.update(w for w, keys in processing.items() if any(f.key in keys for f in late))
             settle(late)
+
+    try:
+        run_all()
+    except (CancelledError, OSError):  # the scheduler connection lost: every future cancelled, every call fails
+        _lost(jobs, done, progress)
     except KeyboardInterrupt:
         try:
             _wait(client, running, "ALL_COMPLETED")
@@ -534,6 +541,20 @@ def _collect(client, key: str, jobs: list, timeout: float, done: dict, progress)
             pass
         settle([])
         raise
+
+
+#: The row of a sample in flight or queued when the connection to the scheduler was lost
+LOST = "no result: the connection to the Dask scheduler was lost"
+
+
+def _lost(jobs: list, done: dict, progress) -> None:
+    """Record every sample of ``jobs`` without a row as :data:`LOST` (a scheduler killed mid-sweep
+    ended it in a ``FuturesCancelledError`` traceback, and the finished rows were not written)."""
+    for controller, i, scale, _ in jobs:
+        if (controller, i) not in done:
+            done[(controller, i)] = {"controller": controller, "sample": i, "error": LOST, **scale}
+            if progress is not None:
+                progress(1)
 
 
 def _wait(client, running: dict, return_when: str) -> None:
