@@ -7,6 +7,7 @@ opaque buffers of :data:`OPAQUE_BYTES`, far above their size (the plant is 47 do
 from __future__ import annotations
 
 import ctypes
+import zipfile
 from pathlib import Path
 
 from ballscrew_cosim.fmu_build.native_build import NATIVE, compile_library
@@ -124,3 +125,24 @@ class CProfile:
 
 def c_reference(ref: Reference) -> CReference:
     return CReference(ref.theta, ref.dtheta, ref.ddtheta)
+
+
+def unpacked_sources(fmu: Path, folder: Path) -> dict[str, bytes]:
+    """The ``sources/`` of the native FMU ``fmu`` extracted into ``folder`` (as ``folder/sources``), and
+    every entry of the archive by name, for :func:`repacked`."""
+    with zipfile.ZipFile(fmu) as z:
+        for name in z.namelist():
+            if name.startswith("sources/"):
+                z.extract(name, folder)
+        return {info.filename: z.read(info) for info in z.infolist()}
+
+
+def repacked(entries: dict[str, bytes], identifier: str, library: Path, fmu: Path) -> Path:
+    """The archive of ``entries`` written to ``fmu`` with ``library`` as its
+    ``binaries/linux64/<identifier>.so``, which ``entries`` must have."""
+    binary = f"binaries/linux64/{identifier}.so"
+    assert binary in entries, sorted(entries)
+    with zipfile.ZipFile(fmu, "w") as z:
+        for name, data in {**entries, binary: library.read_bytes()}.items():
+            z.writestr(name, data)
+    return fmu

@@ -18,7 +18,6 @@ import math
 import random
 import shutil
 import struct
-import zipfile
 
 import pytest
 from hypothesis import given
@@ -41,6 +40,8 @@ from tests.native_core import (
     CProfile,
     c_params,
     c_reference,
+    repacked,
+    unpacked_sources,
 )
 from tests.properties import examples
 from tests.test_stepper_boundary import CASES, _combinations
@@ -280,21 +281,13 @@ def test_the_native_plant_refuses_too_many_events_with_pythons_message(native_pl
     outputs keep the state before it, and a shorter step without a switch then runs. (The pythonfmu
     FMU lets the RuntimeError through, which pythonfmu turns into fmi2Fatal.)"""
     sources = tmp_path / "sources"
-    with zipfile.ZipFile(native_plant_fmu) as z:
-        for name in z.namelist():
-            if name.startswith("sources/"):
-                z.extract(name, tmp_path)
-        entries = {info.filename: z.read(info) for info in z.infolist()}
+    entries = unpacked_sources(native_plant_fmu, tmp_path)
     header = (sources / "core.h").read_bytes()
     assert header.count(MAX_EVENTS_LINE) == 1
     (sources / "core.h").write_bytes(header.replace(MAX_EVENTS_LINE, b"#define BS_MAX_EVENTS_PER_STEP 1"))
     library = tmp_path / "BallScrewPlant.so"
     compile_library(sources, library, sorted(p.name for p in sources.glob("*.c")))
-    entries["binaries/linux64/BallScrewPlant.so"] = library.read_bytes()
-    rebuilt = tmp_path / "BallScrewPlant.fmu"
-    with zipfile.ZipFile(rebuilt, "w") as z:
-        for name, data in entries.items():
-            z.writestr(name, data)
+    rebuilt = repacked(entries, "BallScrewPlant", library, tmp_path / "BallScrewPlant.fmu")
     monkeypatch.setattr(plant_module, "_MAX_EVENTS_PER_STEP", 1)
     _, start, multiple, h, _ = EVENT_CASES[1]
     u = multiple * DUAL.breakaway_torque

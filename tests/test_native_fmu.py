@@ -34,6 +34,7 @@ from ballscrew_cosim.cosim.loop.scenario import Scenario, run_scenario
 from ballscrew_cosim.model.params import PRESETS
 from ballscrew_cosim.model.plant import Plant, PlantState
 from tests.fmi_helpers import FMU_FILES, initialized, is_native, refused
+from tests.native_core import repacked, unpacked_sources
 
 KINDS = ("plant", "controller")
 VARIABLE_FIELDS = ("name", "valueReference", "description", "causality", "variability", "initial", "type", "start",
@@ -180,23 +181,13 @@ def test_source_fmu_compiles_with_plain_cc_and_gives_the_same_numbers(request, m
     native_fmu, native_file = request.getfixturevalue(fmu_fixture), request.getfixturevalue(file_fixture)
     identifier = native_file.model_description.coSimulation.modelIdentifier
     sources = tmp_path / "sources"
-    with zipfile.ZipFile(native_fmu) as z:
-        for name in z.namelist():
-            if name.startswith("sources/"):
-                z.extract(name, tmp_path)
-        entries = {info.filename: z.read(info) for info in z.infolist()}
+    entries = unpacked_sources(native_fmu, tmp_path)
     c_files = sorted(p.name for p in sources.glob("*.c"))
     library = tmp_path / f"{identifier}.so"
     run = subprocess.run(["cc", "-shared", "-fPIC", "-o", str(library), *(str(sources / c) for c in c_files), "-lm"],
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
-    binary = f"binaries/linux64/{identifier}.so"
-    assert binary in entries
-    entries[binary] = library.read_bytes()
-    rebuilt = tmp_path / f"{identifier}.fmu"
-    with zipfile.ZipFile(rebuilt, "w") as z:
-        for name, data in entries.items():
-            z.writestr(name, data)
+    rebuilt = repacked(entries, identifier, library, tmp_path / f"{identifier}.fmu")
     with FmuFile(rebuilt) as fmu:
         assert run_model(fmu) == run_model(native_file)
     shutil.rmtree(sources)
