@@ -511,11 +511,10 @@ def _collect(client, key: str, jobs: list, timeout: float, done: dict, progress)
         while queue or running:
             usable = {w: info["nthreads"] for w, info in client.scheduler_info()["workers"].items()
                       if w not in stuck}
-            if not usable and not running:
-                for controller, i, scale, _ in queue:
-                    done[(controller, i)] = {"controller": controller, "sample": i, **scale,
-                                             "error": f"not run: every worker stopped answering or never "
-                                                      f"received the FMUs (sample timeout {timeout:g} s)"}
+            if not usable and not running:  # no worker, or no scheduler (the client reconnecting: no worker)
+                _unfinished(queue, done, LOST if client.status != "running" else
+                            f"not run: every worker stopped answering or never received the FMUs (sample timeout "
+                            f"{timeout:g} s)", None)
                 return
             while queue and len(running) < sum(usable.values()):
                 controller, i, scale, scenario = queue.pop(0)
@@ -533,7 +532,7 @@ def _collect(client, key: str, jobs: list, timeout: float, done: dict, progress)
     try:
         run_all()
     except (CancelledError, OSError):  # the scheduler connection lost: every future cancelled, every call fails
-        _lost(jobs, done, progress)
+        _unfinished(jobs, done, LOST, progress)
     except KeyboardInterrupt:
         try:
             _wait(client, running, "ALL_COMPLETED")
@@ -547,12 +546,13 @@ def _collect(client, key: str, jobs: list, timeout: float, done: dict, progress)
 LOST = "no result: the connection to the Dask scheduler was lost"
 
 
-def _lost(jobs: list, done: dict, progress) -> None:
-    """Record every sample of ``jobs`` without a row as :data:`LOST` (a scheduler killed mid-sweep
-    ended it in a ``FuturesCancelledError`` traceback, and the finished rows were not written)."""
+def _unfinished(jobs: list, done: dict, error: str, progress) -> None:
+    """Record every sample of ``jobs`` without a row as failed with ``error`` (``progress`` told of each,
+    unless ``None``): the samples no worker can take, or those without a row when the scheduler was
+    lost (:data:`LOST`: it ended the sweep in a ``FuturesCancelledError`` traceback, nothing written)."""
     for controller, i, scale, _ in jobs:
         if (controller, i) not in done:
-            done[(controller, i)] = {"controller": controller, "sample": i, "error": LOST, **scale}
+            done[(controller, i)] = {"controller": controller, "sample": i, "error": error, **scale}
             if progress is not None:
                 progress(1)
 
