@@ -22,7 +22,7 @@ from ballscrew_cosim.cosim.files import csv_text, paths
 from ballscrew_cosim.cosim.fmi import memory
 from ballscrew_cosim.cosim.loop import scenario
 from ballscrew_cosim.cosim.loop.scenario import check_memory, read_csv, write_csv
-from ballscrew_cosim.cosim.studies.sweep import read_rows
+from ballscrew_cosim.cosim.studies.sweep import LOST, read_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 #: A run that takes minutes (1e7 steps): a command refused "before any simulation" must exit long
@@ -346,11 +346,10 @@ def test_a_stopped_worker_does_not_hang_the_sweep(fmu_dir, child_env, stop_after
 #: A sweep on a cluster of ``dask scheduler`` and ``dask worker`` processes whose scheduler is killed
 #: when the first sample has finished.
 LOST_SCHEDULER = """
-    import faulthandler, json, math, os, signal, subprocess, sys, tempfile, time
+    import faulthandler, json, math, os, pathlib, subprocess, sys, tempfile, time
     faulthandler.dump_traceback_later(150, exit=True)
-    from distributed import Client
-    from ballscrew_cosim.cosim.loop.scenario import Scenario
-    from ballscrew_cosim.cosim.studies.sweep import LOST, METRICS, Range, run_sweep
+    from ballscrew_cosim.cosim.cli import main as cli
+    from ballscrew_cosim.cosim.studies import sweep
 
     scratch = tempfile.mkdtemp()
     env = {**os.environ, "DASK_TEMPORARY_DIRECTORY": scratch}
@@ -364,37 +363,57 @@ LOST_SCHEDULER = """
     time.sleep(0.2)
     address = json.load(open(address_file))["address"]
     worker = start("distributed.cli.dask_worker", address, "--nthreads", "1", "--no-dashboard")
-    client = Client(address)
-    client.wait_for_workers(1, timeout=60)
-    finished = []
+    run_sweep = sweep.run_sweep
 
-    def progress(n):
-        finished.append(n)
-        if len(finished) == 1:
+    def killing_at_the_first_row(*args, progress, **kwargs):
+        def advance(n):
+            progress(n)
             scheduler.kill()
+        return run_sweep(*args, progress=advance, **kwargs)
 
-    rows = run_sweep(Scenario(stop_time=0.5, step=2e-4), ["aff"], [Range("Kr", 0.7, 1.3)], 8, 0,
-                     {"plant": PLANT, "controller": CONTROLLER}, client=client, progress=progress, sample_timeout=30)
+    sweep.run_sweep = killing_at_the_first_row
+    out = os.path.join(scratch, "sweep.csv")
+    status = cli.main(["sweep", "--scheduler", address, "--vary", "Kr=0.7:1.3", "--samples", "8", "--stop-time",
+                       "0.5", "--step", "2e-4", "--sample-timeout", "30", "--plant", PLANT, "--controller-fmu",
+                       CONTROLLER, "--out", out])
+    assert status == 0, status
+    rows = sweep.read_rows(pathlib.Path(out))
     assert [r["sample"] for r in rows] == list(range(8)), rows
     good = [r for r in rows if not r["error"]]
     lost = [r for r in rows if r["error"]]
-    assert good and lost and all(r["error"] == LOST for r in lost), [r["error"] for r in rows]
+    assert good and lost and all(r["error"] == sweep.LOST for r in lost), [r["error"] for r in rows]
     assert all(not math.isnan(r["rms_error"]) for r in good) and all(math.isnan(r["rms_error"]) for r in lost)
+    print("ok", len(good), len(lost))
     worker.kill()
     worker.wait()
     scheduler.wait()
-    client.close(timeout=5)
-    print("ok", len(good), len(lost))
 """
 
 
 def test_a_scheduler_lost_mid_sweep_keeps_the_finished_rows(fmu_dir, child_env):
-    """It ended in a ``FuturesCancelledError`` traceback, the finished rows not written."""
+    """It ended in a ``FuturesCancelledError`` traceback, the finished rows not written; then its samples
+    were "not run" (1 run in 12: the client's cached list of workers, empty) or a "worker failure" (the
+    row's fetch failed), and the client's close logged a ``CancelledError`` traceback."""
     script = (f"PLANT = {str(fmu_dir / 'BallScrewPlant.fmu')!r}\n"
               f"CONTROLLER = {str(fmu_dir / 'BallScrewController.fmu')!r}\n")
     run = subprocess.run([sys.executable, "-c", script + textwrap.dedent(LOST_SCHEDULER)], capture_output=True,
                          text=True, timeout=180, cwd=ROOT, env=child_env)
-    assert run.returncode == 0 and run.stdout.startswith("ok"), run.stdout + run.stderr[-3000:]
+    assert run.returncode == 0 and run.stdout.startswith("sweep: 8 runs ("), run.stdout + run.stderr[-3000:]
+    lost = int(run.stdout.split("(")[1].split()[0])
+    assert f"  failed: {lost} x {LOST}\n" in run.stdout and "ok " in run.stdout, run.stdout
+    assert "Traceback" not in run.stderr, run.stderr[-3000:]
+
+
+def test_sweep_summary_counts_the_failures_by_reason_each_on_one_line(capsys):
+    """A reason is one line of at most 200 characters (an FMU's message may span lines or be 60 KB
+    long); past the three most frequent, the others are counted."""
+    from ballscrew_cosim.cosim.cli.sweep import REASON_CHARACTERS, print_failures
+
+    errors = ["b"] * 3 + ["a\nsecond line"] * 4 + ["x" * 60000] * 2 + ["c", "d", "d"]
+    print_failures(errors, Path("s.csv"))
+    assert capsys.readouterr().out.splitlines() == [
+        "  failed: 4 x a second line", "  failed: 3 x b", f"  failed: 2 x {'x' * REASON_CHARACTERS}...",
+        "  failed: 3 more for 2 other reasons (the column 'error' of s.csv)"]
 
 
 # -- 12. one-line errors ------------------------------------------------------------------------------

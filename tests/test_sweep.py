@@ -64,6 +64,31 @@ def test_failed_samples_are_rows_with_their_error(fmus, two_worker_client):
         assert all(math.isnan(r[m]) for m in METRICS)
 
 
+def test_a_row_whose_fetch_fails_with_the_connection_is_lost_not_a_worker_failure(fmus, two_worker_client,
+                                                                                 monkeypatch):
+    """The fetch of a finished sample's row fails with the client's connection (``CommClosedError``, as
+    when the scheduler is killed): that sample and those without a row are ``sweep.LOST``, the rows
+    fetched before are kept (it was "worker failure: CommClosedError(...)", one run in six of a sweep
+    whose scheduler was killed)."""
+    from distributed import Future
+    from distributed.comm.core import CommClosedError
+
+    fetched = []
+    result = Future.result
+
+    def breaking_at_the_third(self, *args, **kwargs):
+        fetched.append(self.key)
+        if len(fetched) == 3:
+            raise CommClosedError("in <TCP (closed) ConnectionPool.gather>: Stream is closed")
+        return result(self, *args, **kwargs)
+
+    monkeypatch.setattr(Future, "result", breaking_at_the_third)
+    rows = run_sweep(BASE, ["aff"], RANGES[:1], 6, 0, fmus, client=two_worker_client)
+    monkeypatch.undo()
+    assert [r["error"] for r in rows].count("") == 2 and len(fetched) == 3
+    assert all(r["error"] == sweep.LOST for r in rows if r["error"]), [r["error"] for r in rows]
+
+
 def _forget_fmus(key: str) -> None:
     sweep._WORKER_BLOBS.pop(key, None)
 

@@ -3,6 +3,7 @@ plot. Ctrl-C writes the finished samples (exit 130)."""
 from __future__ import annotations
 
 import argparse
+import collections
 import os
 import statistics
 import sys
@@ -16,6 +17,23 @@ from ..fmi.interrupt import INTERRUPTED
 from ..loop.manifest import load_fmu
 from .argtypes import UsageError, amplitude_nm, count, natural, output_path, positive, refused
 from .common import add_fmu_options, check_outputs, chosen_fmus
+
+#: The most frequent reasons of failed samples the summary prints (every one is in the file).
+SHOWN_REASONS = 3
+#: Most characters of a reason in the summary.
+REASON_CHARACTERS = 200
+
+
+def print_failures(errors: list[str], out: Path) -> None:
+    """The :data:`SHOWN_REASONS` most frequent of the failed samples' ``errors`` with their counts, each
+    on one line (a sweep whose scheduler was lost said "(385 failed)", and why only in its file)."""
+    reasons = collections.Counter(" ".join(e.split()) for e in errors).most_common()
+    for reason, times in reasons[:SHOWN_REASONS]:
+        cut = reason if len(reason) <= REASON_CHARACTERS else reason[:REASON_CHARACTERS] + "..."
+        print(f"  failed: {times} x {cut}")
+    if len(reasons) > SHOWN_REASONS:
+        rest = reasons[SHOWN_REASONS:]
+        print(f"  failed: {sum(t for _, t in rest)} more for {len(rest)} other reasons (the column 'error' of {out})")
 
 
 def add_parser(sub) -> None:
@@ -110,6 +128,7 @@ def command(args: argparse.Namespace) -> int:
     failed = sum(1 for r in rows if r["error"])
     print(f"sweep: {len(rows)} runs ({failed} failed) of {', '.join(controllers)}, preset {args.preset}, "
           f"{args.amplitude_nm:g} nm, varying {', '.join(f'{r.name} x{r.low:g}..{r.high:g}' for r in ranges)}")
+    print_failures([r["error"] for r in rows if r["error"]], args.out)
     ok = [r["rms_error"] for r in rows if not r["error"]]
     if ok:
         print(f"  RMS tracking error: median {1e9 * statistics.median(ok):.4g} nm, max {1e9 * max(ok):.4g} nm")

@@ -16,9 +16,12 @@ removed when the worker closes (:class:`WorkerFmus`) or else when its process ex
 """
 from __future__ import annotations
 
+import asyncio
 import atexit
+import contextlib
 import hashlib
 import itertools
+import logging
 import math
 import os
 import shutil
@@ -415,7 +418,8 @@ def run_sweep(base: Scenario, controllers: list[str], ranges: list[Range], n: in
         raise SweepInterrupted(finished, len(jobs)) from None
     finally:
         if own_client and client is not None:
-            client.close()
+            with _no_reconnect_traceback():
+                client.close()
         if cluster is not None:
             cluster.close()
     return [_complete(done[key], names) for key in _order(controllers, factors)]
@@ -455,6 +459,29 @@ def _register(client, plugin: WorkerFmus) -> None:
         if not kept:
             raise SchedulerUnreachable(f"the sweep's FMUs did not reach the Dask scheduler "
                                        f"({exc or type(exc).__name__})") from None
+
+
+class _CancelledReconnect(logging.Filter):
+    """Drops the log record of a reconnection cancelled by the client's close."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not (record.exc_info and record.exc_info[0] is not None
+                    and issubclass(record.exc_info[0], asyncio.CancelledError))
+
+
+@contextlib.contextmanager
+def _no_reconnect_traceback():
+    """Closing a client that lost its scheduler cancels its attempt to reconnect, which
+    ``distributed.client`` logs as an ERROR with a 40-line ``CancelledError`` traceback: the command's
+    stderr ended in it after its summary (``ballscrew sweep`` with the scheduler killed). The lost rows
+    say what happened; that record alone is dropped while the client closes."""
+    logger = logging.getLogger("distributed.client")
+    quiet = _CancelledReconnect()
+    logger.addFilter(quiet)
+    try:
+        yield
+    finally:
+        logger.removeFilter(quiet)
 
 
 def _order(controllers: list[str], factors: np.ndarray) -> list[tuple[str, int]]:
@@ -497,6 +524,8 @@ def _collect(client, key: str, jobs: list, timeout: float, done: dict, progress)
                     stuck.update(*client.who_has([future]).values())
                     row = {"sample": i, "error": f"no result: the sample finished, but its worker did not send the row "
                                                  f"within {RESULT_TIMEOUT:g} s (worker stuck); it gets no more samples"}
+                except (CancelledError, OSError):  # the scheduler lost: its row is LOST (it said "worker failure")
+                    raise
                 except Exception as exc:  # a worker died: record it, keep the sweep
                     row = {"sample": i, "error": f"worker failure: {exc!r}"}
                 if row["error"] == NO_FMUS:
@@ -509,12 +538,10 @@ def _collect(client, key: str, jobs: list, timeout: float, done: dict, progress)
 
     def run_all() -> None:
         while queue or running:
-            usable = {w: info["nthreads"] for w, info in client.scheduler_info()["workers"].items()
-                      if w not in stuck}
-            if not usable and not running:  # no worker, or no scheduler (the client reconnecting: no worker)
-                _unfinished(queue, done, LOST if client.status != "running" else
-                            f"not run: every worker stopped answering or never received the FMUs (sample timeout "
-                            f"{timeout:g} s)", None)
+            usable = {w: threads for w, threads in _workers(client).items() if w not in stuck}
+            if not usable and not running:
+                _unfinished(queue, done, f"not run: every worker stopped answering or never received the FMUs "
+                                         f"(sample timeout {timeout:g} s)", None)
                 return
             while queue and len(running) < sum(usable.values()):
                 controller, i, scale, scenario = queue.pop(0)
@@ -540,6 +567,19 @@ def _collect(client, key: str, jobs: list, timeout: float, done: dict, progress)
             pass
         settle([])
         raise
+
+
+def _workers(client) -> dict[str, int]:
+    """The threads of each worker of the scheduler, asked of it now; ``OSError`` if it does not answer
+    within :data:`CONNECT_TIMEOUT` (distributed retries a refused connection for 30 s).
+    (``Client.scheduler_info`` answers its cached copy when the scheduler does not, and the copy of its
+    periodic refresh lists no workers: a sweep whose scheduler was killed had its samples "not run"
+    instead of :data:`LOST`, 1 run in 12 of the lost-scheduler test, the client's status still
+    "running".)"""
+    if client.status != "running":  # reconnecting, or closed after a failed reconnection
+        raise OSError(f"the client's connection to the scheduler is {client.status}")
+    info = client.sync(client.scheduler.identity, n_workers=-1, callback_timeout=CONNECT_TIMEOUT)
+    return {address: worker["nthreads"] for address, worker in info["workers"].items()}
 
 
 #: The row of a sample in flight or queued when the connection to the scheduler was lost
