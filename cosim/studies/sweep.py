@@ -574,8 +574,8 @@ def _workers(client) -> dict[str, int]:
     within :data:`CONNECT_TIMEOUT` (distributed retries a refused connection for 30 s).
     (``Client.scheduler_info`` answers its cached copy when the scheduler does not, and the copy of its
     periodic refresh lists no workers: a sweep whose scheduler was killed had its samples "not run"
-    instead of :data:`LOST`, 1 run in 12 of the lost-scheduler test, the client's status still
-    "running".)"""
+    instead of :data:`LOST`, the client's status still "running": 1 run in 12 of the lost-scheduler
+    test on the API, 10 in 24 of the one on the command line, 4 at a time.)"""
     if client.status != "running":  # reconnecting, or closed after a failed reconnection
         raise OSError(f"the client's connection to the scheduler is {client.status}")
     info = client.sync(client.scheduler.identity, n_workers=-1, callback_timeout=CONNECT_TIMEOUT)
