@@ -1,6 +1,7 @@
 """Running many ``ballscrew`` command lines in one child process under an address-space limit: the
 hostile-input tests of the command line (a crash or a runaway is then a failed test, not a dead
-session, and one interpreter start serves dozens of cases)."""
+session, and one interpreter start serves dozens of cases). Also for the tests that run one command in
+a child: its memory limit, and a signal sent to it and delivered."""
 from __future__ import annotations
 
 import json
@@ -8,6 +9,7 @@ import resource
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -48,3 +50,24 @@ def cli_batch(argvs: list[list[str]], env: dict | None = None) -> list[tuple[obj
                            timeout=TIMEOUT, cwd=ROOT, env=env, preexec_fn=limit_memory)
     assert child.returncode == 0, child.stderr[-3000:]
     return json.loads(child.stdout)
+
+
+def deliver(child: subprocess.Popen, signum: int, timeout: float = 30.0) -> None:
+    """Send ``signum`` to ``child`` and return once the kernel has delivered it (no longer pending in
+    ``/proc/PID/status``'s ``ShdPnd``), or the child has ended. Two signals sent before the child is
+    scheduled merge into one (a standard signal is not queued): a test of what the second signal does
+    saw one only (its 10 ms apart, once in three runs of the hostile tests three at a time on two
+    cores)."""
+    child.send_signal(signum)
+    status = Path(f"/proc/{child.pid}/status")
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            lines = status.read_text().splitlines()
+        except FileNotFoundError:  # ended and reaped
+            return
+        pending = int(next(line for line in lines if line.startswith("ShdPnd:")).split()[1], 16)
+        if not pending >> (signum - 1) & 1:
+            return
+        assert time.monotonic() < deadline, f"signal {signum} still pending for {child.pid} after {timeout:g} s"
+        time.sleep(0.001)

@@ -23,18 +23,11 @@ from ballscrew_cosim.cosim.fmi import memory
 from ballscrew_cosim.cosim.loop import scenario
 from ballscrew_cosim.cosim.loop.scenario import check_memory, read_csv, write_csv
 from ballscrew_cosim.cosim.studies.sweep import LOST, read_rows
+from tests.cli_batch import ROOT, deliver, limit_memory
 
-ROOT = Path(__file__).resolve().parents[1]
 #: A run that takes minutes (1e7 steps): a command refused "before any simulation" must exit long
 #: before it could have done it.
 LONG = ["--stop-time", "1000"]
-MEMORY_LIMIT = 4 * 2**30  # [B] address space of the children that run long
-
-
-def _limit_memory():
-    import resource
-
-    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT, MEMORY_LIMIT))
 
 
 def ballscrew(*args, timeout=60, **kwargs):
@@ -44,7 +37,7 @@ def ballscrew(*args, timeout=60, **kwargs):
 
 def start(*args, **kwargs) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "ballscrew_cosim.cosim", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=ROOT, preexec_fn=_limit_memory, **kwargs)
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT, preexec_fn=limit_memory, **kwargs)
 
 
 def _fmus(fmu_dir):
@@ -180,8 +173,7 @@ def test_a_second_signal_during_the_write_leaves_no_temporary_file(fmu_dir, tmp_
     out = tmp_path / "r.csv"
     child = start("run", "--stop-time", "30", "--out", str(out), *_fmus(fmu_dir), env=child_env)
     _wait_for(lambda: any(tmp_path.glob(".r.csv.*")) or child.poll() is not None, 120, "the CSV write to start")
-    child.send_signal(signal.SIGINT)
-    time.sleep(0.01)
+    deliver(child, signal.SIGINT)
     child.send_signal(signal.SIGINT)
     _, stderr = child.communicate(timeout=60)
     assert child.returncode == 130, stderr
@@ -338,7 +330,7 @@ def test_a_stopped_worker_does_not_hang_the_sweep(fmu_dir, child_env, stop_after
     script = (f"PLANT = {str(fmu_dir / 'BallScrewPlant.fmu')!r}\n"
               f"CONTROLLER = {str(fmu_dir / 'BallScrewController.fmu')!r}\nSTOP_AFTER = {stop_after}\n")
     run = subprocess.run([sys.executable, "-c", script + textwrap.dedent(STUCK_WORKER)], capture_output=True,
-                         text=True, timeout=240, cwd=ROOT, env=child_env, preexec_fn=_limit_memory)
+                         text=True, timeout=240, cwd=ROOT, env=child_env, preexec_fn=limit_memory)
     assert run.returncode == 0 and run.stdout.startswith("ok"), run.stdout + run.stderr[-3000:]
     assert not os.listdir(child_env["TMPDIR"])  # the stopped worker, killed at the close, left its extractions
 
@@ -490,7 +482,7 @@ def test_sweep_too_large_refused_before_building_it(fmu_dir, tmp_path, args, nee
     t0 = time.monotonic()
     run = subprocess.run([sys.executable, "-c", SWEEP_WITHOUT_CLUSTER, "sweep", *args, "--out", str(tmp_path / "s.csv"),
                           *_fmus(fmu_dir)], capture_output=True, text=True, timeout=120, cwd=ROOT,
-                         preexec_fn=_limit_memory)
+                         preexec_fn=limit_memory)
     one_line(run, *needles)
     assert time.monotonic() - t0 < 30 and not (tmp_path / "s.csv").exists()
 

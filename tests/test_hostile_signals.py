@@ -25,7 +25,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.cli_batch import ROOT, limit_memory
+from tests.cli_batch import ROOT, deliver, limit_memory
 from tests.conformance import build
 
 PROMPT = 10.0  # [s] from the second signal to the end of the process (it takes well under 1 s)
@@ -90,7 +90,7 @@ def _extracted(argv: list[str], env: dict) -> Iterator[subprocess.Popen]:
 def _blocked_twice(argv: list[str], env: dict, signals: tuple[int, int]) -> tuple[int, str]:
     """``ballscrew *argv`` started, signalled twice once blocked; its exit status and stderr."""
     with _extracted(argv, env) as child:
-        child.send_signal(signals[0])
+        deliver(child, signals[0])
         time.sleep(0.5)
         assert child.poll() is None, "the first signal must only ask the run to stop"
         child.send_signal(signals[1])
