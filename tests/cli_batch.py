@@ -56,7 +56,7 @@ def deliver(child: subprocess.Popen, signum: int, timeout: float = 30.0) -> None
     """Send ``signum`` to ``child`` and return once the kernel has delivered it (no longer pending in
     ``/proc/PID/status``'s ``ShdPnd``), or the child has ended. Two signals sent before the child is
     scheduled merge into one (a standard signal is not queued): a test of what the second signal does
-    saw one only (its 10 ms apart, once in three runs of the hostile tests three at a time on two
+    saw one only (sent 10 ms apart, once in three runs of the hostile tests three at a time on two
     cores)."""
     child.send_signal(signum)
     status = Path(f"/proc/{child.pid}/status")
